@@ -1,0 +1,74 @@
+//! Running episodes with a policy and turning them into the family's score.
+
+use crate::family::Family;
+use crate::tasks::{Env, EpisodeStats};
+use serde::Serialize;
+
+/// Run `episodes` full episodes; `policy(obs, action)` fills the action.
+pub fn run_episodes(env: &mut Env, episodes: usize, mut policy: impl FnMut(&[f32], &mut [f32])) -> Vec<EpisodeStats> {
+    let mut obs = vec![0.0f32; env.obs_dim()];
+    let mut act = vec![0.0f32; env.act_dim()];
+    let mut out = Vec::with_capacity(episodes);
+    for _ in 0..episodes {
+        env.reset(&mut obs);
+        loop {
+            policy(&obs, &mut act);
+            let s = env.step(&act, &mut obs);
+            if s.terminated || s.truncated {
+                break;
+            }
+        }
+        out.push(env.episode());
+    }
+    out
+}
+
+/// Means over episodes, and the family's score.
+#[derive(Debug, Clone, Serialize)]
+pub struct Evaluation {
+    pub episodes: usize,
+    pub mean_return: f64,
+    /// The family's score metric, averaged over episodes.
+    pub score_raw: f64,
+    /// `score_raw` after the family's normalization.
+    pub score: f64,
+    pub failure: bool,
+    pub metrics: Vec<(String, f64)>,
+    pub terms: Vec<(String, f64)>,
+    pub warnings: u64,
+}
+
+fn mean_by_name(rows: impl Iterator<Item = Vec<(String, f64)>>, n: usize) -> Vec<(String, f64)> {
+    let mut acc: Vec<(String, f64)> = Vec::new();
+    for row in rows {
+        if acc.is_empty() {
+            acc = row.iter().map(|(k, _)| (k.clone(), 0.0)).collect();
+        }
+        for ((_, s), (_, v)) in acc.iter_mut().zip(&row) {
+            *s += v / n as f64;
+        }
+    }
+    acc
+}
+
+pub fn summarize(family: &Family, eps: &[EpisodeStats]) -> Evaluation {
+    let n = eps.len().max(1);
+    let metrics = mean_by_name(eps.iter().map(|e| e.metrics.clone()), n);
+    let terms = mean_by_name(eps.iter().map(|e| e.terms.clone()), n);
+    let score_raw = metrics
+        .iter()
+        .find(|(k, _)| *k == family.score.metric)
+        .map(|(_, v)| *v)
+        .unwrap_or(f64::NAN);
+    let score = family.score.normalization.apply(score_raw);
+    Evaluation {
+        episodes: eps.len(),
+        mean_return: eps.iter().map(|e| e.ret).sum::<f64>() / n as f64,
+        score_raw,
+        score,
+        failure: family.score.is_failure(score),
+        metrics,
+        terms,
+        warnings: eps.iter().map(|e| e.warning_total() as u64).sum(),
+    }
+}

@@ -1,0 +1,840 @@
+//! Families of point MDPs as data: the TOML schema, its validation, point enumeration
+//! and importance weights. Pure data: imports neither MuJoCo nor torch, so the
+//! aggregation code can use it on its own.
+//!
+//! **Point ids.** For `points.kind = "grid"` the points are the Cartesian product of the
+//! features' value lists, numbered row-major in declaration order: the *first* feature
+//! is the most significant digit and the last feature varies fastest. For
+//! `points.kind = "list"` the id is the row's position in `points.contexts`. An id
+//! therefore names the same context as long as the file's feature order and value lists
+//! are unchanged; a family can grow without renumbering by appending values to its
+//! first feature (grid) or appending rows (list). Every result record stores the
+//! context next to the id, and readers check it against the family.
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Error in a family file or in a reference to one. All of these are user errors
+/// (exit status 2).
+#[derive(Debug, thiserror::Error)]
+pub enum FamilyError {
+    #[error("{file}: {msg}")]
+    Invalid { file: String, msg: String },
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("unknown family `{name}` (shipped families: {known}; use --family-file PATH for your own)")]
+    Unknown { name: String, known: String },
+    #[error("{file}: no point with id `{id}` (family `{family}` has ids 0..={max})")]
+    UnknownPoint { file: String, family: String, id: String, max: usize },
+}
+
+/// The shipped family files, embedded so the binary works from any directory.
+pub const SHIPPED_FAMILIES: &[(&str, &str)] = &[
+    ("pendulum", include_str!("../families/pendulum.toml")),
+    ("half_cheetah", include_str!("../families/half_cheetah.toml")),
+    ("cartpole", include_str!("../families/cartpole.toml")),
+    ("swimmer5", include_str!("../families/swimmer5.toml")),
+    ("pendulum5", include_str!("../families/pendulum5.toml")),
+];
+
+/// The shipped base models (`models/`), by file name.
+pub const SHIPPED_MODELS: &[(&str, &str)] = &[
+    ("pendulum.xml", include_str!("../models/pendulum.xml")),
+    ("half_cheetah.xml", include_str!("../models/half_cheetah.xml")),
+    ("swimmer.xml", include_str!("../models/swimmer.xml")),
+    ("cartpole.xml", include_str!("../models/cartpole.xml")),
+];
+
+// ---------------------------------------------------------------------------------
+// The TOML schema
+// ---------------------------------------------------------------------------------
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FamilyFile {
+    name: String,
+    #[serde(default)]
+    description: String,
+    /// Base MJCF: a path relative to the family file, or a shipped model's file name.
+    model: String,
+    task: TaskKind,
+    episode_steps: usize,
+    frame_skip: usize,
+    features: Vec<FeatureSpec>,
+    #[serde(default)]
+    points: PointsSpec,
+    #[serde(default)]
+    importance: ImportanceSpec,
+    #[serde(default)]
+    special: SpecialSpec,
+    score: Score,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FeatureSpec {
+    name: String,
+    unit: String,
+    #[serde(default)]
+    description: String,
+    values: Option<Vec<f64>>,
+    range: Option<RangeSpec>,
+    target: Target,
+    #[serde(default)]
+    mode: Mode,
+    #[serde(default)]
+    log_scale: bool,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RangeSpec {
+    min: f64,
+    max: f64,
+    num: usize,
+    #[serde(default)]
+    log: bool,
+}
+
+/// What a context feature changes in the base model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Target {
+    /// `<option gravity>`'s z component. `signed = false`: the value is a magnitude
+    /// along −z; `signed = true`: the value is g_z itself.
+    Gravity {
+        #[serde(default)]
+        signed: bool,
+    },
+    /// Total mass of one body: its geoms' explicit `mass` attributes are rescaled
+    /// together (their ratios kept), so inertia follows the geometry exactly.
+    BodyMass { body: String },
+    /// Sliding friction (first component of `friction`) of the named geoms, or of
+    /// every geom (all defaults and explicit attributes) when `geoms` is omitted.
+    Friction { geoms: Option<Vec<String>> },
+    /// Radius (first `size` component) of a geom.
+    GeomRadius { geom: String },
+    /// Length of a `fromto` geom (the start stays, the end moves along the axis);
+    /// the geom is `factor` × value long (CartPole's `length` is a half-length: 2).
+    GeomLength {
+        geom: String,
+        #[serde(default = "one")]
+        factor: f64,
+    },
+    /// First gear component of an actuator (a force or torque magnifier).
+    ActuatorGear { actuator: String },
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// A value is an absolute physical value unless the feature declares `scale`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    #[default]
+    Absolute,
+    Scale,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+enum PointsSpec {
+    #[default]
+    Grid,
+    List { contexts: Vec<Vec<f64>> },
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+enum ImportanceSpec {
+    #[default]
+    Uniform,
+    /// One weight per point id; must sum to 1.
+    Points { weights: Vec<f64> },
+    /// Per-feature weights over each feature's values; a point's importance is the
+    /// product, renormalized over the family (grid families only).
+    Marginals { weights: BTreeMap<String, Vec<f64>> },
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SpecialSpec {
+    nominal: Option<SpecialSpecPoint>,
+    generic: Option<SpecialSpecPoint>,
+    simplified: Option<SpecialSpecPoint>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum SpecialSpecPoint {
+    /// `"mean"`: the importance-weighted parametric mean of the family.
+    Keyword(String),
+    Context(BTreeMap<String, f64>),
+}
+
+/// How a point's evaluation becomes its score.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Score {
+    /// A task metric (see `TaskKind::metrics`).
+    pub metric: String,
+    pub direction: Direction,
+    pub normalization: Normalization,
+    /// A normalized score at least as bad as this is a failure.
+    pub failure: f64,
+    #[serde(default)]
+    pub description: String,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Direction {
+    Higher,
+    Lower,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Normalization {
+    /// s = raw.
+    None,
+    /// s = (raw − low) / (high − low).
+    Linear { low: f64, high: f64 },
+    /// s = raw / baseline.
+    Ratio { baseline: f64 },
+}
+
+impl Normalization {
+    pub fn apply(&self, raw: f64) -> f64 {
+        match *self {
+            Normalization::None => raw,
+            Normalization::Linear { low, high } => (raw - low) / (high - low),
+            Normalization::Ratio { baseline } => raw / baseline,
+        }
+    }
+}
+
+impl Score {
+    /// Is a normalized score a failure (at least as bad as the threshold)?
+    pub fn is_failure(&self, s: f64) -> bool {
+        match self.direction {
+            Direction::Higher => s <= self.failure,
+            Direction::Lower => s >= self.failure,
+        }
+    }
+}
+
+/// The tasks famjoco implements. Listed here (not in `tasks`) so that pure code can
+/// validate a family without linking MuJoCo.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TaskKind {
+    Pendulum,
+    HalfCheetah,
+    Swimmer,
+    Cartpole,
+}
+
+impl TaskKind {
+    /// Metrics an episode of this task reports (each usable as a family's score).
+    pub fn metrics(self) -> &'static [&'static str] {
+        match self {
+            TaskKind::Pendulum => &["return", "swing_up_steps"],
+            TaskKind::HalfCheetah => &["return", "forward_velocity"],
+            TaskKind::Swimmer => &["return", "goal_steps", "distance"],
+            TaskKind::Cartpole => &["return", "balanced_fraction"],
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            TaskKind::Pendulum => "pendulum",
+            TaskKind::HalfCheetah => "half_cheetah",
+            TaskKind::Swimmer => "swimmer",
+            TaskKind::Cartpole => "cartpole",
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------
+// The resolved family
+// ---------------------------------------------------------------------------------
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Feature {
+    pub name: String,
+    pub unit: String,
+    pub description: String,
+    /// The declared values (grid) or the distinct values used by the list.
+    pub values: Vec<f64>,
+    pub target: Target,
+    pub mode: Mode,
+    pub log_scale: bool,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Point {
+    pub id: usize,
+    /// One value per feature, in feature order.
+    pub context: Vec<f64>,
+    pub importance: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct SpecialPoint {
+    /// The member point that stands for it.
+    pub id: usize,
+    /// The declared (or computed, for `mean`) context; may not be a member.
+    pub declared: Vec<f64>,
+}
+
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Special {
+    pub nominal: Option<SpecialPoint>,
+    pub generic: Option<SpecialPoint>,
+    pub simplified: Option<SpecialPoint>,
+}
+
+impl Special {
+    pub fn iter(&self) -> impl Iterator<Item = (&'static str, &SpecialPoint)> {
+        [("nominal", &self.nominal), ("generic", &self.generic), ("simplified", &self.simplified)]
+            .into_iter()
+            .filter_map(|(k, v)| v.as_ref().map(|v| (k, v)))
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Family {
+    pub name: String,
+    pub description: String,
+    /// Where the family came from (a path, or `families/NAME.toml` for shipped ones).
+    pub source: String,
+    /// Base model file name and its MJCF text.
+    pub model: String,
+    #[serde(skip)]
+    pub model_xml: String,
+    pub task: TaskKind,
+    pub episode_steps: usize,
+    pub frame_skip: usize,
+    pub features: Vec<Feature>,
+    pub points: Vec<Point>,
+    pub special: Special,
+    pub score: Score,
+}
+
+impl Family {
+    /// A shipped family by name.
+    pub fn shipped(name: &str) -> Result<Family, FamilyError> {
+        let text = SHIPPED_FAMILIES
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, t)| *t)
+            .ok_or_else(|| FamilyError::Unknown {
+                name: name.to_string(),
+                known: SHIPPED_FAMILIES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
+            })?;
+        Family::parse(text, &format!("families/{name}.toml"), None)
+    }
+
+    /// A user family file; its `model` resolves next to the file first.
+    pub fn from_file(path: &Path) -> Result<Family, FamilyError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| FamilyError::Io { file: file.clone(), source })?;
+        Family::parse(&text, &file, path.parent())
+    }
+
+    /// Parse and validate family TOML. `dir` is where relative model paths resolve.
+    pub fn parse(text: &str, file: &str, dir: Option<&Path>) -> Result<Family, FamilyError> {
+        let bad = |msg: String| FamilyError::Invalid { file: file.to_string(), msg };
+        let raw: FamilyFile = toml::from_str(text).map_err(|e| {
+            // toml's message carries the line, the key and the offending value.
+            bad(e.to_string().trim().replace('\n', " ").replace("  ", " "))
+        })?;
+
+        if raw.name.trim().is_empty() {
+            return Err(bad("field `name` is empty".into()));
+        }
+        if raw.features.is_empty() {
+            return Err(bad("field `features` is empty: a family needs at least one context feature".into()));
+        }
+        if raw.episode_steps == 0 {
+            return Err(bad("field `episode_steps` = 0: must be at least 1".into()));
+        }
+        if raw.frame_skip == 0 {
+            return Err(bad("field `frame_skip` = 0: must be at least 1".into()));
+        }
+        let model_xml = resolve_model(&raw.model, dir).ok_or_else(|| {
+            bad(format!(
+                "field `model` = \"{}\": no such file next to the family file and no shipped model of that name (shipped: {})",
+                raw.model,
+                SHIPPED_MODELS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+            ))
+        })?;
+        if !raw.task.metrics().contains(&raw.score.metric.as_str()) {
+            return Err(bad(format!(
+                "field `score.metric` = \"{}\": task `{}` reports {}",
+                raw.score.metric,
+                raw.task.name(),
+                raw.task.metrics().join(", ")
+            )));
+        }
+        match raw.score.normalization {
+            Normalization::Linear { low, high } if !(high - low).is_normal() || !low.is_finite() || !high.is_finite() => {
+                return Err(bad(format!("field `score.normalization`: low = {low} and high = {high} must be finite and differ")))
+            }
+            Normalization::Ratio { baseline } if baseline == 0.0 || !baseline.is_finite() => {
+                return Err(bad(format!("field `score.normalization.baseline` = {baseline}: must be finite and non-zero")))
+            }
+            _ => {}
+        }
+        if !raw.score.failure.is_finite() {
+            return Err(bad(format!("field `score.failure` = {}: must be finite", raw.score.failure)));
+        }
+
+        // Features.
+        let mut features = Vec::with_capacity(raw.features.len());
+        for (k, f) in raw.features.iter().enumerate() {
+            let at = format!("features[{k}] (`{}`)", f.name);
+            if f.name.trim().is_empty() {
+                return Err(bad(format!("features[{k}].name is empty")));
+            }
+            if raw.features[..k].iter().any(|g| g.name == f.name) {
+                return Err(bad(format!("{at}: duplicate feature name `{}`", f.name)));
+            }
+            let values = match (&f.values, &f.range, &raw.points) {
+                (Some(_), Some(_), _) => return Err(bad(format!("{at}: give `values` or `range`, not both"))),
+                (Some(v), None, _) => v.clone(),
+                (None, Some(r), _) => range_values(r).map_err(|m| bad(format!("{at}.range: {m}")))?,
+                (None, None, PointsSpec::Grid) => {
+                    return Err(bad(format!("{at}: a grid family needs `values` or `range` for every feature")))
+                }
+                (None, None, PointsSpec::List { .. }) => Vec::new(),
+            };
+            if let Some(v) = values.iter().find(|v| !v.is_finite()) {
+                return Err(bad(format!("{at}.values: {v} is not a finite number")));
+            }
+            if matches!(raw.points, PointsSpec::Grid) && values.is_empty() {
+                return Err(bad(format!("{at}.values is empty")));
+            }
+            if let Target::GeomLength { factor, .. } = f.target {
+                if !(factor > 0.0 && factor.is_finite()) {
+                    return Err(bad(format!("{at}.target.factor = {factor}: must be positive")));
+                }
+            }
+            if f.log_scale {
+                if let Some(v) = values.iter().find(|v| **v <= 0.0) {
+                    return Err(bad(format!("{at}: log_scale needs positive values, found {v}")));
+                }
+            }
+            features.push(Feature {
+                name: f.name.clone(),
+                unit: f.unit.clone(),
+                description: f.description.clone(),
+                values,
+                target: f.target.clone(),
+                mode: f.mode,
+                log_scale: f.log_scale,
+            });
+        }
+
+        // Points.
+        let contexts: Vec<Vec<f64>> = match &raw.points {
+            PointsSpec::Grid => grid(&features),
+            PointsSpec::List { contexts } => {
+                for (i, c) in contexts.iter().enumerate() {
+                    if c.len() != features.len() {
+                        return Err(bad(format!(
+                            "points.contexts[{i}] has {} values, the family has {} features",
+                            c.len(),
+                            features.len()
+                        )));
+                    }
+                    if let Some(v) = c.iter().find(|v| !v.is_finite()) {
+                        return Err(bad(format!("points.contexts[{i}]: {v} is not a finite number")));
+                    }
+                    if contexts[..i].contains(c) {
+                        return Err(bad(format!("points.contexts[{i}] repeats an earlier context {c:?}")));
+                    }
+                }
+                for (k, f) in features.iter_mut().enumerate() {
+                    let mut vals: Vec<f64> = contexts.iter().map(|c| c[k]).collect();
+                    vals.sort_by(f64::total_cmp);
+                    vals.dedup();
+                    if !f.values.is_empty() {
+                        if let Some(v) = vals.iter().find(|v| !f.values.contains(v)) {
+                            return Err(bad(format!("points.contexts uses {} = {v}, not among its declared values", f.name)));
+                        }
+                    } else {
+                        f.values = vals;
+                    }
+                }
+                contexts.clone()
+            }
+        };
+        if contexts.is_empty() {
+            return Err(bad("the family has no points".into()));
+        }
+        for f in &features {
+            if f.log_scale {
+                if let Some(v) = f.values.iter().find(|v| **v <= 0.0) {
+                    return Err(bad(format!("feature `{}`: log_scale needs positive values, found {v}", f.name)));
+                }
+            }
+        }
+
+        let importance = importance(&raw.importance, &features, &contexts, &raw.points).map_err(bad)?;
+        let points: Vec<Point> = contexts
+            .into_iter()
+            .zip(importance)
+            .enumerate()
+            .map(|(id, (context, importance))| Point { id, context, importance })
+            .collect();
+
+        let mut special = Special::default();
+        for (key, spec, slot) in [
+            ("nominal", &raw.special.nominal, &mut special.nominal),
+            ("generic", &raw.special.generic, &mut special.generic),
+            ("simplified", &raw.special.simplified, &mut special.simplified),
+        ] {
+            if let Some(spec) = spec {
+                *slot = Some(resolve_special(key, spec, &features, &points).map_err(bad)?);
+            }
+        }
+
+        Ok(Family {
+            name: raw.name,
+            description: raw.description,
+            source: file.to_string(),
+            model: raw.model,
+            model_xml,
+            task: raw.task,
+            episode_steps: raw.episode_steps,
+            frame_skip: raw.frame_skip,
+            features,
+            points,
+            special,
+            score: raw.score,
+        })
+    }
+
+    /// Load by shipped name, or from a file when `file` is given.
+    pub fn load(name: Option<&str>, file: Option<&Path>) -> Result<Family, FamilyError> {
+        match (name, file) {
+            (_, Some(p)) => Family::from_file(p),
+            (Some(n), None) => Family::shipped(n),
+            (None, None) => Err(FamilyError::Unknown {
+                name: String::new(),
+                known: SHIPPED_FAMILIES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
+            }),
+        }
+    }
+
+    /// A point by id text (a number, or `nominal` / `generic` / `simplified`).
+    pub fn point(&self, id: &str) -> Result<&Point, FamilyError> {
+        let unknown = || FamilyError::UnknownPoint {
+            file: self.source.clone(),
+            family: self.name.clone(),
+            id: id.to_string(),
+            max: self.points.len() - 1,
+        };
+        let n = match id {
+            "nominal" => self.special.nominal.as_ref().map(|s| s.id).ok_or_else(unknown)?,
+            "generic" => self.special.generic.as_ref().map(|s| s.id).ok_or_else(unknown)?,
+            "simplified" => self.special.simplified.as_ref().map(|s| s.id).ok_or_else(unknown)?,
+            _ => id.trim().parse::<usize>().map_err(|_| unknown())?,
+        };
+        self.points.get(n).ok_or_else(unknown)
+    }
+
+    /// "mass=1 kg, length=4 m" for a context.
+    pub fn describe(&self, context: &[f64]) -> String {
+        self.features
+            .iter()
+            .zip(context)
+            .map(|(f, v)| format!("{}={}", f.name, v))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// Standardized (z-scored, log first where declared) feature matrix, one row per
+    /// point. Constant features become 0.
+    pub fn standardized(&self) -> Vec<Vec<f64>> {
+        standardize(&self.features, &self.points.iter().map(|p| p.context.clone()).collect::<Vec<_>>())
+    }
+}
+
+fn resolve_model(name: &str, dir: Option<&Path>) -> Option<String> {
+    if let Some(d) = dir {
+        let p: PathBuf = d.join(name);
+        if let Ok(t) = std::fs::read_to_string(&p) {
+            return Some(t);
+        }
+    }
+    let base = Path::new(name).file_name()?.to_str()?;
+    SHIPPED_MODELS.iter().find(|(n, _)| *n == base).map(|(_, t)| t.to_string())
+}
+
+fn range_values(r: &RangeSpec) -> Result<Vec<f64>, String> {
+    if r.num == 0 {
+        return Err("num = 0".into());
+    }
+    if !(r.min.is_finite() && r.max.is_finite()) || r.min > r.max {
+        return Err(format!("min = {} and max = {} must be finite with min <= max", r.min, r.max));
+    }
+    if r.log && r.min <= 0.0 {
+        return Err(format!("log range needs min > 0, got {}", r.min));
+    }
+    if r.num == 1 {
+        return Ok(vec![r.min]);
+    }
+    let t = |i: usize| i as f64 / (r.num - 1) as f64;
+    Ok((0..r.num)
+        .map(|i| {
+            if r.log {
+                (r.min.ln() + t(i) * (r.max.ln() - r.min.ln())).exp()
+            } else {
+                r.min + t(i) * (r.max - r.min)
+            }
+        })
+        .collect())
+}
+
+/// Row-major Cartesian product: first feature most significant.
+fn grid(features: &[Feature]) -> Vec<Vec<f64>> {
+    let mut out = vec![Vec::new()];
+    for f in features {
+        out = out
+            .into_iter()
+            .flat_map(|prefix| {
+                f.values.iter().map(move |v| {
+                    let mut c = prefix.clone();
+                    c.push(*v);
+                    c
+                })
+            })
+            .collect();
+    }
+    out
+}
+
+fn importance(
+    spec: &ImportanceSpec,
+    features: &[Feature],
+    contexts: &[Vec<f64>],
+    points: &PointsSpec,
+) -> Result<Vec<f64>, String> {
+    let n = contexts.len();
+    match spec {
+        ImportanceSpec::Uniform => Ok(vec![1.0 / n as f64; n]),
+        ImportanceSpec::Points { weights } => {
+            if weights.len() != n {
+                return Err(format!("importance.weights has {} entries, the family has {n} points", weights.len()));
+            }
+            if let Some((i, w)) = weights.iter().enumerate().find(|(_, w)| !(w.is_finite() && **w >= 0.0)) {
+                return Err(format!("importance.weights[{i}] = {w}: must be a finite number >= 0"));
+            }
+            let sum: f64 = weights.iter().sum();
+            if (sum - 1.0).abs() > 1e-6 {
+                return Err(format!("importance.weights sum to {sum}, must sum to 1"));
+            }
+            Ok(weights.clone())
+        }
+        ImportanceSpec::Marginals { weights } => {
+            if !matches!(points, PointsSpec::Grid) {
+                return Err("importance.kind = \"marginals\" needs a grid family".into());
+            }
+            for name in weights.keys() {
+                if !features.iter().any(|f| &f.name == name) {
+                    return Err(format!("importance.weights.{name}: unknown feature `{name}`"));
+                }
+            }
+            let mut p = vec![1.0; n];
+            for (k, f) in features.iter().enumerate() {
+                let Some(w) = weights.get(&f.name) else { continue };
+                if w.len() != f.values.len() {
+                    return Err(format!(
+                        "importance.weights.{} has {} entries, the feature has {} values",
+                        f.name,
+                        w.len(),
+                        f.values.len()
+                    ));
+                }
+                if let Some(x) = w.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
+                    return Err(format!("importance.weights.{} contains {x}: must be finite and >= 0", f.name));
+                }
+                for (pi, c) in p.iter_mut().zip(contexts) {
+                    let j = f.values.iter().position(|v| *v == c[k]).expect("grid value");
+                    *pi *= w[j];
+                }
+            }
+            let sum: f64 = p.iter().sum();
+            if sum <= 0.0 {
+                return Err("importance.weights give every point zero importance".into());
+            }
+            Ok(p.into_iter().map(|x| x / sum).collect())
+        }
+    }
+}
+
+/// z-score each feature over the rows (log first where declared).
+pub fn standardize(features: &[Feature], rows: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let d = features.len();
+    let tf = |k: usize, v: f64| if features[k].log_scale { v.ln() } else { v };
+    let n = rows.len() as f64;
+    let mut mean = vec![0.0; d];
+    let mut sd = vec![0.0; d];
+    for k in 0..d {
+        mean[k] = rows.iter().map(|r| tf(k, r[k])).sum::<f64>() / n;
+        sd[k] = (rows.iter().map(|r| (tf(k, r[k]) - mean[k]).powi(2)).sum::<f64>() / n).sqrt();
+    }
+    rows.iter()
+        .map(|r| (0..d).map(|k| if sd[k] > 0.0 { (tf(k, r[k]) - mean[k]) / sd[k] } else { 0.0 }).collect())
+        .collect()
+}
+
+fn resolve_special(
+    key: &str,
+    spec: &SpecialSpecPoint,
+    features: &[Feature],
+    points: &[Point],
+) -> Result<SpecialPoint, String> {
+    let declared: Vec<f64> = match spec {
+        SpecialSpecPoint::Keyword(k) if k == "mean" => (0..features.len())
+            .map(|j| points.iter().map(|p| p.importance * p.context[j]).sum())
+            .collect(),
+        SpecialSpecPoint::Keyword(k) => {
+            return Err(format!("special.{key} = \"{k}\": expected \"mean\" or a table of feature values"))
+        }
+        SpecialSpecPoint::Context(map) => {
+            for name in map.keys() {
+                if !features.iter().any(|f| &f.name == name) {
+                    return Err(format!("special.{key}.{name}: unknown feature `{name}`"));
+                }
+            }
+            features
+                .iter()
+                .map(|f| {
+                    map.get(&f.name)
+                        .copied()
+                        .ok_or_else(|| format!("special.{key}: missing feature `{}`", f.name))
+                })
+                .collect::<Result<_, _>>()?
+        }
+    };
+    // Nearest member in standardized space; ties: lowest id.
+    let mut rows: Vec<Vec<f64>> = points.iter().map(|p| p.context.clone()).collect();
+    rows.push(declared.clone());
+    for (k, f) in features.iter().enumerate() {
+        if f.log_scale && declared[k] <= 0.0 {
+            return Err(format!("special.{key}.{}: log-scaled feature needs a positive value", f.name));
+        }
+    }
+    let z = standardize(features, &rows);
+    let target = z.last().unwrap();
+    let mut best = (f64::INFINITY, 0usize);
+    for (i, zi) in z[..points.len()].iter().enumerate() {
+        let d2: f64 = zi.iter().zip(target).map(|(a, b)| (a - b).powi(2)).sum();
+        if d2 < best.0 - 1e-12 {
+            best = (d2, i);
+        }
+    }
+    Ok(SpecialPoint { id: points[best.1].id, declared })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn minimal(extra: &str, features: &str) -> String {
+        format!(
+            r#"name = "t"
+model = "pendulum.xml"
+task = "pendulum"
+episode_steps = 200
+frame_skip = 5
+{extra}
+{features}
+[score]
+metric = "swing_up_steps"
+direction = "lower"
+normalization = {{ kind = "ratio", baseline = 200 }}
+failure = 1.0
+"#
+        )
+    }
+
+    const TWO: &str = r#"
+[[features]]
+name = "mass"
+unit = "kg"
+values = [1, 2, 3]
+target = { kind = "body_mass", body = "pole" }
+[[features]]
+name = "length"
+unit = "m"
+values = [0.5, 1]
+target = { kind = "geom_length", geom = "pole" }
+"#;
+
+    #[test]
+    fn shipped_point_counts() {
+        for (name, n) in [("pendulum", 180), ("half_cheetah", 120), ("cartpole", 576), ("swimmer5", 5), ("pendulum5", 5)] {
+            let f = Family::shipped(name).unwrap();
+            assert_eq!(f.points.len(), n, "{name}");
+            let s: f64 = f.points.iter().map(|p| p.importance).sum();
+            assert!((s - 1.0).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn grid_ids_are_row_major_first_feature_most_significant() {
+        let f = Family::parse(&minimal("", TWO), "t.toml", None).unwrap();
+        let ctx: Vec<_> = f.points.iter().map(|p| p.context.clone()).collect();
+        assert_eq!(ctx, vec![vec![1., 0.5], vec![1., 1.], vec![2., 0.5], vec![2., 1.], vec![3., 0.5], vec![3., 1.]]);
+        // Appending a value to the first feature keeps every existing id.
+        let grown = Family::parse(&minimal("", &TWO.replace("[1, 2, 3]", "[1, 2, 3, 4]")), "t.toml", None).unwrap();
+        for p in &f.points {
+            assert_eq!(grown.points[p.id].context, p.context);
+        }
+    }
+
+    #[test]
+    fn marginal_importance_multiplies() {
+        let imp = "[importance]\nkind = \"marginals\"\nweights = { mass = [1, 1, 2] }\n";
+        let f = Family::parse(&minimal(imp, TWO), "t.toml", None).unwrap();
+        let p: Vec<f64> = f.points.iter().map(|p| p.importance).collect();
+        assert_eq!(p, vec![0.125, 0.125, 0.125, 0.125, 0.25, 0.25]);
+    }
+
+    #[test]
+    fn special_points_resolve_to_nearest_member() {
+        let sp = "[special]\nnominal = { mass = 2.1, length = 0.9 }\ngeneric = \"mean\"\n";
+        let f = Family::parse(&minimal(sp, TWO), "t.toml", None).unwrap();
+        assert_eq!(f.special.nominal.as_ref().unwrap().id, 3);
+        let g = f.special.generic.as_ref().unwrap();
+        assert_eq!(g.declared, vec![2.0, 0.75]);
+        // (2, 0.5) and (2, 1) are equally near: the lowest id wins.
+        assert_eq!(g.id, 2);
+    }
+
+    #[test]
+    fn errors_name_file_field_and_value() {
+        let e = Family::parse(&minimal("", &TWO.replace("body_mass", "bodymass")), "x.toml", None).unwrap_err();
+        let m = e.to_string();
+        assert!(m.starts_with("x.toml: ") && m.contains("bodymass"), "{m}");
+        let e = Family::parse(&minimal("[special]\nnominal = { mas = 1, length = 1 }\n", TWO), "x.toml", None).unwrap_err();
+        assert_eq!(e.to_string(), "x.toml: special.nominal.mas: unknown feature `mas`");
+        let bad = minimal("", TWO).replace("\"swing_up_steps\"", "\"speed\"");
+        let e = Family::parse(&bad, "x.toml", None).unwrap_err();
+        assert!(e.to_string().contains("score.metric` = \"speed\""), "{e}");
+        let imp = "[importance]\nkind = \"points\"\nweights = [0.5, 0.5, 0.5, 0, 0, 0]\n";
+        let e = Family::parse(&minimal(imp, TWO), "x.toml", None).unwrap_err();
+        assert_eq!(e.to_string(), "x.toml: importance.weights sum to 1.5, must sum to 1");
+    }
+}

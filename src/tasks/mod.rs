@@ -1,0 +1,258 @@
+//! Tasks: what an agent observes, does and is rewarded for on a compiled point model.
+//!
+//! [`Env`] holds what every task shares (frame skip, episode length, termination vs
+//! truncation, reward terms summed per episode, MuJoCo warnings counted per episode);
+//! each task file implements [`TaskLogic`] for its observation, start state, reward
+//! terms and task metrics.
+
+pub mod cartpole;
+pub mod half_cheetah;
+pub mod pendulum;
+pub mod swimmer;
+
+use crate::family::TaskKind;
+use crate::mujoco::{Data, Model, NWARNING, WARNING_NAMES};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use serde::Serialize;
+use std::sync::Arc;
+
+#[derive(Debug, thiserror::Error)]
+#[error("task `{task}` cannot run on this model: {msg}")]
+pub struct TaskError {
+    pub task: &'static str,
+    pub msg: String,
+}
+
+/// The per-task part of an environment.
+pub trait TaskLogic: Send {
+    fn obs_dim(&self) -> usize;
+    /// Names of the reward terms, in the order `reward` fills them.
+    fn term_names(&self) -> &'static [&'static str];
+    /// Randomize the start state (the data was just reset to the model's initial state).
+    fn reset(&mut self, d: &mut Data, rng: &mut StdRng);
+    fn observe(&self, d: &Data, obs: &mut [f32]);
+    /// Called with the state before the physics steps of one control step.
+    fn before_step(&mut self, d: &Data);
+    /// Reward terms of the control step just taken (`action` already clipped);
+    /// returns whether the episode terminated (a true end, not a time limit).
+    fn reward(&mut self, d: &Data, action: &[f64], step: usize, terms: &mut [f64]) -> bool;
+    /// The episode's task metrics after `steps` control steps of an `episode_steps` limit.
+    fn metrics(&self, steps: usize, episode_steps: usize) -> Vec<(&'static str, f64)>;
+}
+
+/// Outcome of one control step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepOut {
+    pub reward: f64,
+    /// The task ended (e.g. the pole fell): do not bootstrap.
+    pub terminated: bool,
+    /// The time limit ended the episode: bootstrap from the next state.
+    pub truncated: bool,
+}
+
+/// Summary of one finished (or current) episode.
+#[derive(Debug, Clone, Serialize)]
+pub struct EpisodeStats {
+    pub steps: usize,
+    #[serde(rename = "return")]
+    pub ret: f64,
+    pub terminated: bool,
+    /// Reward terms summed over the episode.
+    pub terms: Vec<(String, f64)>,
+    /// Task metrics, `return` first.
+    pub metrics: Vec<(String, f64)>,
+    /// MuJoCo warnings raised during the episode, by kind (only non-zero kinds).
+    pub warnings: Vec<(String, u32)>,
+}
+
+impl EpisodeStats {
+    pub fn metric(&self, name: &str) -> Option<f64> {
+        self.metrics.iter().find(|(n, _)| n == name).map(|(_, v)| *v)
+    }
+    pub fn warning_total(&self) -> u32 {
+        self.warnings.iter().map(|(_, n)| n).sum()
+    }
+}
+
+/// A task on one compiled point model.
+pub struct Env {
+    data: Data,
+    logic: Box<dyn TaskLogic>,
+    kind: TaskKind,
+    frame_skip: usize,
+    episode_steps: usize,
+    rng: StdRng,
+    low: Vec<f64>,
+    high: Vec<f64>,
+    action: Vec<f64>,
+    // Episode state.
+    t: usize,
+    ret: f64,
+    terms: Vec<f64>,
+    step_terms: Vec<f64>,
+    terminated: bool,
+    warnings: [u32; NWARNING],
+    last_warn: [u32; NWARNING],
+}
+
+impl Env {
+    pub fn new(
+        kind: TaskKind,
+        model: Arc<Model>,
+        frame_skip: usize,
+        episode_steps: usize,
+        seed: u64,
+    ) -> Result<Env, TaskError> {
+        let logic: Box<dyn TaskLogic> = match kind {
+            TaskKind::Pendulum => Box::new(pendulum::Pendulum::new(&model)?),
+            TaskKind::HalfCheetah => Box::new(half_cheetah::HalfCheetah::new(&model, frame_skip)?),
+            TaskKind::Swimmer => Box::new(swimmer::Swimmer::new(&model, frame_skip)?),
+            TaskKind::Cartpole => Box::new(cartpole::Cartpole::new(&model)?),
+        };
+        let nu = model.nu();
+        let cr = model.actuator_ctrlrange().to_vec();
+        let (low, high): (Vec<f64>, Vec<f64>) = (0..nu).map(|a| (cr[2 * a], cr[2 * a + 1])).unzip();
+        if low.iter().zip(&high).any(|(l, h)| !(l < h)) {
+            return Err(TaskError { task: kind.name(), msg: "every actuator needs a ctrlrange".into() });
+        }
+        let nterms = logic.term_names().len();
+        let data = Data::new(model).map_err(|e| TaskError { task: kind.name(), msg: e.to_string() })?;
+        let mut env = Env {
+            data,
+            logic,
+            kind,
+            frame_skip,
+            episode_steps,
+            rng: StdRng::seed_from_u64(seed),
+            low,
+            high,
+            action: vec![0.0; nu],
+            t: 0,
+            ret: 0.0,
+            terms: vec![0.0; nterms],
+            step_terms: vec![0.0; nterms],
+            terminated: false,
+            warnings: [0; NWARNING],
+            last_warn: [0; NWARNING],
+        };
+        let mut obs = vec![0.0; env.obs_dim()];
+        env.reset(&mut obs);
+        Ok(env)
+    }
+
+    pub fn kind(&self) -> TaskKind {
+        self.kind
+    }
+    pub fn obs_dim(&self) -> usize {
+        self.logic.obs_dim()
+    }
+    pub fn act_dim(&self) -> usize {
+        self.low.len()
+    }
+    /// Action bounds (the actuators' control ranges).
+    pub fn action_bounds(&self) -> (&[f64], &[f64]) {
+        (&self.low, &self.high)
+    }
+    pub fn episode_steps(&self) -> usize {
+        self.episode_steps
+    }
+    pub fn frame_skip(&self) -> usize {
+        self.frame_skip
+    }
+    pub fn data(&self) -> &Data {
+        &self.data
+    }
+    pub fn term_names(&self) -> &'static [&'static str] {
+        self.logic.term_names()
+    }
+
+    /// Start a new episode; writes the first observation.
+    pub fn reset(&mut self, obs: &mut [f32]) {
+        self.data.reset();
+        self.logic.reset(&mut self.data, &mut self.rng);
+        self.t = 0;
+        self.ret = 0.0;
+        self.terms.iter_mut().for_each(|x| *x = 0.0);
+        self.terminated = false;
+        self.warnings = [0; NWARNING];
+        self.last_warn = [0; NWARNING];
+        self.logic.observe(&self.data, obs);
+    }
+
+    /// One control step: clip the action into the control range, run `frame_skip`
+    /// physics steps, score them, and write the next observation.
+    pub fn step(&mut self, action: &[f32], obs: &mut [f32]) -> StepOut {
+        debug_assert_eq!(action.len(), self.action.len());
+        for (k, a) in action.iter().enumerate() {
+            let a = if a.is_finite() { *a as f64 } else { 0.0 };
+            self.action[k] = a.clamp(self.low[k], self.high[k]);
+        }
+        self.data.ctrl_mut().copy_from_slice(&self.action);
+        self.logic.before_step(&self.data);
+        for _ in 0..self.frame_skip {
+            self.data.step();
+        }
+        self.count_warnings();
+        self.step_terms.iter_mut().for_each(|x| *x = 0.0);
+        let terminated = self.logic.reward(&self.data, &self.action, self.t, &mut self.step_terms);
+        let reward: f64 = self.step_terms.iter().sum();
+        for (s, x) in self.terms.iter_mut().zip(&self.step_terms) {
+            *s += x;
+        }
+        self.t += 1;
+        self.ret += reward;
+        self.terminated = terminated;
+        self.logic.observe(&self.data, obs);
+        StepOut { reward, terminated, truncated: !terminated && self.t >= self.episode_steps }
+    }
+
+    /// MuJoCo resets its data (and restarts counts) on a bad qacc: count increments.
+    fn count_warnings(&mut self) {
+        let cur = self.data.warnings();
+        for k in 0..NWARNING {
+            let add = if cur[k] >= self.last_warn[k] { cur[k] - self.last_warn[k] } else { cur[k] };
+            self.warnings[k] += add;
+        }
+        self.last_warn = cur;
+    }
+
+    /// The current episode's statistics.
+    pub fn episode(&self) -> EpisodeStats {
+        let mut metrics = vec![("return".to_string(), self.ret)];
+        metrics.extend(
+            self.logic
+                .metrics(self.t, self.episode_steps)
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v)),
+        );
+        EpisodeStats {
+            steps: self.t,
+            ret: self.ret,
+            terminated: self.terminated,
+            terms: self.term_names().iter().zip(&self.terms).map(|(n, v)| (n.to_string(), *v)).collect(),
+            metrics,
+            warnings: WARNING_NAMES
+                .iter()
+                .zip(self.warnings)
+                .filter(|(_, n)| *n > 0)
+                .map(|(k, n)| (k.to_string(), n))
+                .collect(),
+        }
+    }
+}
+
+/// Look up a joint and return its (qpos, qvel) addresses, or a task error.
+pub(crate) fn joint(model: &Model, task: &'static str, name: &str) -> Result<(usize, usize), TaskError> {
+    let j = model
+        .id(crate::mujoco::Obj::Joint, name)
+        .ok_or_else(|| TaskError { task, msg: format!("the model has no joint named `{name}`") })?;
+    Ok(model.joint_addr(j))
+}
+
+pub(crate) fn expect_actuators(model: &Model, task: &'static str, n: usize) -> Result<(), TaskError> {
+    if model.nu() != n {
+        return Err(TaskError { task, msg: format!("expected {n} actuators, the model has {}", model.nu()) });
+    }
+    Ok(())
+}

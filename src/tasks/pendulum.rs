@@ -1,0 +1,82 @@
+//! Pendulum swing-up, with the conventions of the classic Pendulum benchmark.
+//!
+//! - Observation: [cos θ, sin θ, θ̇], θ = 0 upright.
+//! - Action: hinge torque in [−2, 2] N·m (the model's ctrlrange).
+//! - Reward: −(θ² + 0.1·θ̇² + 0.001·u²) on the state at the start of the step, θ
+//!   wrapped to [−π, π]; terms `angle`, `velocity`, `control`.
+//! - Start: θ ~ U(−π, π), θ̇ ~ U(−1, 1). No termination; truncation at the family's
+//!   episode length (200 control steps of 0.05 s).
+//! - Metric `swing_up_steps`: the first control step from which the pole stays up
+//!   (|θ| ≤ 0.2 rad) to the end of the episode, provided it stays up at least
+//!   `HOLD_STEPS`; otherwise the episode length (never swung up). A heavy, long pole
+//!   under strong gravity may be impossible to lift with 2 N·m: that is a finding.
+
+use super::{expect_actuators, joint, TaskError, TaskLogic};
+use crate::mujoco::{Data, Model};
+use rand::rngs::StdRng;
+use rand::Rng;
+use std::f64::consts::PI;
+
+/// Upright band (rad).
+pub const UPRIGHT: f64 = 0.2;
+/// The pole must stay up for at least this many control steps (1 s).
+pub const HOLD_STEPS: usize = 20;
+
+pub struct Pendulum {
+    q: usize,
+    v: usize,
+    theta: f64,
+    theta_dot: f64,
+    /// Control steps taken so far at the last step that ended outside the band.
+    last_down: usize,
+}
+
+pub fn wrap(theta: f64) -> f64 {
+    (theta + PI).rem_euclid(2.0 * PI) - PI
+}
+
+impl Pendulum {
+    pub fn new(model: &Model) -> Result<Self, TaskError> {
+        expect_actuators(model, "pendulum", 1)?;
+        let (q, v) = joint(model, "pendulum", "hinge")?;
+        Ok(Pendulum { q, v, theta: 0.0, theta_dot: 0.0, last_down: 0 })
+    }
+}
+
+impl TaskLogic for Pendulum {
+    fn obs_dim(&self) -> usize {
+        3
+    }
+    fn term_names(&self) -> &'static [&'static str] {
+        &["angle", "velocity", "control"]
+    }
+    fn reset(&mut self, d: &mut Data, rng: &mut StdRng) {
+        d.qpos_mut()[self.q] = rng.gen_range(-PI..PI);
+        d.qvel_mut()[self.v] = rng.gen_range(-1.0..1.0);
+        self.last_down = 0;
+    }
+    fn observe(&self, d: &Data, obs: &mut [f32]) {
+        let th = d.qpos()[self.q];
+        obs[0] = th.cos() as f32;
+        obs[1] = th.sin() as f32;
+        obs[2] = d.qvel()[self.v] as f32;
+    }
+    fn before_step(&mut self, d: &Data) {
+        self.theta = wrap(d.qpos()[self.q]);
+        self.theta_dot = d.qvel()[self.v];
+    }
+    fn reward(&mut self, d: &Data, action: &[f64], step: usize, terms: &mut [f64]) -> bool {
+        terms[0] = -self.theta * self.theta;
+        terms[1] = -0.1 * self.theta_dot * self.theta_dot;
+        terms[2] = -0.001 * action[0] * action[0];
+        if wrap(d.qpos()[self.q]).abs() > UPRIGHT {
+            self.last_down = step + 1;
+        }
+        false
+    }
+    fn metrics(&self, steps: usize, episode_steps: usize) -> Vec<(&'static str, f64)> {
+        let up_for = steps - self.last_down;
+        let swing_up = if steps == episode_steps && up_for >= HOLD_STEPS { self.last_down } else { episode_steps };
+        vec![("swing_up_steps", swing_up as f64)]
+    }
+}
