@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 pub enum FamilyError {
     #[error("{file}: {msg}")]
     Invalid { file: String, msg: String },
-    #[error("{file}: cannot read: {source}")]
+    #[error("{file}: cannot read the family file")]
     Io {
         file: String,
         #[source]
@@ -353,8 +353,12 @@ impl Family {
     pub fn parse(text: &str, file: &str, dir: Option<&Path>) -> Result<Family, FamilyError> {
         let bad = |msg: String| FamilyError::Invalid { file: file.to_string(), msg };
         let raw: FamilyFile = toml::from_str(text).map_err(|e| {
-            // toml's message carries the line, the key and the offending value.
-            bad(e.to_string().trim().replace('\n', " ").replace("  ", " "))
+            // Quote the offending line so the message names the field and the value.
+            let at = e.span().map(|r| {
+                let n = line_of(text, r.start);
+                format!("line {n}: `{}`: ", text.lines().nth(n - 1).unwrap_or("").trim())
+            });
+            bad(format!("{}{}", at.unwrap_or_default(), e.message().trim().replace('\n', "; ")))
         })?;
 
         if raw.name.trim().is_empty() {
@@ -567,6 +571,10 @@ impl Family {
     pub fn standardized(&self) -> Vec<Vec<f64>> {
         standardize(&self.features, &self.points.iter().map(|p| p.context.clone()).collect::<Vec<_>>())
     }
+}
+
+fn line_of(text: &str, byte: usize) -> usize {
+    text[..byte.min(text.len())].matches('\n').count() + 1
 }
 
 fn resolve_model(name: &str, dir: Option<&Path>) -> Option<String> {

@@ -28,8 +28,15 @@ pub enum Error {
     Usage(String),
 }
 
-impl Error {
-    pub fn exit_code(&self) -> i32 {
+/// Exit status for an error: 2 for bad input (a family, point, model or argument the
+/// user gave), 1 for anything else.
+pub fn exit_code(e: &anyhow::Error) -> i32 {
+    let user = e.chain().any(|c| {
+        c.is::<Error>() || c.is::<family::FamilyError>() || c.is::<point_model::PointError>() || c.is::<tasks::TaskError>()
+    });
+    if user {
         2
+    } else {
+        1
     }
 }

@@ -407,7 +407,7 @@ impl Data {
 mod tests {
     use super::*;
 
-    const TINY: &str = r#"<mujoco><worldbody><body><joint type="hinge"/>
+    const TINY: &str = r#"<mujoco><worldbody><body><joint type="hinge" axis="0 1 0"/>
         <geom type="capsule" fromto="0 0 0 0 0 1" size="0.05" mass="2"/></body></worldbody></mujoco>"#;
 
     #[test]
