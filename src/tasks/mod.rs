@@ -256,3 +256,104 @@ pub(crate) fn expect_actuators(model: &Model, task: &'static str, n: usize) -> R
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::family::Family;
+    use crate::point_model::{compile_base, compile_point};
+
+    fn env(family: &str, point: &str, seed: u64) -> Env {
+        let f = Family::shipped(family).unwrap();
+        let base = compile_base(&f).unwrap();
+        let pm = compile_point(&f, &base, f.point(point).unwrap()).unwrap();
+        Env::new(f.task, pm.model, f.frame_skip, f.episode_steps, seed).unwrap()
+    }
+
+    #[test]
+    fn pendulum_matches_the_classic_dynamics() {
+        // Classic Pendulum: theta_ddot = 3 g / (2 l) sin(theta) + 3 u / (m l^2).
+        let mut e = env("pendulum", "nominal", 0);
+        let mut obs = [0f32; 3];
+        e.reset(&mut obs);
+        e.data.qpos_mut()[0] = 0.5;
+        e.data.qvel_mut()[0] = 0.0;
+        e.step(&[0.0], &mut obs);
+        let want = 0.05 * 1.5 * 10.0 * 0.5f64.sin();
+        let got = obs[2] as f64;
+        assert!((got / want - 1.0).abs() < 0.03, "theta_dot {got} vs classic {want}");
+        // Full torque from rest at the bottom: 3 u / (m l^2) = 6 rad/s^2.
+        e.data.qpos_mut()[0] = std::f64::consts::PI;
+        e.data.qvel_mut()[0] = 0.0;
+        e.step(&[2.0], &mut obs);
+        assert!((obs[2] as f64 / 0.3 - 1.0).abs() < 0.03, "{}", obs[2]);
+    }
+
+    #[test]
+    fn pendulum_reward_terms_and_swing_up_metric() {
+        let mut e = env("pendulum", "nominal", 0);
+        let mut obs = [0f32; 3];
+        e.reset(&mut obs);
+        let (th, thd) = (e.data.qpos()[0], e.data.qvel()[0]);
+        let s = e.step(&[1.0], &mut obs);
+        let want = -(pendulum::wrap(th).powi(2) + 0.1 * thd * thd + 0.001);
+        assert!((s.reward - want).abs() < 1e-12);
+        assert!(!s.terminated && !s.truncated);
+        // Hold the pole upright from the 150th step (index 149) on: 149 steps ended down.
+        for k in 1..200 {
+            if k >= 149 {
+                e.data.qpos_mut()[0] = 0.0;
+                e.data.qvel_mut()[0] = 0.0;
+            }
+            let s = e.step(&[0.0], &mut obs);
+            assert_eq!(s.truncated, k == 199);
+        }
+        assert_eq!(e.episode().metric("swing_up_steps"), Some(149.0));
+    }
+
+    #[test]
+    fn cartpole_terminates_when_the_pole_falls() {
+        let mut e = env("cartpole", "nominal", 3);
+        let mut obs = [0f32; 4];
+        e.reset(&mut obs);
+        let mut n = 0;
+        loop {
+            n += 1;
+            let s = e.step(&[0.0], &mut obs);
+            if s.terminated {
+                assert!(!s.truncated);
+                assert!(obs[1].abs() as f64 > cartpole::THETA_LIMIT || obs[0].abs() as f64 > cartpole::X_LIMIT);
+                break;
+            }
+            assert!(n < 500, "an unforced pole must fall");
+        }
+        let ep = e.episode();
+        assert!(ep.terminated);
+        assert_eq!(ep.ret, n as f64);
+        assert_eq!(ep.metric("balanced_fraction"), Some((n - 1) as f64 / 500.0));
+    }
+
+    #[test]
+    fn resets_are_seeded() {
+        let start = |seed| {
+            let mut e = env("half_cheetah", "nominal", seed);
+            let mut obs = [0f32; 17];
+            e.reset(&mut obs);
+            obs
+        };
+        assert_eq!(start(5), start(5));
+        assert_ne!(start(5), start(6));
+    }
+
+    #[test]
+    fn half_cheetah_forward_term_is_velocity() {
+        let mut e = env("half_cheetah", "nominal", 0);
+        let mut obs = [0f32; 17];
+        e.reset(&mut obs);
+        let x0 = e.data.qpos()[0];
+        let s = e.step(&[0.5; 6], &mut obs);
+        let v = (e.data.qpos()[0] - x0) / 0.05;
+        assert!((s.reward - (v - 0.1 * 6.0 * 0.25)).abs() < 1e-9);
+        assert_eq!(e.episode().terms.len(), 2);
+    }
+}

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Install what famjoco needs on Debian 12, idempotently: MuJoCo 2.2 and clang (for
+# bindgen) from Debian, and a project-local Python venv (.venv) with the PyPI MuJoCo
+# build used by the tests to load famjoco's MJCF in a second, independent MuJoCo.
+# Sourced by quickstart.sh and test.sh.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/famjoco/target}"
+VENV="$ROOT/.venv"
+
+need_apt=()
+for pkg in libmujoco-dev clang libclang-dev python3-venv; do
+  dpkg -s "$pkg" >/dev/null 2>&1 || need_apt+=("$pkg")
+done
+if [ ${#need_apt[@]} -gt 0 ]; then
+  echo "setup: installing Debian packages: ${need_apt[*]}"
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO apt-get update -q
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -q "${need_apt[@]}"
+fi
+
+if [ ! -x "$VENV/bin/python" ]; then
+  echo "setup: creating $VENV"
+  python3 -m venv "$VENV"
+fi
+if ! "$VENV/bin/python" -c "import mujoco" >/dev/null 2>&1; then
+  echo "setup: installing the PyPI mujoco into $VENV"
+  "$VENV/bin/pip" install -q --disable-pip-version-check "mujoco>=3" numpy
+fi
+export FAMJOCO_PYTHON="$VENV/bin/python"
