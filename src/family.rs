@@ -61,6 +61,8 @@ struct FamilyFile {
     #[serde(default)]
     description: String,
     /// Base MJCF: a path relative to the family file, or a shipped model's file name.
+    /// Not needed for `task = "external"` (scores produced elsewhere).
+    #[serde(default)]
     model: String,
     task: TaskKind,
     episode_steps: usize,
@@ -240,6 +242,9 @@ pub enum TaskKind {
     HalfCheetah,
     Swimmer,
     Cartpole,
+    /// Scores produced elsewhere (another simulator or library): the family only
+    /// describes the points for aggregation; any score metric name is accepted.
+    External,
 }
 
 impl TaskKind {
@@ -250,6 +255,7 @@ impl TaskKind {
             TaskKind::HalfCheetah => &["return", "forward_velocity"],
             TaskKind::Swimmer => &["return", "goal_steps", "distance"],
             TaskKind::Cartpole => &["return", "balanced_fraction"],
+            TaskKind::External => &[],
         }
     }
     pub fn name(self) -> &'static str {
@@ -258,6 +264,7 @@ impl TaskKind {
             TaskKind::HalfCheetah => "half_cheetah",
             TaskKind::Swimmer => "swimmer",
             TaskKind::Cartpole => "cartpole",
+            TaskKind::External => "external",
         }
     }
 }
@@ -373,14 +380,18 @@ impl Family {
         if raw.frame_skip == 0 {
             return Err(bad("field `frame_skip` = 0: must be at least 1".into()));
         }
-        let model_xml = resolve_model(&raw.model, dir).ok_or_else(|| {
+        let model_xml = if raw.task == TaskKind::External {
+            String::new()
+        } else {
+            resolve_model(&raw.model, dir).ok_or_else(|| {
             bad(format!(
                 "field `model` = \"{}\": no such file next to the family file and no shipped model of that name (shipped: {})",
                 raw.model,
                 SHIPPED_MODELS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
             ))
-        })?;
-        if !raw.task.metrics().contains(&raw.score.metric.as_str()) {
+            })?
+        };
+        if raw.task != TaskKind::External && !raw.task.metrics().contains(&raw.score.metric.as_str()) {
             return Err(bad(format!(
                 "field `score.metric` = \"{}\": task `{}` reports {}",
                 raw.score.metric,

@@ -7,6 +7,7 @@
 //! - [`tasks`]: observation, action, reward and task metrics per task.
 //! - [`evaluate`]: episodes and scores.
 
+pub mod aggregate;
 pub mod cli;
 pub mod evaluate;
 pub mod family;
@@ -24,6 +25,10 @@ pub enum Error {
     Point(#[from] point_model::PointError),
     #[error(transparent)]
     Task(#[from] tasks::TaskError),
+    #[error(transparent)]
+    Table(#[from] aggregate::TableError),
+    #[error(transparent)]
+    Selection(#[from] aggregate::select::SelectionError),
     #[error("{0}")]
     Usage(String),
 }
@@ -32,7 +37,10 @@ pub enum Error {
 /// user gave), 1 for anything else.
 pub fn exit_code(e: &anyhow::Error) -> i32 {
     let user = e.chain().any(|c| {
-        c.is::<Error>() || c.is::<family::FamilyError>() || c.is::<point_model::PointError>() || c.is::<tasks::TaskError>()
+        c.is::<Error>()
+            || c.is::<aggregate::TableError>()
+            || c.is::<aggregate::select::SelectionError>()
+            || c.is::<family::FamilyError>() || c.is::<point_model::PointError>() || c.is::<tasks::TaskError>()
     });
     if user {
         2

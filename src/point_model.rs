@@ -49,6 +49,13 @@ pub fn edits(family: &Family, context: &[f64]) -> Vec<Edit> {
 
 /// Compile the family's unmodified base model.
 pub fn compile_base(family: &Family) -> Result<Model, PointError> {
+    if family.task == crate::family::TaskKind::External {
+        return Err(PointError::Base {
+            file: family.source.clone(),
+            model: "(none)".into(),
+            msg: "task = \"external\": this family has no model to simulate, only scores to aggregate".into(),
+        });
+    }
     mujoco::load_xml(&family.model_xml).map_err(|e| PointError::Base {
         file: family.source.clone(),
         model: family.model.clone(),

@@ -109,6 +109,9 @@ impl Env {
             TaskKind::HalfCheetah => Box::new(half_cheetah::HalfCheetah::new(&model, frame_skip)?),
             TaskKind::Swimmer => Box::new(swimmer::Swimmer::new(&model, frame_skip)?),
             TaskKind::Cartpole => Box::new(cartpole::Cartpole::new(&model)?),
+            TaskKind::External => {
+                return Err(TaskError { task: "external", msg: "an external family has no task to run".into() })
+            }
         };
         let nu = model.nu();
         let cr = model.actuator_ctrlrange().to_vec();

@@ -1,0 +1,253 @@
+//! Charts drawn in Rust with plotters, each written as SVG and PNG.
+//!
+//! Text is laid out with the DejaVu Sans font from Debian's `fonts-dejavu-core`
+//! (installed by the setup script), registered once at run time.
+
+use super::profile::{Histogram, Profile};
+use super::select::SelMethod;
+use super::sensitivity::{SensRow, Weighting};
+use crate::family::Direction;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+pub const FONT_PATH: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
+type DynErr = Box<dyn std::error::Error>;
+
+#[derive(Debug, thiserror::Error)]
+#[error("chart {file}: {msg}")]
+pub struct ChartError {
+    pub file: String,
+    pub msg: String,
+}
+
+fn font() -> Result<(), String> {
+    static DONE: OnceLock<Result<(), String>> = OnceLock::new();
+    DONE.get_or_init(|| {
+        let bytes = std::fs::read(FONT_PATH)
+            .map_err(|e| format!("{FONT_PATH}: {e} (install Debian's fonts-dejavu-core; the setup script does)"))?;
+        let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+        plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).map_err(|_| format!("{FONT_PATH}: not a usable TrueType font"))
+    })
+    .clone()
+}
+
+fn colour(i: usize) -> RGBColor {
+    const C: [RGBColor; 8] = [
+        RGBColor(31, 119, 180),
+        RGBColor(214, 39, 40),
+        RGBColor(44, 160, 44),
+        RGBColor(148, 103, 189),
+        RGBColor(255, 127, 14),
+        RGBColor(23, 190, 207),
+        RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+    ];
+    C[i % C.len()]
+}
+
+fn dir_word(d: Direction) -> &'static str {
+    match d {
+        Direction::Higher => "higher is better",
+        Direction::Lower => "lower is better",
+    }
+}
+
+/// Draw with `f` into `stem.svg` and `stem.png` (each written to a temp file, then renamed).
+fn render(stem: &Path, size: (u32, u32), f: &dyn Fn(Area) -> Result<(), DynErr>) -> Result<Vec<PathBuf>, ChartError> {
+    let err = |msg: String| ChartError { file: stem.display().to_string(), msg };
+    font().map_err(err)?;
+    let dir = stem.parent().unwrap_or(Path::new("."));
+    let name = stem.file_name().and_then(|n| n.to_str()).unwrap_or("chart");
+    let mut out = Vec::new();
+    for ext in ["svg", "png"] {
+        let tmp = dir.join(format!(".{name}.tmp.{ext}"));
+        let dst = stem.with_extension(ext);
+        {
+            let res = if ext == "svg" {
+                let root = SVGBackend::new(&tmp, size).into_drawing_area();
+                f(Area::Svg(root))
+            } else {
+                let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+                f(Area::Png(root))
+            };
+            res.map_err(|e| err(e.to_string()))?;
+        }
+        std::fs::rename(&tmp, &dst).map_err(|e| err(e.to_string()))?;
+        out.push(dst);
+    }
+    Ok(out)
+}
+
+/// The two backends, so each chart is written once, generically.
+pub enum Area<'a> {
+    Svg(DrawingArea<SVGBackend<'a>, Shift>),
+    Png(DrawingArea<BitMapBackend<'a>, Shift>),
+}
+
+macro_rules! on_area {
+    ($area:expr, |$root:ident| $body:expr) => {
+        match $area {
+            Area::Svg($root) => {
+                $body?;
+                $root.present()?;
+                Ok(())
+            }
+            Area::Png($root) => {
+                $body?;
+                $root.present()?;
+                Ok(())
+            }
+        }
+    };
+}
+
+/// Weighted performance profiles, one curve per method with its bootstrap band.
+pub fn profile_chart(stem: &Path, family: &str, metric: &str, direction: Direction, profiles: &[Profile]) -> Result<Vec<PathBuf>, ChartError> {
+    render(stem, (900, 560), &|area| on_area!(area, |root| draw_profiles(&root, family, metric, direction, profiles)))
+}
+
+fn draw_profiles<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, family: &str, metric: &str, direction: Direction, profiles: &[Profile]) -> Result<(), DynErr>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE)?;
+    let taus = &profiles[0].taus;
+    let (lo, hi) = (taus[0], *taus.last().unwrap());
+    let hi = if hi > lo { hi } else { lo + 1.0 };
+    let caption = format!("Performance profile — {family}");
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, ("sans-serif", 22))
+        .margin(16)
+        .x_label_area_size(48)
+        .y_label_area_size(64)
+        .build_cartesian_2d(lo..hi, 0.0..1.02)?;
+    let rel = match direction {
+        Direction::Higher => "score > τ",
+        Direction::Lower => "score ≤ τ",
+    };
+    chart
+        .configure_mesh()
+        .x_desc(format!("τ: normalized {metric} ({})", dir_word(direction)))
+        .y_desc(format!("importance mass with {rel}"))
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()?;
+    for (i, p) in profiles.iter().enumerate() {
+        let c = colour(i);
+        let mut band: Vec<(f64, f64)> = p.taus.iter().zip(&p.band_high).map(|(t, y)| (*t, *y)).collect();
+        band.extend(p.taus.iter().zip(&p.band_low).rev().map(|(t, y)| (*t, *y)));
+        chart.draw_series(std::iter::once(Polygon::new(band, c.mix(0.18))))?;
+        chart
+            .draw_series(LineSeries::new(p.taus.iter().zip(&p.mass).map(|(t, y)| (*t, *y)), c.stroke_width(3)))?
+            .label(p.method.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3)));
+    }
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", 15))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()?;
+    Ok(())
+}
+
+/// Score histograms, one panel per method: number of point MDPs per score bin.
+pub fn histogram_chart(stem: &Path, family: &str, metric: &str, direction: Direction, methods: &[String], hists: &[Histogram]) -> Result<Vec<PathBuf>, ChartError> {
+    let h = 120 + 220 * methods.len() as u32;
+    render(stem, (900, h), &|area| on_area!(area, |root| draw_histograms(&root, family, metric, direction, methods, hists)))
+}
+
+fn draw_histograms<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, family: &str, metric: &str, direction: Direction, methods: &[String], hists: &[Histogram]) -> Result<(), DynErr>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE)?;
+    let root = root.titled(&format!("Scores over the family — {family}"), ("sans-serif", 22))?;
+    let panels = root.split_evenly((methods.len(), 1));
+    let ymax = hists.iter().flat_map(|h| h.count.iter()).copied().max().unwrap_or(1).max(1) as f64 * 1.1;
+    for (i, (panel, (m, h))) in panels.iter().zip(methods.iter().zip(hists)).enumerate() {
+        let (lo, hi) = (h.edges[0], *h.edges.last().unwrap());
+        let mut chart = ChartBuilder::on(panel)
+            .margin(12)
+            .caption(m.clone(), ("sans-serif", 17))
+            .x_label_area_size(44)
+            .y_label_area_size(64)
+            .build_cartesian_2d(lo..hi, 0.0..ymax)?;
+        chart
+            .configure_mesh()
+            .x_desc(format!("normalized {metric} ({})", dir_word(direction)))
+            .y_desc("point MDPs")
+            .label_style(("sans-serif", 13))
+            .axis_desc_style(("sans-serif", 15))
+            .draw()?;
+        let c = colour(i);
+        chart.draw_series(h.count.iter().enumerate().map(|(b, n)| Rectangle::new([(h.edges[b], 0.0), (h.edges[b + 1], *n as f64)], c.mix(0.75).filled())))?;
+    }
+    Ok(())
+}
+
+/// Sensitivity: estimate vs budget (log x) with a ±std band per selection method and
+/// the ground-truth line; one panel per RL method; original importance only.
+pub fn sensitivity_chart(stem: &Path, family: &str, n_points: usize, methods: &[String], rows: &[SensRow]) -> Result<Vec<PathBuf>, ChartError> {
+    let h = 120 + 260 * methods.len() as u32;
+    render(stem, (900, h), &|area| on_area!(area, |root| draw_sensitivity(&root, family, n_points, methods, rows)))
+}
+
+fn draw_sensitivity<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, family: &str, n_points: usize, methods: &[String], rows: &[SensRow]) -> Result<(), DynErr>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE)?;
+    let root = root.titled(&format!("Budgeted estimates of E_R vs budget — {family} ({n_points} points)"), ("sans-serif", 22))?;
+    let panels = root.split_evenly((methods.len(), 1));
+    for (panel, m) in panels.iter().zip(methods) {
+        let mine: Vec<&SensRow> = rows.iter().filter(|r| &r.method == m && r.weighting == Weighting::Original).collect();
+        let truth = mine.first().map(|r| r.truth).unwrap_or(0.0);
+        let ylo = mine.iter().map(|r| r.mean - r.std).fold(truth, f64::min);
+        let yhi = mine.iter().map(|r| r.mean + r.std).fold(truth, f64::max);
+        let pad = ((yhi - ylo) * 0.08).max(1e-3);
+        let kmax = mine.iter().map(|r| r.budget).max().unwrap_or(1).max(2) as f64;
+        let kmin = mine.iter().map(|r| r.budget).min().unwrap_or(1).max(1) as f64;
+        let mut chart = ChartBuilder::on(panel)
+            .margin(12)
+            .caption(format!("{m}: E_R = {truth:.4}"), ("sans-serif", 17))
+            .x_label_area_size(44)
+            .y_label_area_size(70)
+            .build_cartesian_2d((kmin * 0.9..kmax * 1.1).log_scale(), (ylo - pad)..(yhi + pad))?;
+        chart
+            .configure_mesh()
+            .x_desc("budget K (point MDPs trained, log scale)")
+            .y_desc("estimate (mean ± std)")
+            .label_style(("sans-serif", 13))
+            .axis_desc_style(("sans-serif", 15))
+            .draw()?;
+        chart
+            .draw_series(LineSeries::new(vec![(kmin * 0.9, truth), (kmax * 1.1, truth)], BLACK.stroke_width(2)))?
+            .label("ground truth E_R")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], BLACK.stroke_width(2)));
+        for (si, sel) in SelMethod::ALL.iter().enumerate() {
+            let mut pts: Vec<&&SensRow> = mine.iter().filter(|r| r.selection == *sel).collect();
+            pts.sort_by_key(|r| r.budget);
+            let c = colour(si);
+            let mut band: Vec<(f64, f64)> = pts.iter().map(|r| (r.budget as f64, r.mean + r.std)).collect();
+            band.extend(pts.iter().rev().map(|r| (r.budget as f64, r.mean - r.std)));
+            chart.draw_series(std::iter::once(Polygon::new(band, c.mix(0.15))))?;
+            chart
+                .draw_series(LineSeries::new(pts.iter().map(|r| (r.budget as f64, r.mean)), c.stroke_width(2)))?
+                .label(sel.name().to_uppercase())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(2)));
+            chart.draw_series(pts.iter().map(|r| Circle::new((r.budget as f64, r.mean), 3, c.filled())))?;
+        }
+        chart
+            .configure_series_labels()
+            .label_font(("sans-serif", 14))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()?;
+    }
+    Ok(())
+}

@@ -1,0 +1,282 @@
+//! Aggregation: from per-point scores to the conclusions of `../shared/SPEC.md` §1–§6.
+//!
+//! Pure math over tables. Nothing here imports MuJoCo or torch (the module only uses
+//! the pure `family` data), so it can be built and tested on its own.
+//!
+//! - [`ScoreTable`]: normalized scores per (method, point, seed), from a `famjoco run`
+//!   results directory or an imported CSV.
+//! - [`stats`]: overall performance E_R, bootstrap intervals, weighted median, IQM,
+//!   failure mass, worst decile.
+//! - [`select`]: budgeted selections M1/M2/M3 (SPEC §3).
+//! - [`sensitivity`]: how good each selection method is (SPEC §4).
+//! - [`profile`]: weighted performance profiles and dominance (SPEC §5).
+//! - [`report`]: the point-MDP-vs-family headline (SPEC §6); [`charts`] draws it.
+
+pub mod charts;
+pub mod profile;
+pub mod report;
+pub mod select;
+pub mod sensitivity;
+pub mod stats;
+
+use crate::family::Family;
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+
+#[derive(Debug, thiserror::Error)]
+pub enum TableError {
+    #[error("{file}: {msg}")]
+    Bad { file: String, msg: String },
+    #[error("{file}: row {row}: {msg}")]
+    Row { file: String, row: usize, msg: String },
+}
+
+/// One job's score as `famjoco run` records it (`records/*.json` in a results dir).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct ScoreRecord {
+    pub point: usize,
+    pub method: String,
+    pub seed: u64,
+    /// `ok`, `diverged` or `failed`; only `ok` records carry a usable score.
+    pub status: String,
+    /// The family's score metric (raw) of the final evaluation.
+    pub score_raw: Option<f64>,
+    /// The point's context, checked against the family.
+    pub context: Vec<f64>,
+}
+
+/// Normalized scores: `scores[m][i]` holds one value per seed of method `m` on point `i`.
+#[derive(Debug, Clone)]
+pub struct ScoreTable {
+    pub family: Family,
+    /// Importance p_i (the family's, or the table's `importance` column).
+    pub importance: Vec<f64>,
+    pub methods: Vec<String>,
+    pub scores: Vec<Vec<Vec<f64>>>,
+    /// Where the table came from, for messages.
+    pub source: String,
+}
+
+impl ScoreTable {
+    /// An empty table over a family.
+    pub fn new(family: Family, source: &str) -> Self {
+        let importance = family.points.iter().map(|p| p.importance).collect();
+        ScoreTable { family, importance, methods: Vec::new(), scores: Vec::new(), source: source.to_string() }
+    }
+
+    fn method_index(&mut self, m: &str) -> usize {
+        if let Some(i) = self.methods.iter().position(|x| x == m) {
+            return i;
+        }
+        self.methods.push(m.to_string());
+        self.scores.push(vec![Vec::new(); self.family.points.len()]);
+        self.methods.len() - 1
+    }
+
+    /// Add a raw score (normalized here, as the family declares).
+    pub fn push_raw(&mut self, method: &str, point: usize, raw: f64) {
+        let s = self.family.score.normalization.apply(raw);
+        let m = self.method_index(method);
+        self.scores[m][point].push(s);
+    }
+
+    /// Per-point mean over seeds (None where a point has no score).
+    pub fn point_means(&self, m: usize) -> Vec<Option<f64>> {
+        self.scores[m]
+            .iter()
+            .map(|v| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64))
+            .collect()
+    }
+
+    /// Per-point means, requiring every point with non-zero importance to have a
+    /// score (zero-importance points may be missing; they count as 0 · anything).
+    pub fn complete_means(&self, m: usize) -> Result<Vec<f64>, TableError> {
+        let means = self.point_means(m);
+        let missing: Vec<usize> = (0..means.len()).filter(|&i| means[i].is_none() && self.importance[i] > 0.0).collect();
+        if !missing.is_empty() {
+            let shown: Vec<String> = missing.iter().take(10).map(|i| i.to_string()).collect();
+            return Err(TableError::Bad {
+                file: self.source.clone(),
+                msg: format!(
+                    "method `{}` has no score for {} of {} points (ids {}{}); give the selection it was run on (--selection FILE) or the missing scores",
+                    self.methods[m],
+                    missing.len(),
+                    means.len(),
+                    shown.join(", "),
+                    if missing.len() > 10 { ", …" } else { "" }
+                ),
+            });
+        }
+        Ok(means.into_iter().map(|x| x.unwrap_or(0.0)).collect())
+    }
+
+    /// Keep only the named methods, in that order; each must have rows.
+    pub fn restrict(&mut self, methods: &[String]) -> Result<(), TableError> {
+        let mut scores = Vec::new();
+        for m in methods {
+            let i = self.methods.iter().position(|x| x == m).ok_or_else(|| TableError::Bad {
+                file: self.source.clone(),
+                msg: format!("method `{m}` has no rows (the table has {})", self.methods.join(", ")),
+            })?;
+            scores.push(self.scores[i].clone());
+        }
+        self.methods = methods.to_vec();
+        self.scores = scores;
+        Ok(())
+    }
+
+    /// Read a CSV score table. Columns: `point`, `method`, `seed`, `score` (the raw
+    /// score metric), optional `importance`, optional one column per context feature
+    /// (checked against the family). Extra columns are an error.
+    pub fn from_csv(family: Family, path: &Path) -> Result<ScoreTable, TableError> {
+        let file = path.display().to_string();
+        let bad = |msg: String| TableError::Bad { file: file.clone(), msg };
+        let mut rdr = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .from_path(path)
+            .map_err(|e| bad(format!("cannot read: {e}")))?;
+        let head: Vec<String> = rdr.headers().map_err(|e| bad(format!("bad header: {e}")))?.iter().map(String::from).collect();
+        let col = |name: &str| head.iter().position(|h| h == name);
+        let expected = "point, method, seed, score[, importance][, one column per feature]";
+        let need = |name: &str| col(name).ok_or_else(|| bad(format!("missing column `{name}` (columns: {expected})")));
+        let (cp, cm, cs, cv) = (need("point")?, need("method")?, need("seed")?, need("score")?);
+        let ci = col("importance");
+        let feature_cols: Vec<(usize, usize)> = family
+            .features
+            .iter()
+            .enumerate()
+            .filter_map(|(k, f)| col(&f.name).map(|c| (k, c)))
+            .collect();
+        for h in &head {
+            let known = ["point", "method", "seed", "score", "importance"].contains(&h.as_str()) || family.features.iter().any(|f| &f.name == h);
+            if !known {
+                return Err(bad(format!("unknown column `{h}` (columns: {expected}; features of `{}`: {})", family.name,
+                    family.features.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", "))));
+            }
+        }
+        let mut table = ScoreTable::new(family, &file);
+        let n = table.family.points.len();
+        let mut imp: Vec<Option<f64>> = vec![None; n];
+        let mut seen: HashMap<(usize, String, u64), usize> = HashMap::new();
+        for (r, rec) in rdr.records().enumerate() {
+            let row = r + 2; // 1-based, after the header
+            let rowerr = |msg: String| TableError::Row { file: file.clone(), row, msg };
+            let rec = rec.map_err(|e| rowerr(e.to_string()))?;
+            let get = |c: usize| rec.get(c).unwrap_or("");
+            let point: usize = get(cp).parse().map_err(|_| rowerr(format!("point `{}` is not a point id", get(cp))))?;
+            if point >= n {
+                return Err(rowerr(format!("unknown point id `{point}` (family `{}` has ids 0..={})", table.family.name, n - 1)));
+            }
+            let method = get(cm).to_string();
+            if method.is_empty() {
+                return Err(rowerr("empty method".into()));
+            }
+            let seed: u64 = get(cs).parse().map_err(|_| rowerr(format!("seed `{}` is not a non-negative integer", get(cs))))?;
+            let score: f64 = get(cv).parse().map_err(|_| rowerr(format!("score `{}` is not a number", get(cv))))?;
+            if !score.is_finite() {
+                return Err(rowerr(format!("score `{}` is not a finite number", get(cv))));
+            }
+            for &(k, c) in &feature_cols {
+                let v: f64 = get(c).parse().map_err(|_| rowerr(format!("{} `{}` is not a number", head[c], get(c))))?;
+                let want = table.family.points[point].context[k];
+                if (v - want).abs() > 1e-9 * (1.0 + want.abs()) {
+                    return Err(rowerr(format!("{} = {v} but point {point} of family `{}` has {} = {want}", head[c], table.family.name, head[c])));
+                }
+            }
+            if let Some(c) = ci {
+                let w: f64 = get(c).parse().map_err(|_| rowerr(format!("importance `{}` is not a number", get(c))))?;
+                if !(w.is_finite() && w >= 0.0) {
+                    return Err(rowerr(format!("importance `{}` must be a finite number >= 0", get(c))));
+                }
+                match imp[point] {
+                    Some(prev) if prev != w => {
+                        return Err(rowerr(format!("importance {w} of point {point} differs from {prev} on an earlier row")))
+                    }
+                    _ => imp[point] = Some(w),
+                }
+            }
+            if let Some(prev) = seen.insert((point, method.clone(), seed), row) {
+                return Err(rowerr(format!("repeats (point {point}, method {method}, seed {seed}) of row {prev}")));
+            }
+            table.push_raw(&method, point, score);
+        }
+        if table.methods.is_empty() {
+            return Err(bad("the table has no rows".into()));
+        }
+        if ci.is_some() {
+            // Points without rows keep importance 0 only if the column gives none.
+            let p: Vec<f64> = imp.iter().map(|w| w.unwrap_or(0.0)).collect();
+            let sum: f64 = p.iter().sum();
+            if (sum - 1.0).abs() > 1e-6 {
+                return Err(bad(format!("the importance column sums to {sum} over the family's points, must sum to 1")));
+            }
+            table.importance = p;
+        }
+        Ok(table)
+    }
+
+    /// Read a `famjoco run` results directory: `records/*.json`, one per job.
+    pub fn from_results(family: Family, dir: &Path) -> Result<ScoreTable, TableError> {
+        let file = dir.display().to_string();
+        let bad = |msg: String| TableError::Bad { file: file.clone(), msg };
+        let rec_dir = dir.join("records");
+        let mut paths: Vec<_> = std::fs::read_dir(&rec_dir)
+            .map_err(|e| bad(format!("cannot read {}: {e}", rec_dir.display())))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "json"))
+            .collect();
+        paths.sort();
+        let mut table = ScoreTable::new(family, &file);
+        let mut by_key: BTreeMap<(usize, String, u64), f64> = BTreeMap::new();
+        for p in &paths {
+            let pf = p.display().to_string();
+            let text = std::fs::read_to_string(p).map_err(|e| TableError::Bad { file: pf.clone(), msg: format!("cannot read: {e}") })?;
+            let r: ScoreRecord = serde_json::from_str(&text).map_err(|e| TableError::Bad { file: pf.clone(), msg: e.to_string() })?;
+            let n = table.family.points.len();
+            let point = table.family.points.get(r.point).ok_or_else(|| TableError::Bad {
+                file: pf.clone(),
+                msg: format!("unknown point id `{}` (family `{}` has ids 0..={})", r.point, table.family.name, n - 1),
+            })?;
+            if point.context != r.context {
+                return Err(TableError::Bad {
+                    file: pf.clone(),
+                    msg: format!("point {} has context {:?} in the record but {:?} in the family: the family file changed", r.point, r.context, point.context),
+                });
+            }
+            if r.status != "ok" {
+                continue;
+            }
+            let raw = r.score_raw.filter(|s| s.is_finite()).ok_or_else(|| TableError::Bad { file: pf.clone(), msg: "status ok without a finite score_raw".into() })?;
+            by_key.insert((r.point, r.method, r.seed), raw);
+        }
+        for ((point, method, _), raw) in by_key {
+            table.push_raw(&method, point, raw);
+        }
+        if table.methods.is_empty() {
+            return Err(bad("no finished (status ok) records".into()));
+        }
+        Ok(table)
+    }
+}
+
+/// Load a score table: a directory is a results dir, anything else a CSV.
+pub fn load(family: Family, path: &Path) -> Result<ScoreTable, TableError> {
+    if path.is_dir() {
+        ScoreTable::from_results(family, path)
+    } else {
+        ScoreTable::from_csv(family, path)
+    }
+}
+
+/// Write `bytes` to `path` atomically (temp file in the same dir, then rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir)?;
+    let tmp = dir.join(format!(".{}.tmp{}", path.file_name().and_then(|n| n.to_str()).unwrap_or("out"), std::process::id()));
+    let mut f = std::fs::File::create(&tmp)?;
+    f.write_all(bytes)?;
+    f.sync_all()?;
+    drop(f);
+    std::fs::rename(&tmp, path)
+}

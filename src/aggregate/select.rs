@@ -1,0 +1,394 @@
+//! Budgeted approximations (SPEC §3): choose K = ⌊N/n⌋ points before training.
+//!
+//! Every method returns points with weights; the estimate is Σ weight_i · s_i:
+//! - M1: K i.i.d. draws from p; weight = draws / K (repeats count again).
+//! - M2: K distinct points drawn successively ∝ p among those left; weight
+//!   q_i = p_i / Σ_{j∈X} p_j. (Unbiased for uniform p; for non-uniform p this ratio
+//!   estimator has a small bias, as any successive-sampling ratio estimator does.)
+//! - M3: k-means (linfa) with k = K on the standardized features (log first where a
+//!   feature declares it), points weighted equally, seeded, with restarts; each
+//!   centroid is replaced by its nearest family member (ties: lowest id; a member
+//!   already taken goes to the next nearest); weight = the summed p of the cluster.
+//!
+//! With K ≥ |U| every method returns the whole family with weights p, so the
+//! estimate is E_R exactly.
+
+use crate::family::Family;
+use linfa::traits::{Fit, Predict};
+use linfa::DatasetBase;
+use linfa_clustering::KMeans;
+use ndarray::Array2;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum SelMethod {
+    M1,
+    M2,
+    M3,
+}
+
+impl SelMethod {
+    pub const ALL: [SelMethod; 3] = [SelMethod::M1, SelMethod::M2, SelMethod::M3];
+    pub fn name(self) -> &'static str {
+        match self {
+            SelMethod::M1 => "m1",
+            SelMethod::M2 => "m2",
+            SelMethod::M3 => "m3",
+        }
+    }
+}
+
+/// A chosen point and its weight in the estimate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Chosen {
+    pub id: usize,
+    pub weight: f64,
+    /// How often M1 drew it (1 for M2 and M3).
+    pub draws: usize,
+}
+
+/// Estimate Σ weight · s over a selection.
+pub fn estimate(sel: &[Chosen], s: &[f64]) -> f64 {
+    sel.iter().map(|c| c.weight * s[c.id]).sum()
+}
+
+fn whole(p: &[f64]) -> Vec<Chosen> {
+    p.iter().enumerate().map(|(id, &w)| Chosen { id, weight: w, draws: 1 }).collect()
+}
+
+/// Index drawn ∝ weights (a cumulative table and a binary search).
+fn draw(cdf: &[f64], rng: &mut StdRng) -> usize {
+    let u = rng.gen::<f64>() * cdf[cdf.len() - 1];
+    cdf.partition_point(|&c| c <= u).min(cdf.len() - 1)
+}
+
+/// M1: random with replacement.
+pub fn m1(p: &[f64], k: usize, rng: &mut StdRng) -> Vec<Chosen> {
+    if k >= p.len() {
+        return whole(p);
+    }
+    let mut cdf = Vec::with_capacity(p.len());
+    let mut acc = 0.0;
+    for w in p {
+        acc += w;
+        cdf.push(acc);
+    }
+    let mut counts = vec![0usize; p.len()];
+    for _ in 0..k {
+        counts[draw(&cdf, rng)] += 1;
+    }
+    counts
+        .iter()
+        .enumerate()
+        .filter(|(_, &c)| c > 0)
+        .map(|(id, &c)| Chosen { id, weight: c as f64 / k as f64, draws: c })
+        .collect()
+}
+
+/// M2: random without replacement, successive draws ∝ p.
+pub fn m2(p: &[f64], k: usize, rng: &mut StdRng) -> Vec<Chosen> {
+    if k >= p.len() {
+        return whole(p);
+    }
+    let mut left: Vec<usize> = (0..p.len()).collect();
+    let mut chosen = Vec::with_capacity(k);
+    for _ in 0..k {
+        let mass: f64 = left.iter().map(|&i| p[i]).sum();
+        let j = if mass > 0.0 {
+            let u = rng.gen::<f64>() * mass;
+            let mut acc = 0.0;
+            let mut pick = left.len() - 1;
+            for (j, &i) in left.iter().enumerate() {
+                acc += p[i];
+                if u < acc {
+                    pick = j;
+                    break;
+                }
+            }
+            pick
+        } else {
+            // Only zero-importance points remain: any of them (they weigh 0).
+            rng.gen_range(0..left.len())
+        };
+        chosen.push(left.swap_remove(j));
+    }
+    chosen.sort_unstable();
+    let total: f64 = chosen.iter().map(|&i| p[i]).sum();
+    chosen
+        .into_iter()
+        .map(|id| Chosen { id, weight: if total > 0.0 { p[id] / total } else { 0.0 }, draws: 1 })
+        .collect()
+}
+
+/// The k-means part of M3, which does not depend on p: representatives and the
+/// cluster each one stands for (labels), so callers can re-weight cheaply.
+#[derive(Debug, Clone)]
+pub struct Clustering {
+    /// Representative point id per cluster.
+    pub reps: Vec<usize>,
+    /// Cluster of each point.
+    pub labels: Vec<usize>,
+}
+
+impl Clustering {
+    pub fn weights(&self, p: &[f64]) -> Vec<Chosen> {
+        let mut w = vec![0.0; self.reps.len()];
+        for (i, &c) in self.labels.iter().enumerate() {
+            w[c] += p[i];
+        }
+        let mut out: Vec<Chosen> = self.reps.iter().zip(w).map(|(&id, weight)| Chosen { id, weight, draws: 1 }).collect();
+        out.sort_by_key(|c| c.id);
+        out
+    }
+}
+
+/// k-means with k clusters on standardized rows `z`, seeded, `restarts` runs.
+pub fn cluster(z: &[Vec<f64>], k: usize, seed: u64, restarts: usize) -> Clustering {
+    let n = z.len();
+    if k >= n {
+        return Clustering { reps: (0..n).collect(), labels: (0..n).collect() };
+    }
+    let d = z[0].len();
+    let data = Array2::from_shape_vec((n, d), z.iter().flatten().copied().collect()).expect("rectangular rows");
+    let ds = DatasetBase::from(data.clone());
+    let model = KMeans::params_with_rng(k, StdRng::seed_from_u64(seed))
+        .n_runs(restarts.max(1))
+        .max_n_iterations(300)
+        .tolerance(1e-8)
+        .fit(&ds)
+        .expect("k-means on finite standardized data with k < n");
+    let labels: Vec<usize> = model.predict(&data).to_vec();
+    let centroids = model.centroids();
+    let mut taken = vec![false; n];
+    let mut reps = Vec::with_capacity(k);
+    for c in 0..k {
+        let cen = centroids.row(c);
+        let mut order: Vec<(f64, usize)> = (0..n)
+            .map(|i| (z[i].iter().zip(cen.iter()).map(|(a, b)| (a - b) * (a - b)).sum::<f64>(), i))
+            .collect();
+        order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let id = order.iter().find(|(_, i)| !taken[*i]).expect("k < n leaves a member").1;
+        taken[id] = true;
+        reps.push(id);
+    }
+    Clustering { reps, labels }
+}
+
+/// M3 for a family (its standardized features).
+pub fn m3(z: &[Vec<f64>], p: &[f64], k: usize, seed: u64, restarts: usize) -> Vec<Chosen> {
+    if k >= p.len() {
+        return whole(p);
+    }
+    cluster(z, k, seed, restarts).weights(p)
+}
+
+/// Run one selection method with K points.
+pub fn select(method: SelMethod, family: &Family, p: &[f64], k: usize, seed: u64, restarts: usize) -> Vec<Chosen> {
+    let mut rng = StdRng::seed_from_u64(seed);
+    match method {
+        SelMethod::M1 => m1(p, k, &mut rng),
+        SelMethod::M2 => m2(p, k, &mut rng),
+        SelMethod::M3 => m3(&family.standardized(), p, k, seed, restarts),
+    }
+}
+
+/// The published selection: which points to train, with their weights.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SelectionFile {
+    pub family: String,
+    pub method: SelMethod,
+    /// Models that may be trained (N).
+    pub budget: usize,
+    pub seeds_per_point: usize,
+    /// K = ⌊N / n⌋ (M1 may list fewer distinct points: repeats raise `draws`).
+    pub k: usize,
+    pub seed: u64,
+    pub points: Vec<SelectedPoint>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SelectedPoint {
+    pub id: usize,
+    pub weight: f64,
+    pub draws: usize,
+    pub context: BTreeMap<String, f64>,
+}
+
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {msg}")]
+pub struct SelectionError {
+    pub file: String,
+    pub msg: String,
+}
+
+impl SelectionFile {
+    pub fn new(family: &Family, method: SelMethod, budget: usize, seeds_per_point: usize, seed: u64, chosen: &[Chosen]) -> Self {
+        SelectionFile {
+            family: family.name.clone(),
+            method,
+            budget,
+            seeds_per_point,
+            k: budget / seeds_per_point,
+            seed,
+            points: chosen
+                .iter()
+                .map(|c| SelectedPoint {
+                    id: c.id,
+                    weight: c.weight,
+                    draws: c.draws,
+                    context: family.features.iter().zip(&family.points[c.id].context).map(|(f, v)| (f.name.clone(), *v)).collect(),
+                })
+                .collect(),
+        }
+    }
+
+    pub fn chosen(&self) -> Vec<Chosen> {
+        self.points.iter().map(|p| Chosen { id: p.id, weight: p.weight, draws: p.draws }).collect()
+    }
+
+    /// Read and check a selection against its family.
+    pub fn load(path: &Path, family: &Family) -> Result<SelectionFile, SelectionError> {
+        let file = path.display().to_string();
+        let bad = |msg: String| SelectionError { file: file.clone(), msg };
+        let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read: {e}")))?;
+        let s: SelectionFile = toml::from_str(&text).map_err(|e| bad(e.message().to_string()))?;
+        if s.family != family.name {
+            return Err(bad(format!("selection is for family `{}`, not `{}`", s.family, family.name)));
+        }
+        for (k, sp) in s.points.iter().enumerate() {
+            let p = family.points.get(sp.id).ok_or_else(|| bad(format!("points[{k}].id = {}: no such point in `{}`", sp.id, family.name)))?;
+            for (f, v) in family.features.iter().zip(&p.context) {
+                if sp.context.get(&f.name) != Some(v) {
+                    return Err(bad(format!("points[{k}] (id {}): context does not match the family's ({} = {v})", sp.id, f.name)));
+                }
+            }
+            if !(sp.weight.is_finite() && sp.weight >= 0.0) {
+                return Err(bad(format!("points[{k}].weight = {}: must be finite and >= 0", sp.weight)));
+            }
+        }
+        let total: f64 = s.points.iter().map(|p| p.weight).sum();
+        if (total - 1.0).abs() > 1e-6 {
+            return Err(bad(format!("weights sum to {total}, must sum to 1")));
+        }
+        Ok(s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn uniform(n: usize) -> Vec<f64> {
+        vec![1.0 / n as f64; n]
+    }
+
+    #[test]
+    fn full_budget_returns_the_family_exactly() {
+        let p = [0.1, 0.2, 0.7];
+        let s = [1.0, 5.0, -2.0];
+        let truth: f64 = p.iter().zip(&s).map(|(a, b)| a * b).sum();
+        let z: Vec<Vec<f64>> = (0..3).map(|i| vec![i as f64]).collect();
+        let mut rng = StdRng::seed_from_u64(0);
+        for sel in [m1(&p, 3, &mut rng), m2(&p, 5, &mut rng), m3(&z, &p, 3, 0, 3)] {
+            assert_eq!(estimate(&sel, &s), truth);
+        }
+    }
+
+    #[test]
+    fn single_point_family() {
+        let mut rng = StdRng::seed_from_u64(0);
+        assert_eq!(m1(&[1.0], 1, &mut rng), vec![Chosen { id: 0, weight: 1.0, draws: 1 }]);
+        assert_eq!(m2(&[1.0], 1, &mut rng)[0].weight, 1.0);
+    }
+
+    #[test]
+    fn m2_draws_distinct_points_and_renormalizes() {
+        let p = [0.5, 0.3, 0.1, 0.1, 0.0];
+        let mut rng = StdRng::seed_from_u64(3);
+        for _ in 0..200 {
+            let sel = m2(&p, 2, &mut rng);
+            assert_eq!(sel.len(), 2);
+            assert_ne!(sel[0].id, sel[1].id);
+            assert!((sel.iter().map(|c| c.weight).sum::<f64>() - 1.0).abs() < 1e-12);
+            assert!(sel.iter().all(|c| c.id != 4), "a zero-importance point is never drawn while others remain");
+        }
+    }
+
+    /// Mean of `reps` estimates must be within 4 standard errors of the truth.
+    fn assert_unbiased(mut est: impl FnMut(u64) -> f64, truth: f64, reps: usize) {
+        let xs: Vec<f64> = (0..reps as u64).map(&mut est).collect();
+        let mean = xs.iter().sum::<f64>() / reps as f64;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (reps - 1) as f64;
+        let se = (var / reps as f64).sqrt();
+        assert!((mean - truth).abs() < 4.0 * se, "mean {mean} vs truth {truth} (se {se})");
+    }
+
+    #[test]
+    fn m1_is_unbiased_for_any_importance() {
+        let n = 50;
+        let raw: Vec<f64> = (0..n).map(|i| 1.0 + (i % 7) as f64).collect();
+        let total: f64 = raw.iter().sum();
+        let p: Vec<f64> = raw.iter().map(|x| x / total).collect();
+        let s: Vec<f64> = (0..n).map(|i| ((i * 37) % 11) as f64).collect();
+        let truth: f64 = p.iter().zip(&s).map(|(a, b)| a * b).sum();
+        assert_unbiased(|r| estimate(&m1(&p, 5, &mut StdRng::seed_from_u64(r)), &s), truth, 20_000);
+    }
+
+    #[test]
+    fn m2_is_unbiased_for_uniform_importance() {
+        let n = 50;
+        let p = uniform(n);
+        let s: Vec<f64> = (0..n).map(|i| ((i * 37) % 11) as f64).collect();
+        let truth: f64 = p.iter().zip(&s).map(|(a, b)| a * b).sum();
+        assert_unbiased(|r| estimate(&m2(&p, 5, &mut StdRng::seed_from_u64(r)), &s), truth, 20_000);
+    }
+
+    #[test]
+    fn m3_recovers_planted_clusters() {
+        // Three tight, well-separated blobs of 4, 5 and 6 points.
+        let centers = [(-10.0, 0.0), (0.0, 10.0), (10.0, 0.0)];
+        let sizes = [4, 5, 6];
+        let mut z = Vec::new();
+        let mut truth = Vec::new();
+        for (c, (&(x, y), &m)) in centers.iter().zip(&sizes).enumerate() {
+            for j in 0..m {
+                z.push(vec![x + 0.01 * j as f64, y - 0.01 * j as f64]);
+                truth.push(c);
+            }
+        }
+        let p = uniform(z.len());
+        for seed in 0..5 {
+            let cl = cluster(&z, 3, seed, 5);
+            // Same partition up to label names.
+            for i in 0..z.len() {
+                for j in 0..z.len() {
+                    assert_eq!(cl.labels[i] == cl.labels[j], truth[i] == truth[j]);
+                }
+            }
+            let mut w: Vec<f64> = cl.weights(&p).iter().map(|c| c.weight * 15.0).collect();
+            w.sort_by(f64::total_cmp);
+            assert!(w.iter().zip([4.0, 5.0, 6.0]).all(|(a, b)| (a - b).abs() < 1e-9), "{w:?}");
+            // Each representative is a member of its own blob.
+            for (c, &r) in cl.reps.iter().enumerate() {
+                assert_eq!(cl.labels[r], c);
+            }
+        }
+    }
+
+    #[test]
+    fn m3_representatives_are_distinct_members() {
+        let z: Vec<Vec<f64>> = (0..30).map(|i| vec![(i / 3) as f64, 0.0]).collect(); // triplicated values
+        let cl = cluster(&z, 12, 1, 3);
+        let mut reps = cl.reps.clone();
+        reps.sort_unstable();
+        reps.dedup();
+        assert_eq!(reps.len(), 12);
+    }
+}
