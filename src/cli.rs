@@ -1,5 +1,9 @@
 //! The `famjoco` command line.
 
+use crate::aggregate::profile::{dominance_pairs, grid, histogram, profile, Histogram, Profile};
+use crate::aggregate::select::{select, SelMethod, SelectionFile};
+use crate::aggregate::sensitivity::{analyse, default_budgets, Params, SensRow};
+use crate::aggregate::{self, charts, report, write_atomic, ScoreTable};
 use crate::evaluate::{run_episodes, summarize};
 use crate::family::{Family, Normalization, Target, SHIPPED_FAMILIES};
 use crate::point_model::{compile_base, compile_point};
@@ -83,6 +87,154 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Choose points for a budget before training (SPEC §3) and write the selection.
+    Select {
+        #[command(flatten)]
+        family: FamilyArg,
+        /// Number of models that may be trained (N).
+        #[arg(long)]
+        budget: usize,
+        /// Seeds per point (n); K = floor(N / n) points are chosen.
+        #[arg(long, default_value_t = 1)]
+        seeds_per_point: usize,
+        #[arg(long, value_enum)]
+        method: SelMethod,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// k-means restarts (M3).
+        #[arg(long, default_value_t = 10)]
+        restarts: usize,
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+    },
+    /// Overall performance per method and the point-MDP-vs-family headline (SPEC §2, §6).
+    Aggregate {
+        #[command(flatten)]
+        table: TableArgs,
+        #[arg(long, value_enum, default_value = "md")]
+        format: Format,
+        /// Bootstrap repetitions.
+        #[arg(long, default_value_t = 2000)]
+        reps: usize,
+        /// Interval level.
+        #[arg(long, default_value_t = 0.95)]
+        level: f64,
+    },
+    /// How well M1/M2/M3 selections estimate E_R across budgets (SPEC §4).
+    Sensitivity {
+        #[command(flatten)]
+        table: TableArgs,
+        /// Budgets K (points); default 5, 10, 20, 50, 100, 200, … and |U|.
+        #[arg(long, value_delimiter = ',')]
+        budgets: Option<Vec<usize>>,
+        /// Repetitions per budget and method.
+        #[arg(long, default_value_t = 100)]
+        reps: usize,
+        /// k-means restarts (M3).
+        #[arg(long, default_value_t = 3)]
+        restarts: usize,
+        #[arg(long, value_enum, default_value = "md")]
+        format: Format,
+        /// Also draw the chart to FILE.svg and FILE.png.
+        #[arg(long, value_name = "FILE")]
+        chart: Option<PathBuf>,
+    },
+    /// Weighted performance profiles, dominance pairs and score histograms (SPEC §5).
+    Profile {
+        #[command(flatten)]
+        table: TableArgs,
+        /// Bootstrap repetitions for the bands.
+        #[arg(long, default_value_t = 500)]
+        reps: usize,
+        /// Write profile.{svg,png} and histogram.{svg,png} here.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+    },
+    /// Write a Markdown report with all tables and charts (SVG and PNG) to DIR.
+    Report {
+        #[command(flatten)]
+        table: TableArgs,
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        #[arg(long, default_value_t = 2000)]
+        reps: usize,
+        /// Repetitions of the sensitivity analysis in the report.
+        #[arg(long, default_value_t = 50)]
+        sensitivity_reps: usize,
+    },
+}
+
+/// Where scores come from: a results dir or a CSV table, and its family.
+#[derive(Args, Clone)]
+struct TableArgs {
+    /// A `famjoco run` results directory, or a CSV score table
+    /// (columns: point, method, seed, score[, importance][, one column per feature]).
+    results: PathBuf,
+    /// The shipped family the scores belong to (a results dir records its own).
+    #[arg(long)]
+    family: Option<String>,
+    /// A family file the scores belong to.
+    #[arg(long, value_name = "PATH")]
+    family_file: Option<PathBuf>,
+    /// Estimate from a selection (written by `famjoco select`) instead of the full family.
+    #[arg(long, value_name = "FILE")]
+    selection: Option<PathBuf>,
+    /// Only these methods, in this order (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    methods: Option<Vec<String>>,
+    /// Seed of the bootstrap.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+struct Loaded {
+    table: ScoreTable,
+    estimate: String,
+}
+
+impl TableArgs {
+    fn load(&self) -> Result<Loaded, Error> {
+        let recorded = self.results.join("family.toml");
+        let family = if self.family.is_some() || self.family_file.is_some() {
+            Family::load(self.family.as_deref(), self.family_file.as_deref())?
+        } else if self.results.is_dir() && recorded.exists() {
+            Family::from_file(&recorded)?
+        } else {
+            return Err(Error::Usage(format!(
+                "{}: name the family of these scores with --family NAME or --family-file PATH",
+                self.results.display()
+            )));
+        };
+        let mut table = aggregate::load(family, &self.results)?;
+        if let Some(m) = &self.methods {
+            table.restrict(m)?;
+        }
+        let mut estimate = "full family".to_string();
+        if let Some(path) = &self.selection {
+            let sel = SelectionFile::load(path, &table.family)?;
+            let mut p = vec![0.0; table.family.points.len()];
+            for c in sel.chosen() {
+                p[c.id] += c.weight;
+            }
+            table.importance = p;
+            estimate = format!(
+                "selection {} of {} points (budget {}, {} seeds per point; {})",
+                sel.method.name().to_uppercase(),
+                sel.points.len(),
+                sel.budget,
+                sel.seeds_per_point,
+                path.display()
+            );
+        }
+        Ok(Loaded { table, estimate })
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Format {
+    Md,
+    Csv,
+    Json,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -228,8 +380,217 @@ pub fn run() -> Result<()> {
                 )?;
             }
         }
+        Cmd::Select { family, budget, seeds_per_point, method, seed, restarts, out: path } => {
+            let f = family.load()?;
+            if seeds_per_point == 0 {
+                return Err(Error::Usage("--seeds-per-point must be at least 1".into()).into());
+            }
+            let k = budget / seeds_per_point;
+            if k == 0 {
+                return Err(Error::Usage(format!("--budget {budget} with --seeds-per-point {seeds_per_point} leaves no point to train (K = 0)")).into());
+            }
+            let p: Vec<f64> = f.points.iter().map(|x| x.importance).collect();
+            let chosen = select(method, &f, &p, k, seed, restarts);
+            let file = SelectionFile::new(&f, method, budget, seeds_per_point, seed, &chosen);
+            let text = format!(
+                "# famjoco selection: {} of family `{}`, budget {budget}, {seeds_per_point} seed(s) per point, seed {seed}.\n# Estimate E_R as the sum of weight x score over these points.\n{}",
+                method.name().to_uppercase(),
+                f.name,
+                toml::to_string(&file)?
+            );
+            write_atomic(&path, text.as_bytes())?;
+            writeln!(out, "{}: {} of {} points (K = {k}) written to {}", f.name, file.points.len(), f.points.len(), path.display())?;
+        }
+        Cmd::Aggregate { table, format, reps, level } => {
+            let l = table.load()?;
+            let h = report::headline(&l.table, &l.estimate, reps, level, table.seed)?;
+            match format {
+                Format::Md => write!(out, "{}", report::markdown(&h))?,
+                Format::Csv => write!(out, "{}", report::csv(&h))?,
+                Format::Json => {
+                    serde_json::to_writer_pretty(&mut out, &h)?;
+                    writeln!(out)?;
+                }
+            }
+        }
+        Cmd::Sensitivity { table, budgets, reps, restarts, format, chart } => {
+            let l = table.load()?;
+            let rows = sensitivity(&l.table, budgets, reps, restarts, table.seed)?;
+            match format {
+                Format::Md => write!(out, "{}", sensitivity_markdown(&rows))?,
+                Format::Csv => write!(out, "{}", sensitivity_csv(&rows)?)?,
+                Format::Json => {
+                    serde_json::to_writer_pretty(&mut out, &rows)?;
+                    writeln!(out)?;
+                }
+            }
+            if let Some(stem) = chart {
+                let files = charts::sensitivity_chart(&stem, &l.table.family.name, l.table.family.points.len(), l.table.family.score.direction, &l.table.methods, &rows)?;
+                writeln!(out, "chart: {}", files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "))?;
+            }
+        }
+        Cmd::Profile { table, reps, out: dir } => {
+            let l = table.load()?;
+            let (profiles, hists) = profiles_and_histograms(&l.table, reps, table.seed)?;
+            let f = &l.table.family;
+            writeln!(out, "weighted performance profile of `{}` ({}):", f.score.metric, direction_word(f.score.direction))?;
+            write!(out, "{:>10}", "tau")?;
+            for p in &profiles {
+                write!(out, " {:>22}", p.method)?;
+            }
+            writeln!(out)?;
+            let step = (profiles[0].taus.len() / 10).max(1);
+            for t in (0..profiles[0].taus.len()).step_by(step) {
+                write!(out, "{:>10.4}", profiles[0].taus[t])?;
+                for p in &profiles {
+                    write!(out, " {:>8.3} [{:.3}, {:.3}]", p.mass[t], p.band_low[t], p.band_high[t])?;
+                }
+                writeln!(out)?;
+            }
+            let means: Vec<Vec<f64>> = (0..l.table.methods.len()).map(|m| l.table.complete_means(m)).collect::<Result<_, _>>()?;
+            let pairs = dominance_pairs(&l.table.methods, &l.table.importance, &means, f.score.direction);
+            if pairs.is_empty() {
+                writeln!(out, "no method stochastically dominates another")?;
+            }
+            for (a, b) in pairs {
+                writeln!(out, "{a} stochastically dominates {b}")?;
+            }
+            if let Some(dir) = dir {
+                let mut files = charts::profile_chart(&dir.join("profile"), &f.name, &f.score.metric, f.score.direction, &profiles)?;
+                files.extend(charts::histogram_chart(&dir.join("histogram"), &f.name, &f.score.metric, f.score.direction, &l.table.methods, &hists)?);
+                writeln!(out, "charts: {}", files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "))?;
+            }
+        }
+        Cmd::Report { table, out: dir, reps, sensitivity_reps } => {
+            let l = table.load()?;
+            let f = &l.table.family;
+            let h = report::headline(&l.table, &l.estimate, reps, 0.95, table.seed)?;
+            let (profiles, hists) = profiles_and_histograms(&l.table, 500, table.seed)?;
+            charts::profile_chart(&dir.join("profile"), &f.name, &f.score.metric, f.score.direction, &profiles)?;
+            charts::histogram_chart(&dir.join("histogram"), &f.name, &f.score.metric, f.score.direction, &l.table.methods, &hists)?;
+            // Sensitivity needs full-family scores; skip it for a selection.
+            let sens = if table.selection.is_none() {
+                let rows = sensitivity(&l.table, None, sensitivity_reps, 3, table.seed)?;
+                charts::sensitivity_chart(&dir.join("sensitivity"), &f.name, f.points.len(), f.score.direction, &l.table.methods, &rows)?;
+                write_atomic(&dir.join("sensitivity.csv"), sensitivity_csv(&rows)?.as_bytes())?;
+                Some(rows)
+            } else {
+                None
+            };
+            let md = report_markdown(&l.table, &h, sens.as_deref(), sensitivity_reps);
+            write_atomic(&dir.join("headline.json"), serde_json::to_string_pretty(&h)?.as_bytes())?;
+            write_atomic(&dir.join("headline.csv"), report::csv(&h).as_bytes())?;
+            write_atomic(&dir.join("report.md"), md.as_bytes())?;
+            writeln!(out, "report written to {}", dir.join("report.md").display())?;
+        }
     }
     Ok(())
+}
+
+fn direction_word(d: crate::family::Direction) -> &'static str {
+    match d {
+        crate::family::Direction::Higher => "higher is better",
+        crate::family::Direction::Lower => "lower is better",
+    }
+}
+
+fn all_means(t: &ScoreTable) -> Result<Vec<Vec<f64>>, Error> {
+    Ok((0..t.methods.len()).map(|m| t.complete_means(m)).collect::<Result<_, _>>()?)
+}
+
+fn sensitivity(t: &ScoreTable, budgets: Option<Vec<usize>>, reps: usize, restarts: usize, seed: u64) -> Result<Vec<SensRow>, Error> {
+    let n = t.family.points.len();
+    let budgets = budgets.unwrap_or_else(|| default_budgets(n));
+    if let Some(b) = budgets.iter().find(|&&b| b == 0) {
+        return Err(Error::Usage(format!("--budgets: {b} is not a budget (K >= 1)")));
+    }
+    if reps == 0 {
+        return Err(Error::Usage("--reps must be at least 1".into()));
+    }
+    let means = all_means(t)?;
+    let z = t.family.standardized();
+    Ok(analyse(&t.methods, &means, &t.importance, &z, &t.family.score, &Params { budgets, reps, seed, restarts }))
+}
+
+fn sensitivity_markdown(rows: &[SensRow]) -> String {
+    let mut s = String::from("| weighting | selection | K | method | E_R | mean | std | abs error |\n|---|---|---|---|---|---|---|---|\n");
+    for r in rows {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {:.4} | {:.4} | {:.4} | {:.4} |\n",
+            r.weighting.name(),
+            r.selection.name().to_uppercase(),
+            r.budget,
+            r.method,
+            r.truth,
+            r.mean,
+            r.std,
+            r.abs_error
+        ));
+    }
+    s
+}
+
+fn sensitivity_csv(rows: &[SensRow]) -> Result<String, Error> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let io = |e: csv::Error| Error::Usage(e.to_string());
+    w.write_record(["weighting", "selection", "budget", "method", "truth", "mean", "std", "abs_error", "reps"]).map_err(io)?;
+    for r in rows {
+        w.write_record([
+            r.weighting.name().to_string(),
+            r.selection.name().to_string(),
+            r.budget.to_string(),
+            r.method.clone(),
+            r.truth.to_string(),
+            r.mean.to_string(),
+            r.std.to_string(),
+            r.abs_error.to_string(),
+            r.reps.to_string(),
+        ])
+        .map_err(io)?;
+    }
+    Ok(String::from_utf8(w.into_inner().map_err(|e| Error::Usage(e.to_string()))?).expect("utf-8"))
+}
+
+fn profiles_and_histograms(t: &ScoreTable, reps: usize, seed: u64) -> Result<(Vec<Profile>, Vec<Histogram>), Error> {
+    let means = all_means(t)?;
+    let all = means.iter().flatten().copied();
+    let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+    let pad = ((hi - lo) * 0.02).max(1e-6);
+    let taus = grid(lo - pad, hi + pad, 201);
+    let d = t.family.score.direction;
+    let profiles = (0..t.methods.len())
+        .map(|m| profile(&t.methods[m], &t.importance, &t.scores[m], &means[m], d, &taus, reps, 0.95, seed.wrapping_add(m as u64)))
+        .collect();
+    let hists = means.iter().map(|s| histogram(&t.importance, s, lo, hi, 20)).collect();
+    Ok((profiles, hists))
+}
+
+fn report_markdown(t: &ScoreTable, h: &report::Headline, sens: Option<&[SensRow]>, sens_reps: usize) -> String {
+    let f = &t.family;
+    let mut s = format!("# famjoco report — family `{}`\n\n{}\n\n", f.name, f.description);
+    s.push_str(&format!(
+        "{} point MDPs ({}), task `{}`. Score: `{}`, {}, normalized as the family declares; a normalized score at least as bad as {} is a failure. Scores are averaged over each point's seeds; intervals are 95 % stratified-bootstrap percentile intervals over seeds.\n\n",
+        f.points.len(),
+        f.features.iter().map(|x| format!("{} [{}]", x.name, x.unit)).collect::<Vec<_>>().join(" × "),
+        f.task.name(),
+        f.score.metric,
+        direction_word(f.score.direction),
+        f.score.failure
+    ));
+    s.push_str("## Overall performance and the point-MDP view\n\n");
+    s.push_str(&report::markdown(h));
+    s.push_str("\n## Performance profiles\n\nThe importance mass of point MDPs on which each method does at least as well as τ (higher curve = better), with bootstrap bands over seeds.\n\n![performance profile](profile.svg)\n\n([PNG](profile.png))\n\n");
+    s.push_str("## Scores over the family\n\nHow many point MDPs reach each score.\n\n![histogram](histogram.svg)\n\n([PNG](histogram.png))\n\n");
+    if let Some(rows) = sens {
+        s.push_str(&format!(
+            "## Budgeted approximation\n\nEstimates of E_R from K point MDPs chosen by M1 (random with replacement), M2 (without replacement) and M3 (k-means), {sens_reps} repetitions per budget, original importance: mean ± std against the ground truth.\n\n![sensitivity](sensitivity.svg)\n\n([PNG](sensitivity.png); all weightings in `sensitivity.csv`)\n\n"
+        ));
+        s.push_str("| selection | K | method | mean abs error | std |\n|---|---|---|---|---|\n");
+        for r in rows.iter().filter(|r| r.weighting == crate::aggregate::sensitivity::Weighting::Original) {
+            s.push_str(&format!("| {} | {} | {} | {:.4} | {:.4} |\n", r.selection.name().to_uppercase(), r.budget, r.method, r.abs_error, r.std));
+        }
+    }
+    s
 }
 
 pub(crate) fn progress(n: u64, what: &str) -> indicatif::ProgressBar {

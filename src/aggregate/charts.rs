@@ -58,7 +58,8 @@ fn dir_word(d: Direction) -> &'static str {
 fn render(stem: &Path, size: (u32, u32), f: &dyn Fn(Area) -> Result<(), DynErr>) -> Result<Vec<PathBuf>, ChartError> {
     let err = |msg: String| ChartError { file: stem.display().to_string(), msg };
     font().map_err(err)?;
-    let dir = stem.parent().unwrap_or(Path::new("."));
+    let dir = stem.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| err(e.to_string()))?;
     let name = stem.file_name().and_then(|n| n.to_str()).unwrap_or("chart");
     let mut out = Vec::new();
     for ext in ["svg", "png"] {
@@ -191,12 +192,12 @@ where
 
 /// Sensitivity: estimate vs budget (log x) with a ±std band per selection method and
 /// the ground-truth line; one panel per RL method; original importance only.
-pub fn sensitivity_chart(stem: &Path, family: &str, n_points: usize, methods: &[String], rows: &[SensRow]) -> Result<Vec<PathBuf>, ChartError> {
+pub fn sensitivity_chart(stem: &Path, family: &str, n_points: usize, direction: Direction, methods: &[String], rows: &[SensRow]) -> Result<Vec<PathBuf>, ChartError> {
     let h = 120 + 260 * methods.len() as u32;
-    render(stem, (900, h), &|area| on_area!(area, |root| draw_sensitivity(&root, family, n_points, methods, rows)))
+    render(stem, (900, h), &|area| on_area!(area, |root| draw_sensitivity(&root, family, n_points, direction, methods, rows)))
 }
 
-fn draw_sensitivity<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, family: &str, n_points: usize, methods: &[String], rows: &[SensRow]) -> Result<(), DynErr>
+fn draw_sensitivity<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, family: &str, n_points: usize, direction: Direction, methods: &[String], rows: &[SensRow]) -> Result<(), DynErr>
 where
     DB::ErrorType: 'static,
 {
@@ -220,7 +221,8 @@ where
         chart
             .configure_mesh()
             .x_desc("budget K (point MDPs trained, log scale)")
-            .y_desc("estimate (mean ± std)")
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_desc(format!("estimate, mean ± std ({})", dir_word(direction)))
             .label_style(("sans-serif", 13))
             .axis_desc_style(("sans-serif", 15))
             .draw()?;
@@ -246,7 +248,7 @@ where
             .label_font(("sans-serif", 14))
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
+            .position(SeriesLabelPosition::UpperMiddle)
             .draw()?;
     }
     Ok(())

@@ -16,7 +16,7 @@
 use crate::family::Family;
 use linfa::traits::{Fit, Predict};
 use linfa::DatasetBase;
-use linfa_clustering::KMeans;
+use linfa_clustering::{KMeans, KMeansInit};
 use ndarray::Array2;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -147,7 +147,38 @@ impl Clustering {
     }
 }
 
-/// k-means with k clusters on standardized rows `z`, seeded, `restarts` runs.
+/// k-means++ seeding (D² sampling), O(n·k·d) with running minimum distances.
+fn kmeans_pp(z: &[Vec<f64>], k: usize, rng: &mut StdRng) -> Array2<f64> {
+    let (n, d) = (z.len(), z[0].len());
+    let dist = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
+    let mut centers = Array2::zeros((k, d));
+    let first = rng.gen_range(0..n);
+    centers.row_mut(0).assign(&ndarray::ArrayView1::from(&z[first][..]));
+    let mut best: Vec<f64> = z.iter().map(|x| dist(x, &z[first])).collect();
+    for c in 1..k {
+        let total: f64 = best.iter().sum();
+        let pick = if total > 0.0 {
+            let u = rng.gen::<f64>() * total;
+            let mut acc = 0.0;
+            best.iter().position(|&b| {
+                acc += b;
+                acc > u
+            })
+            .unwrap_or(n - 1)
+        } else {
+            rng.gen_range(0..n)
+        };
+        centers.row_mut(c).assign(&ndarray::ArrayView1::from(&z[pick][..]));
+        for (b, x) in best.iter_mut().zip(z) {
+            *b = b.min(dist(x, &z[pick]));
+        }
+    }
+    centers
+}
+
+/// k-means with k clusters on standardized rows `z`, seeded, `restarts` runs (the
+/// lowest inertia wins). linfa runs Lloyd's iterations from our own k-means++ seeds:
+/// its built-in k-means++ costs O(n·k²), which dominates for large k.
 pub fn cluster(z: &[Vec<f64>], k: usize, seed: u64, restarts: usize) -> Clustering {
     let n = z.len();
     if k >= n {
@@ -156,23 +187,40 @@ pub fn cluster(z: &[Vec<f64>], k: usize, seed: u64, restarts: usize) -> Clusteri
     let d = z[0].len();
     let data = Array2::from_shape_vec((n, d), z.iter().flatten().copied().collect()).expect("rectangular rows");
     let ds = DatasetBase::from(data.clone());
-    let model = KMeans::params_with_rng(k, StdRng::seed_from_u64(seed))
-        .n_runs(restarts.max(1))
-        .max_n_iterations(300)
-        .tolerance(1e-8)
-        .fit(&ds)
-        .expect("k-means on finite standardized data with k < n");
-    let labels: Vec<usize> = model.predict(&data).to_vec();
-    let centroids = model.centroids();
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut best: Option<(f64, Vec<usize>, Array2<f64>)> = None;
+    for _ in 0..restarts.max(1) {
+        let init = kmeans_pp(z, k, &mut rng);
+        let model = KMeans::params_with_rng(k, StdRng::seed_from_u64(rng.gen()))
+            .init_method(KMeansInit::Precomputed(init))
+            .n_runs(1)
+            .max_n_iterations(300)
+            .tolerance(1e-6)
+            .fit(&ds)
+            .expect("k-means on finite standardized data with k < n");
+        let labels: Vec<usize> = model.predict(&data).to_vec();
+        let c = model.centroids().clone();
+        let inertia: f64 = (0..n).map(|i| z[i].iter().zip(c.row(labels[i]).iter()).map(|(a, b)| (a - b) * (a - b)).sum::<f64>()).sum();
+        if best.as_ref().is_none_or(|b| inertia < b.0) {
+            best = Some((inertia, labels, c));
+        }
+    }
+    let (_, labels, centroids) = best.expect("at least one run");
     let mut taken = vec![false; n];
     let mut reps = Vec::with_capacity(k);
     for c in 0..k {
+        // The nearest member not yet taken ("the next nearest" when the nearest is
+        // taken); strict < keeps the lowest id on ties.
         let cen = centroids.row(c);
-        let mut order: Vec<(f64, usize)> = (0..n)
-            .map(|i| (z[i].iter().zip(cen.iter()).map(|(a, b)| (a - b) * (a - b)).sum::<f64>(), i))
-            .collect();
-        order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        let id = order.iter().find(|(_, i)| !taken[*i]).expect("k < n leaves a member").1;
+        let mut id = usize::MAX;
+        let mut best_d = f64::INFINITY;
+        for i in (0..n).filter(|&i| !taken[i]) {
+            let d2: f64 = z[i].iter().zip(cen.iter()).map(|(a, b)| (a - b) * (a - b)).sum();
+            if d2 < best_d {
+                best_d = d2;
+                id = i;
+            }
+        }
         taken[id] = true;
         reps.push(id);
     }

@@ -9,7 +9,7 @@
 //! - `uniform_random`: p_i ~ U(0, 1), one seeded draw for the whole analysis.
 //!
 //! M3's clustering does not depend on p, so one k-means per (budget, repetition) is
-//! shared by every weighting and every method; the budgets run on all cores.
+//! shared by every weighting and every method; the work runs on all cores.
 
 use super::select::{m1, m2, Chosen, Clustering, SelMethod};
 use super::stats::overall;
@@ -110,9 +110,9 @@ pub fn analyse(methods: &[String], means: &[Vec<f64>], p: &[f64], z: &[Vec<f64>]
     let n = p.len();
 
     // acc[(w, sel, m)] = (sum, sum of squares, sum |err|) for one budget.
-    let run_budget = |k: usize| -> Vec<[f64; 3]> {
+    let run_chunk = |k: usize, reps: std::ops::Range<usize>| -> Vec<[f64; 3]> {
         let mut acc = vec![[0.0; 3]; nw * 3 * nm];
-        for r in 0..params.reps {
+        for r in reps {
             let s = rep_seed(params.seed, k, r);
             let clustering = if k < n { super::select::cluster(z, k, s, params.restarts) } else { Clustering { reps: (0..n).collect(), labels: (0..n).collect() } };
             for (wi, pw) in weights.iter().enumerate() {
@@ -135,19 +135,31 @@ pub fn analyse(methods: &[String], means: &[Vec<f64>], p: &[f64], z: &[Vec<f64>]
         acc
     };
 
-    // Budgets are independent: spread them over the cores, largest first.
-    let mut order: Vec<usize> = (0..params.budgets.len()).collect();
-    order.sort_by_key(|&b| std::cmp::Reverse(params.budgets[b].min(n)));
-    let threads = std::thread::available_parallelism().map(|x| x.get()).unwrap_or(1).min(order.len()).max(1);
+    // (budget, chunk of repetitions) tasks are independent: spread them over the
+    // cores, the most expensive (largest K) first.
+    const CHUNK: usize = 10;
+    let mut tasks: Vec<(usize, std::ops::Range<usize>)> = Vec::new();
+    for b in 0..params.budgets.len() {
+        for r0 in (0..params.reps).step_by(CHUNK) {
+            tasks.push((b, r0..(r0 + CHUNK).min(params.reps)));
+        }
+    }
+    tasks.sort_by_key(|(b, _)| std::cmp::Reverse(params.budgets[*b].min(n)));
+    let threads = std::thread::available_parallelism().map(|x| x.get()).unwrap_or(1).min(tasks.len()).max(1);
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let results = std::sync::Mutex::new(vec![Vec::new(); params.budgets.len()]);
+    let results = std::sync::Mutex::new(vec![vec![[0.0; 3]; nw * 3 * nm]; params.budgets.len()]);
     std::thread::scope(|sc| {
         for _ in 0..threads {
             sc.spawn(|| loop {
                 let j = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let Some(&b) = order.get(j) else { break };
-                let acc = run_budget(params.budgets[b]);
-                results.lock().unwrap()[b] = acc;
+                let Some((b, reps)) = tasks.get(j) else { break };
+                let acc = run_chunk(params.budgets[*b], reps.clone());
+                let mut all = results.lock().unwrap();
+                for (t, a) in all[*b].iter_mut().zip(acc) {
+                    for q in 0..3 {
+                        t[q] += a[q];
+                    }
+                }
             });
         }
     });

@@ -1,0 +1,194 @@
+//! Aggregation through the binary: tables, selections, reports, charts, bad input.
+use assert_cmd::Command;
+use predicates::prelude::*;
+use std::path::Path;
+
+fn famjoco() -> Command {
+    Command::cargo_bin("famjoco").unwrap()
+}
+
+/// pendulum5 scores (raw swing-up steps, lower is better) for 3 methods x 3 seeds.
+/// On the nominal point td3 < sac < ppo; on the family sac is best.
+const P5: &str = "point,method,seed,score
+0,sac,0,40\n0,sac,1,50\n0,sac,2,60
+1,sac,0,80\n1,sac,1,90\n1,sac,2,100
+2,sac,0,100\n2,sac,1,110\n2,sac,2,120
+3,sac,0,120\n3,sac,1,130\n3,sac,2,140
+4,sac,0,200\n4,sac,1,200\n4,sac,2,200
+0,td3,0,20\n0,td3,1,30\n0,td3,2,40
+1,td3,0,200\n1,td3,1,200\n1,td3,2,200
+2,td3,0,150\n2,td3,1,160\n2,td3,2,170
+3,td3,0,200\n3,td3,1,190\n3,td3,2,180
+4,td3,0,200\n4,td3,1,200\n4,td3,2,200
+0,ppo,0,60\n0,ppo,1,70\n0,ppo,2,80
+1,ppo,0,200\n1,ppo,1,200\n1,ppo,2,200
+2,ppo,0,200\n2,ppo,1,200\n2,ppo,2,200
+3,ppo,0,200\n3,ppo,1,200\n3,ppo,2,200
+4,ppo,0,200\n4,ppo,1,200\n4,ppo,2,200
+";
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.display().to_string()
+}
+
+fn json(args: &[&str]) -> serde_json::Value {
+    let out = famjoco().args(args).assert().success().get_output().stdout.clone();
+    serde_json::from_slice(&out).unwrap()
+}
+
+#[test]
+fn aggregate_known_answer_and_ranking_change() {
+    let d = tempfile::tempdir().unwrap();
+    let t = write(d.path(), "p5.csv", P5);
+    let v = json(&["aggregate", &t, "--family", "pendulum5", "--format", "json"]);
+    let m = &v["methods"];
+    // sac: point means 50, 90, 110, 130, 200 -> normalized /200, uniform p.
+    let sac = (50.0 + 90.0 + 110.0 + 130.0 + 200.0) / 5.0 / 200.0;
+    assert!((m[0]["overall"].as_f64().unwrap() - sac).abs() < 1e-12);
+    assert!(m[0]["ci_low"].as_f64().unwrap() <= sac && sac <= m[0]["ci_high"].as_f64().unwrap());
+    assert_eq!(m[0]["failure_mass"], 0.2);
+    assert_eq!(m[2]["failure_mass"], 0.8);
+    assert!((m[0]["weighted_median"].as_f64().unwrap() - 0.55).abs() < 1e-12);
+    assert_eq!(v["family_ranks"], serde_json::json!([1.0, 2.0, 3.0]));
+    let nominal = &v["special"][0];
+    assert_eq!(nominal["kind"], "nominal");
+    assert_eq!(nominal["ranks"], serde_json::json!([2.0, 1.0, 3.0]));
+    assert!((nominal["kendall_tau"].as_f64().unwrap() - 1.0 / 3.0).abs() < 1e-12);
+    assert!((nominal["gaps"][0].as_f64().unwrap() - (0.25 - sac)).abs() < 1e-12);
+    assert_eq!(v["dominance"], serde_json::json!([["sac", "ppo"], ["td3", "ppo"]]));
+    // The Markdown says where the ranking changes.
+    famjoco()
+        .args(["aggregate", &t, "--family", "pendulum5"])
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("nominal point ranking vs family ranking: Kendall's tau = 0.333 — **the ranking changes**"));
+}
+
+#[test]
+fn selection_with_k_at_least_family_size_gives_e_r_exactly() {
+    let d = tempfile::tempdir().unwrap();
+    let t = write(d.path(), "p5.csv", P5);
+    let full = json(&["aggregate", &t, "--family", "pendulum5", "--format", "json"]);
+    for m in ["m1", "m2", "m3"] {
+        let sel = d.path().join(format!("{m}.toml"));
+        famjoco()
+            .args(["select", "pendulum5", "--budget", "15", "--seeds-per-point", "3", "--method", m, "--seed", "4", "--out", sel.to_str().unwrap()])
+            .assert()
+            .success()
+            .stdout(predicate::str::contains("5 of 5 points (K = 5)"));
+        let v = json(&["aggregate", &t, "--family", "pendulum5", "--selection", sel.to_str().unwrap(), "--format", "json"]);
+        for k in 0..3 {
+            assert_eq!(v["methods"][k]["overall"], full["methods"][k]["overall"], "{m}");
+        }
+    }
+}
+
+#[test]
+fn a_budgeted_selection_is_published_and_consumed() {
+    let d = tempfile::tempdir().unwrap();
+    let t = write(d.path(), "p5.csv", P5);
+    let sel = d.path().join("sel.toml");
+    famjoco()
+        .args(["select", "pendulum5", "--budget", "7", "--seeds-per-point", "3", "--method", "m3", "--out", sel.to_str().unwrap()])
+        .assert()
+        .success();
+    let text = std::fs::read_to_string(&sel).unwrap();
+    let parsed: toml::Value = toml::from_str(&text).unwrap();
+    let pts = parsed["points"].as_array().unwrap();
+    assert_eq!(pts.len(), 2, "K = floor(7 / 3)");
+    let w: f64 = pts.iter().map(|p| p["weight"].as_float().unwrap()).sum();
+    assert!((w - 1.0).abs() < 1e-12);
+    let est = json(&["aggregate", &t, "--family", "pendulum5", "--selection", sel.to_str().unwrap(), "--format", "json"]);
+    assert!(est["estimate"].as_str().unwrap().starts_with("selection M3 of 2 points"));
+    // Estimate = sum of weight x point score.
+    let means = [0.25, 0.45, 0.55, 0.65, 1.0];
+    let want: f64 = pts.iter().map(|p| p["weight"].as_float().unwrap() * means[p["id"].as_integer().unwrap() as usize]).sum();
+    assert!((est["methods"][0]["overall"].as_f64().unwrap() - want).abs() < 1e-12);
+}
+
+#[test]
+fn report_writes_markdown_and_valid_charts() {
+    let d = tempfile::tempdir().unwrap();
+    let t = write(d.path(), "p5.csv", P5);
+    let out = d.path().join("report");
+    famjoco()
+        .args(["report", &t, "--family", "pendulum5", "--out", out.to_str().unwrap(), "--reps", "200", "--sensitivity-reps", "10"])
+        .assert()
+        .success();
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for needle in ["# famjoco report — family `pendulum5`", "![performance profile](profile.svg)", "![sensitivity](sensitivity.svg)", "| sac |"] {
+        assert!(md.contains(needle), "{needle}");
+    }
+    for chart in ["profile", "histogram", "sensitivity"] {
+        let svg = std::fs::read_to_string(out.join(format!("{chart}.svg"))).unwrap();
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"), "{chart}.svg");
+        assert!(svg.len() > 5_000, "{chart}.svg is only {} bytes", svg.len());
+        assert!(svg.contains("lower is better"), "{chart}.svg labels the direction");
+        let png = std::fs::read(out.join(format!("{chart}.png"))).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{chart}.png");
+        let (w, h) = (u32::from_be_bytes(png[16..20].try_into().unwrap()), u32::from_be_bytes(png[20..24].try_into().unwrap()));
+        assert!(w >= 800 && h >= 500, "{chart}.png is {w}x{h}");
+        assert!(png.len() > 20_000, "{chart}.png has content");
+    }
+    assert!(std::fs::read_dir(&out).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().starts_with('.')), "no temp files left");
+}
+
+#[test]
+fn sensitivity_full_budget_is_exact() {
+    let d = tempfile::tempdir().unwrap();
+    let t = write(d.path(), "p5.csv", P5);
+    let v = json(&["sensitivity", &t, "--family", "pendulum5", "--budgets", "2,5", "--reps", "30", "--format", "json"]);
+    let rows = v.as_array().unwrap();
+    assert_eq!(rows.len(), 2 * 4 * 3 * 3);
+    for r in rows.iter().filter(|r| r["budget"] == 5) {
+        assert!(r["abs_error"].as_f64().unwrap() < 1e-12, "{r}");
+    }
+    assert!(rows.iter().any(|r| r["budget"] == 2 && r["abs_error"].as_f64().unwrap() > 0.0));
+}
+
+// ----- bad tables -------------------------------------------------------------
+
+fn fails(args: &[&str], msg: &str) {
+    famjoco().args(args).assert().code(2).stdout("").stderr(predicate::str::contains(msg));
+}
+
+#[test]
+fn bad_tables_give_clear_errors() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |name: &str, text: &str| write(d.path(), name, text);
+    let t = p("unknown.csv", "point,method,seed,score\n0,sac,0,1\n9,sac,0,2\n");
+    fails(&["aggregate", &t, "--family", "pendulum5"], "unknown.csv: row 3: unknown point id `9` (family `pendulum5` has ids 0..=4)");
+    let t = p("nan.csv", "point,method,seed,score\n0,sac,0,NaN\n");
+    fails(&["aggregate", &t, "--family", "pendulum5"], "nan.csv: row 2: score `NaN` is not a finite number");
+    let t = p("imp.csv", "point,method,seed,score,importance\n0,sac,0,1,0.5\n1,sac,0,1,0.3\n");
+    fails(&["aggregate", &t, "--family", "pendulum5"], "imp.csv: the importance column sums to 0.8 over the family's points, must sum to 1");
+    let t = p("ok.csv", P5);
+    fails(&["aggregate", &t, "--family", "pendulum5", "--methods", "sac,trpo"], "ok.csv: method `trpo` has no rows (the table has sac, td3, ppo)");
+    let t = p("missing.csv", "point,method,seed,score\n0,sac,0,1\n1,sac,0,1\n");
+    fails(&["aggregate", &t, "--family", "pendulum5"], "missing.csv: method `sac` has no score for 3 of 5 points (ids 2, 3, 4)");
+    let t = p("ctx.csv", "point,method,seed,score,mass\n0,sac,0,1,2.0\n");
+    fails(&["aggregate", &t, "--family", "pendulum5"], "ctx.csv: row 2: mass = 2 but point 0 of family `pendulum5` has mass = 1");
+    let t = p("cols.csv", "point,method,seed,value\n0,sac,0,1\n");
+    fails(&["aggregate", &t, "--family", "pendulum5"], "cols.csv: missing column `score`");
+    let t = p("dup.csv", "point,method,seed,score\n0,sac,0,1\n0,sac,0,2\n");
+    fails(&["aggregate", &t, "--family", "pendulum5"], "dup.csv: row 3: repeats (point 0, method sac, seed 0) of row 2");
+    fails(&["aggregate", &t], "name the family of these scores with --family NAME or --family-file PATH");
+    fails(&["select", "pendulum5", "--budget", "2", "--seeds-per-point", "3", "--method", "m1", "--out", "/tmp/never.toml"], "leaves no point to train (K = 0)");
+}
+
+#[test]
+fn zero_importance_points_may_be_missing_and_missing_seeds_are_fine() {
+    let d = tempfile::tempdir().unwrap();
+    // Point 4 has importance 0 and no rows; point 1 has one seed, the others two.
+    let t = write(
+        d.path(),
+        "z.csv",
+        "point,method,seed,score,importance\n0,a,0,20,0.25\n0,a,1,40,0.25\n1,a,0,100,0.25\n2,a,0,200,0.25\n2,a,1,200,0.25\n3,a,0,0,0.25\n3,a,1,0,0.25\n",
+    );
+    let v = json(&["aggregate", &t, "--family", "pendulum5", "--format", "json"]);
+    let want = 0.25 * (30.0 + 100.0 + 200.0 + 0.0) / 200.0;
+    assert!((v["methods"][0]["overall"].as_f64().unwrap() - want).abs() < 1e-12);
+    assert_eq!(v["methods"][0]["runs"], 7);
+}
