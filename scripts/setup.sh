@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Install what famjoco needs on Debian 12, idempotently: MuJoCo 2.2 and clang (for
-# bindgen) from Debian, and a project-local Python venv (.venv) with the PyPI MuJoCo
+# bindgen) from Debian, the DejaVu font (chart text), and a project-local Python venv (.venv) with the PyPI MuJoCo
 # build used by the tests to load famjoco's MJCF in a second, independent MuJoCo.
 # Sourced by quickstart.sh and test.sh.
 set -euo pipefail
@@ -9,7 +9,7 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/famjoco/target}"
 VENV="$ROOT/.venv"
 
 need_apt=()
-for pkg in libmujoco-dev clang libclang-dev python3-venv; do
+for pkg in libmujoco-dev clang libclang-dev python3-venv fonts-dejavu-core; do
   dpkg -s "$pkg" >/dev/null 2>&1 || need_apt+=("$pkg")
 done
 if [ ${#need_apt[@]} -gt 0 ]; then

@@ -192,3 +192,32 @@ fn zero_importance_points_may_be_missing_and_missing_seeds_are_fine() {
     assert!((v["methods"][0]["overall"].as_f64().unwrap() - want).abs() < 1e-12);
     assert_eq!(v["methods"][0]["runs"], 7);
 }
+
+#[test]
+fn results_directory_records_are_read_and_checked() {
+    // The layout `famjoco run` writes: family.toml and one JSON record per job.
+    let d = tempfile::tempdir().unwrap();
+    let fam = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("families/pendulum5.toml")).unwrap();
+    std::fs::write(d.path().join("family.toml"), fam).unwrap();
+    let rec = d.path().join("records");
+    std::fs::create_dir(&rec).unwrap();
+    let ctx = [[1.0, 1.0], [1.5, 4.0], [1.875, 5.25], [2.0, 6.0], [3.0, 10.0]];
+    for (i, c) in ctx.iter().enumerate() {
+        for seed in 0..2 {
+            let status = if i == 4 && seed == 1 { "diverged" } else { "ok" };
+            let r = serde_json::json!({"point": i, "method": "sac", "seed": seed, "status": status,
+                "score_raw": if status == "ok" { serde_json::json!(20.0 * (i + 1) as f64 + seed as f64) } else { serde_json::Value::Null },
+                "context": c});
+            std::fs::write(rec.join(format!("{i}-sac-{seed}.json")), r.to_string()).unwrap();
+        }
+    }
+    let dir = d.path().to_str().unwrap();
+    let v = json(&["aggregate", dir, "--format", "json"]);
+    assert_eq!(v["family"], "pendulum5");
+    assert_eq!(v["methods"][0]["runs"], 9, "the diverged job has no score");
+    let want = (20.5 + 40.5 + 60.5 + 80.5 + 100.0) / 5.0 / 200.0;
+    assert!((v["methods"][0]["overall"].as_f64().unwrap() - want).abs() < 1e-12);
+    // A record whose context disagrees with the family is refused.
+    std::fs::write(rec.join("0-sac-0.json"), r#"{"point":0,"method":"sac","seed":0,"status":"ok","score_raw":1,"context":[9,9]}"#).unwrap();
+    fails(&["aggregate", dir], "0-sac-0.json: point 0 has context [9.0, 9.0] in the record but [1.0, 1.0] in the family: the family file changed");
+}

@@ -181,6 +181,7 @@ where
             .configure_mesh()
             .x_desc(format!("normalized {metric} ({})", dir_word(direction)))
             .y_desc("point MDPs")
+            .y_label_formatter(&|y| format!("{y:.0}"))
             .label_style(("sans-serif", 13))
             .axis_desc_style(("sans-serif", 15))
             .draw()?;
