@@ -366,15 +366,12 @@ pub fn run() -> Result<()> {
                 }
                 writeln!(
                     out,
-                    "mean return {:.3}; score {} = {:.4} (normalized {:.4}, {} is better{}); physics warnings {}",
+                    "mean return {:.3}; score {} = {:.4} (normalized {:.4}, {}{}); physics warnings {}",
                     ev.mean_return,
                     f.score.metric,
                     ev.score_raw,
                     ev.score,
-                    match f.score.direction {
-                        crate::family::Direction::Higher => "higher",
-                        crate::family::Direction::Lower => "lower",
-                    },
+                    f.score.direction.word(),
                     if ev.failure { ", a failure" } else { "" },
                     ev.warnings
                 )?;
@@ -433,7 +430,7 @@ pub fn run() -> Result<()> {
             let l = table.load()?;
             let (profiles, hists) = profiles_and_histograms(&l.table, reps, table.seed)?;
             let f = &l.table.family;
-            writeln!(out, "weighted performance profile of `{}` ({}):", f.score.metric, direction_word(f.score.direction))?;
+            writeln!(out, "weighted performance profile of `{}` ({}):", f.score.metric, f.score.direction.word())?;
             write!(out, "{:>10}", "tau")?;
             for p in &profiles {
                 write!(out, " {:>22}", p.method)?;
@@ -485,13 +482,6 @@ pub fn run() -> Result<()> {
         }
     }
     Ok(())
-}
-
-fn direction_word(d: crate::family::Direction) -> &'static str {
-    match d {
-        crate::family::Direction::Higher => "higher is better",
-        crate::family::Direction::Lower => "lower is better",
-    }
 }
 
 fn all_means(t: &ScoreTable) -> Result<Vec<Vec<f64>>, Error> {
@@ -574,7 +564,7 @@ fn report_markdown(t: &ScoreTable, h: &report::Headline, sens: Option<&[SensRow]
         f.features.iter().map(|x| format!("{} [{}]", x.name, x.unit)).collect::<Vec<_>>().join(" × "),
         f.task.name(),
         f.score.metric,
-        direction_word(f.score.direction),
+        f.score.direction.word(),
         f.score.failure
     ));
     s.push_str("## Overall performance and the point-MDP view\n\n");
@@ -679,12 +669,9 @@ fn show_text(out: &mut impl Write, f: &Family) -> std::io::Result<()> {
     };
     writeln!(
         out,
-        "score: {} ({} is better), normalized {}; failure when normalized score is at least as bad as {}",
+        "score: {} ({}), normalized {}; failure when normalized score is at least as bad as {}",
         f.score.metric,
-        match f.score.direction {
-            crate::family::Direction::Higher => "higher",
-            crate::family::Direction::Lower => "lower",
-        },
+        f.score.direction.word(),
         norm,
         f.score.failure
     )?;

@@ -213,6 +213,16 @@ pub enum Normalization {
     Ratio { baseline: f64 },
 }
 
+impl Direction {
+    /// "higher is better" / "lower is better".
+    pub fn word(self) -> &'static str {
+        match self {
+            Direction::Higher => "higher is better",
+            Direction::Lower => "lower is better",
+        }
+    }
+}
+
 impl Normalization {
     pub fn apply(&self, raw: f64) -> f64 {
         match *self {

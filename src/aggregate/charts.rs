@@ -47,12 +47,6 @@ fn colour(i: usize) -> RGBColor {
     C[i % C.len()]
 }
 
-fn dir_word(d: Direction) -> &'static str {
-    match d {
-        Direction::Higher => "higher is better",
-        Direction::Lower => "lower is better",
-    }
-}
 
 /// Draw with `f` into `stem.svg` and `stem.png` (each written to a temp file, then renamed).
 fn render(stem: &Path, size: (u32, u32), f: &dyn Fn(Area) -> Result<(), DynErr>) -> Result<Vec<PathBuf>, ChartError> {
@@ -130,7 +124,7 @@ where
     };
     chart
         .configure_mesh()
-        .x_desc(format!("τ: normalized {metric} ({})", dir_word(direction)))
+        .x_desc(format!("τ: normalized {metric} ({})", direction.word()))
         .y_desc(format!("importance mass with {rel}"))
         .label_style(("sans-serif", 14))
         .axis_desc_style(("sans-serif", 16))
@@ -179,7 +173,7 @@ where
             .build_cartesian_2d(lo..hi, 0.0..ymax)?;
         chart
             .configure_mesh()
-            .x_desc(format!("normalized {metric} ({})", dir_word(direction)))
+            .x_desc(format!("normalized {metric} ({})", direction.word()))
             .y_desc("point MDPs")
             .y_label_formatter(&|y| format!("{y:.0}"))
             .label_style(("sans-serif", 13))
@@ -223,7 +217,7 @@ where
             .configure_mesh()
             .x_desc("budget K (point MDPs trained, log scale)")
             .x_label_formatter(&|x| format!("{x:.0}"))
-            .y_desc(format!("estimate, mean ± std ({})", dir_word(direction)))
+            .y_desc(format!("estimate, mean ± std ({})", direction.word()))
             .label_style(("sans-serif", 13))
             .axis_desc_style(("sans-serif", 15))
             .draw()?;

@@ -121,12 +121,6 @@ fn opt(x: Option<f64>, prec: usize) -> String {
     x.map(|v| format!("{v:.prec$}")).unwrap_or_else(|| "—".into())
 }
 
-fn dir_word(d: Direction) -> &'static str {
-    match d {
-        Direction::Higher => "higher is better",
-        Direction::Lower => "lower is better",
-    }
-}
 
 /// Markdown tables (no charts).
 pub fn markdown(h: &Headline) -> String {
@@ -136,7 +130,7 @@ pub fn markdown(h: &Headline) -> String {
         "Family `{}`, normalized score of `{}` ({}); E_R from the {}.\n\n",
         h.family,
         h.metric,
-        dir_word(h.direction),
+        h.direction.word(),
         h.estimate
     ));
     s.push_str(&format!("| method | E_R | {lvl}% interval | weighted median | IQM | failure mass | worst decile | family rank | points | runs |\n"));

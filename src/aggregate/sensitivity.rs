@@ -109,7 +109,7 @@ pub fn analyse(methods: &[String], means: &[Vec<f64>], p: &[f64], z: &[Vec<f64>]
     let nm = methods.len();
     let n = p.len();
 
-    // acc[(w, sel, m)] = (sum, sum of squares, sum |err|) for one budget.
+    // acc[(w, sel, m)] = (Σ dev, Σ dev², Σ |dev|), dev = estimate − E_R, for one budget.
     let run_chunk = |k: usize, reps: std::ops::Range<usize>| -> Vec<[f64; 3]> {
         let mut acc = vec![[0.0; 3]; nw * 3 * nm];
         for r in reps {
@@ -123,11 +123,13 @@ pub fn analyse(methods: &[String], means: &[Vec<f64>], p: &[f64], z: &[Vec<f64>]
                 ];
                 for (si, sel) in sels.iter().enumerate() {
                     for (mi, sm) in means.iter().enumerate() {
-                        let e = super::select::estimate(sel, sm);
+                        // Accumulate deviations from the truth: no cancellation when
+                        // the estimate is (nearly) exact.
+                        let dev = super::select::estimate(sel, sm) - truths[wi][mi];
                         let a = &mut acc[(wi * 3 + si) * nm + mi];
-                        a[0] += e;
-                        a[1] += e * e;
-                        a[2] += (e - truths[wi][mi]).abs();
+                        a[0] += dev;
+                        a[1] += dev * dev;
+                        a[2] += dev.abs();
                     }
                 }
             }
@@ -172,8 +174,9 @@ pub fn analyse(methods: &[String], means: &[Vec<f64>], p: &[f64], z: &[Vec<f64>]
             for (si, sel) in SelMethod::ALL.iter().enumerate() {
                 for (mi, m) in methods.iter().enumerate() {
                     let [sum, sq, abs] = results[bi][(wi * 3 + si) * nm + mi];
-                    let mean = sum / r;
-                    let var = if params.reps > 1 { ((sq - r * mean * mean) / (r - 1.0)).max(0.0) } else { 0.0 };
+                    let dev = sum / r;
+                    let mean = truths[wi][mi] + dev;
+                    let var = if params.reps > 1 { ((sq - r * dev * dev) / (r - 1.0)).max(0.0) } else { 0.0 };
                     rows.push(SensRow {
                         weighting: *w,
                         selection: *sel,

@@ -192,7 +192,7 @@ mod tests {
         let s = [0.0, 1.0, 0.5];
         assert!((worst_decile(&p, &s, Direction::Higher) - (0.05 * 0.0 + 0.05 * 0.5) / 0.1).abs() < 1e-12);
         assert!((worst_decile(&p, &s, Direction::Lower) - (0.05 * 1.0 + 0.05 * 0.5) / 0.1).abs() < 1e-12);
-        assert_eq!(failure_mass(&p, &s, &score(Direction::Higher, 0.5)), 0.95);
+        assert!((failure_mass(&p, &s, &score(Direction::Higher, 0.5)) - 0.95).abs() < 1e-12);
         assert_eq!(failure_mass(&p, &s, &score(Direction::Lower, 1.0)), 0.05);
     }
 
