@@ -452,11 +452,6 @@ impl Family {
                     return Err(bad(format!("{at}.target.factor = {factor}: must be positive")));
                 }
             }
-            if f.log_scale {
-                if let Some(v) = values.iter().find(|v| **v <= 0.0) {
-                    return Err(bad(format!("{at}: log_scale needs positive values, found {v}")));
-                }
-            }
             features.push(Feature {
                 name: f.name.clone(),
                 unit: f.unit.clone(),

@@ -61,6 +61,17 @@ pub enum Obj {
     Actuator,
 }
 
+impl Obj {
+    fn mj_type(self) -> c_int {
+        (match self {
+            Obj::Body => sys::mjOBJ_BODY,
+            Obj::Joint => sys::mjOBJ_JOINT,
+            Obj::Geom => sys::mjOBJ_GEOM,
+            Obj::Actuator => sys::mjOBJ_ACTUATOR,
+        }) as c_int
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum MjError {
     #[error("MuJoCo rejected the model: {0}")]
@@ -274,28 +285,16 @@ impl Model {
 
     /// Id of a named object, or None.
     pub fn id(&self, obj: Obj, name: &str) -> Option<usize> {
-        let t = match obj {
-            Obj::Body => sys::mjOBJ_BODY,
-            Obj::Joint => sys::mjOBJ_JOINT,
-            Obj::Geom => sys::mjOBJ_GEOM,
-            Obj::Actuator => sys::mjOBJ_ACTUATOR,
-        };
         let c = CString::new(name).ok()?;
         // SAFETY: valid model and NUL-terminated name.
-        let id = unsafe { sys::mj_name2id(self.ptr.as_ptr(), t as c_int, c.as_ptr()) };
+        let id = unsafe { sys::mj_name2id(self.ptr.as_ptr(), obj.mj_type(), c.as_ptr()) };
         (id >= 0).then_some(id as usize)
     }
 
     /// Name of an object by id ("" when unnamed).
     pub fn name(&self, obj: Obj, id: usize) -> String {
-        let t = match obj {
-            Obj::Body => sys::mjOBJ_BODY,
-            Obj::Joint => sys::mjOBJ_JOINT,
-            Obj::Geom => sys::mjOBJ_GEOM,
-            Obj::Actuator => sys::mjOBJ_ACTUATOR,
-        };
         // SAFETY: valid model; MuJoCo returns NULL for an unnamed or out-of-range id.
-        let p = unsafe { sys::mj_id2name(self.ptr.as_ptr(), t as c_int, id as c_int) };
+        let p = unsafe { sys::mj_id2name(self.ptr.as_ptr(), obj.mj_type(), id as c_int) };
         if p.is_null() {
             String::new()
         } else {
