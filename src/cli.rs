@@ -428,7 +428,7 @@ pub fn run() -> Result<()> {
         }
         Cmd::Profile { table, reps, out: dir } => {
             let l = table.load()?;
-            let (profiles, hists) = profiles_and_histograms(&l.table, reps, table.seed)?;
+            let (profiles, hists, means) = profiles_and_histograms(&l.table, reps, table.seed)?;
             let f = &l.table.family;
             writeln!(out, "weighted performance profile of `{}` ({}):", f.score.metric, f.score.direction.word())?;
             write!(out, "{:>10}", "tau")?;
@@ -444,7 +444,6 @@ pub fn run() -> Result<()> {
                 }
                 writeln!(out)?;
             }
-            let means: Vec<Vec<f64>> = (0..l.table.methods.len()).map(|m| l.table.complete_means(m)).collect::<Result<_, _>>()?;
             let pairs = dominance_pairs(&l.table.methods, &l.table.importance, &means, f.score.direction);
             if pairs.is_empty() {
                 writeln!(out, "no method stochastically dominates another")?;
@@ -462,7 +461,7 @@ pub fn run() -> Result<()> {
             let l = table.load()?;
             let f = &l.table.family;
             let h = report::headline(&l.table, &l.estimate, reps, 0.95, table.seed)?;
-            let (profiles, hists) = profiles_and_histograms(&l.table, 500, table.seed)?;
+            let (profiles, hists, _) = profiles_and_histograms(&l.table, 500, table.seed)?;
             charts::profile_chart(&dir.join("profile"), &f.name, &f.score.metric, f.score.direction, &profiles)?;
             charts::histogram_chart(&dir.join("histogram"), &f.name, &f.score.metric, f.score.direction, &l.table.methods, &hists)?;
             // Sensitivity needs full-family scores; skip it for a selection.
@@ -541,7 +540,8 @@ fn sensitivity_csv(rows: &[SensRow]) -> Result<String, Error> {
     Ok(String::from_utf8(w.into_inner().map_err(|e| Error::Usage(e.to_string()))?).expect("utf-8"))
 }
 
-fn profiles_and_histograms(t: &ScoreTable, reps: usize, seed: u64) -> Result<(Vec<Profile>, Vec<Histogram>), Error> {
+/// Profiles and histograms of every method, with the per-point means they used.
+fn profiles_and_histograms(t: &ScoreTable, reps: usize, seed: u64) -> Result<(Vec<Profile>, Vec<Histogram>, Vec<Vec<f64>>), Error> {
     let means = all_means(t)?;
     let all = means.iter().flatten().copied();
     let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
@@ -552,7 +552,7 @@ fn profiles_and_histograms(t: &ScoreTable, reps: usize, seed: u64) -> Result<(Ve
         .map(|m| profile(&t.methods[m], &t.importance, &t.scores[m], &means[m], d, &taus, reps, 0.95, seed.wrapping_add(m as u64)))
         .collect();
     let hists = means.iter().map(|s| histogram(&t.importance, s, lo, hi, 20)).collect();
-    Ok((profiles, hists))
+    Ok((profiles, hists, means))
 }
 
 fn report_markdown(t: &ScoreTable, h: &report::Headline, sens: Option<&[SensRow]>, sens_reps: usize) -> String {
