@@ -15,6 +15,18 @@ fn main() {
     }
     println!("cargo:rustc-link-lib=dylib=mujoco");
 
+    // torch-sys links libtorch but sets no RUNPATH: carry it in our binaries so
+    // users never need LD_LIBRARY_PATH. torch-sys exports the directory to direct
+    // dependents as DEP_TCH_LIBTORCH_LIB (its `links = "tch"`).
+    println!("cargo:rerun-if-env-changed=DEP_TCH_LIBTORCH_LIB");
+    match env::var("DEP_TCH_LIBTORCH_LIB") {
+        Ok(dir) => println!("cargo:rustc-link-arg=-Wl,-rpath,{dir}"),
+        Err(_) => panic!(
+            "torch-sys did not report its libtorch directory: build through scripts/setup.sh \
+             (LIBTORCH_USE_PYTORCH=1 with the project's .venv active)"
+        ),
+    }
+
     // The allowlist keeps math.h's constants (FP_NAN, …) out: without it they collide.
     let bindings = bindgen::Builder::default()
         .header(HEADER)

@@ -27,4 +27,12 @@ if ! "$VENV/bin/python" -c "import mujoco" >/dev/null 2>&1; then
   echo "setup: installing the PyPI mujoco into $VENV"
   "$VENV/bin/pip" install -q --disable-pip-version-check "mujoco>=3" numpy
 fi
+if ! "$VENV/bin/python" -c "import torch" >/dev/null 2>&1; then
+  echo "setup: installing PyPI torch==2.13.0 into $VENV (libtorch for tch; large download)"
+  "$VENV/bin/pip" install -q --disable-pip-version-check "torch==2.13.0"
+fi
 export FAMJOCO_PYTHON="$VENV/bin/python"
+# tch's build finds libtorch through the active Python's torch package.
+export VIRTUAL_ENV="$VENV"
+export PATH="$VENV/bin:$PATH"
+export LIBTORCH_USE_PYTORCH=1

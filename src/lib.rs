@@ -7,6 +7,7 @@
 //! - [`tasks`]: observation, action, reward and task metrics per task.
 //! - [`evaluate`]: episodes and scores.
 
+pub mod agents;
 pub mod aggregate;
 pub mod cli;
 pub mod evaluate;

@@ -1,0 +1,229 @@
+//! Deep-RL agents on libtorch, one readable file per algorithm in the CleanRL manner:
+//! [`sac`], [`td3`], [`ppo`], [`trpo`]. Each file starts with its documented
+//! hyper-parameter struct, then its networks, its update, and its training loop.
+//!
+//! Shared parts: [`nets`] (MLPs, polyak averaging, finiteness checks), [`buffer`]
+//! (replay with termination vs truncation), [`rollout`] (on-policy storage and GAE),
+//! [`normalize`] (running observation / reward statistics), [`policy`] (the trained,
+//! deterministic policy as saved with every job and evaluated without torch).
+
+pub mod buffer;
+pub mod nets;
+pub mod normalize;
+pub mod policy;
+pub mod ppo;
+pub mod rollout;
+pub mod sac;
+pub mod td3;
+pub mod trpo;
+
+use crate::tasks::Env;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// The methods `famjoco run` trains.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    Sac,
+    Td3,
+    Ppo,
+    Trpo,
+}
+
+impl Method {
+    pub const ALL: [Method; 4] = [Method::Sac, Method::Td3, Method::Ppo, Method::Trpo];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Sac => "sac",
+            Method::Td3 => "td3",
+            Method::Ppo => "ppo",
+            Method::Trpo => "trpo",
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<Method, AgentError> {
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name() == s.trim().to_ascii_lowercase())
+            .ok_or_else(|| AgentError::UnknownMethod(s.to_string()))
+    }
+}
+
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    #[error("unknown method `{0}` (known: sac, td3, ppo, trpo)")]
+    UnknownMethod(String),
+    /// A hyper-parameter file or `--set` override that does not fit the method.
+    #[error("{source_name}: {msg}")]
+    Config { source_name: String, msg: String },
+    /// NaN or inf in a loss, a network output or the environment.
+    #[error("{0}")]
+    Diverged(String),
+    #[error("saved policy {file}: {msg}")]
+    Policy { file: String, msg: String },
+    #[error("torch: {0}")]
+    Torch(#[from] tch::TchError),
+}
+
+/// The hyper-parameters of one method.
+#[derive(Debug, Clone)]
+pub enum Hyper {
+    Sac(sac::Config),
+    Td3(td3::Config),
+    Ppo(ppo::Config),
+    Trpo(trpo::Config),
+}
+
+impl Hyper {
+    pub fn defaults(m: Method) -> Hyper {
+        match m {
+            Method::Sac => Hyper::Sac(Default::default()),
+            Method::Td3 => Hyper::Td3(Default::default()),
+            Method::Ppo => Hyper::Ppo(Default::default()),
+            Method::Trpo => Hyper::Trpo(Default::default()),
+        }
+    }
+
+    pub fn method(&self) -> Method {
+        match self {
+            Hyper::Sac(_) => Method::Sac,
+            Hyper::Td3(_) => Method::Td3,
+            Hyper::Ppo(_) => Method::Ppo,
+            Hyper::Trpo(_) => Method::Trpo,
+        }
+    }
+
+    /// Defaults, overridden by a table (`[sac]` of a hyper-parameter file), then by
+    /// `key=value` pairs (values in TOML syntax). Unknown keys and wrong types are
+    /// errors naming `source_name`.
+    pub fn resolve(
+        m: Method,
+        table: Option<(&str, &toml::Table)>,
+        sets: &[(String, String)],
+    ) -> Result<Hyper, AgentError> {
+        let defaults = match Hyper::defaults(m) {
+            Hyper::Sac(c) => toml::Value::try_from(c),
+            Hyper::Td3(c) => toml::Value::try_from(c),
+            Hyper::Ppo(c) => toml::Value::try_from(c),
+            Hyper::Trpo(c) => toml::Value::try_from(c),
+        };
+        let mut value = match defaults {
+            Ok(toml::Value::Table(t)) => t,
+            _ => unreachable!("hyper-parameter structs serialize to tables"),
+        };
+        let mut source_name = "defaults".to_string();
+        if let Some((file, t)) = table {
+            for (k, v) in t {
+                value.insert(k.clone(), v.clone());
+            }
+            source_name = format!("{file} [{}]", m.name());
+        }
+        for (k, v) in sets {
+            let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("x = {v}"))
+                .ok()
+                .and_then(|mut t| t.remove("x"))
+                // A bare word is taken as a string.
+                .unwrap_or_else(|| toml::Value::String(v.clone()));
+            value.insert(k.clone(), parsed);
+            source_name = format!("--set {}.{k}={v}", m.name());
+        }
+        let bad = |e: toml::de::Error| AgentError::Config {
+            source_name: source_name.clone(),
+            msg: format!("{} hyper-parameters: {}", m.name(), e.message()),
+        };
+        let v = toml::Value::Table(value);
+        let h = match m {
+            Method::Sac => Hyper::Sac(v.try_into().map_err(bad)?),
+            Method::Td3 => Hyper::Td3(v.try_into().map_err(bad)?),
+            Method::Ppo => Hyper::Ppo(v.try_into().map_err(bad)?),
+            Method::Trpo => Hyper::Trpo(v.try_into().map_err(bad)?),
+        };
+        h.validate().map_err(|msg| AgentError::Config { source_name, msg: format!("{} hyper-parameters: {msg}", m.name()) })?;
+        Ok(h)
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        match self {
+            Hyper::Sac(c) => c.validate(),
+            Hyper::Td3(c) => c.validate(),
+            Hyper::Ppo(c) => c.validate(),
+            Hyper::Trpo(c) => c.validate(),
+        }
+    }
+
+    fn as_serializable(&self) -> serde_json::Value {
+        match self {
+            Hyper::Sac(c) => serde_json::to_value(c),
+            Hyper::Td3(c) => serde_json::to_value(c),
+            Hyper::Ppo(c) => serde_json::to_value(c),
+            Hyper::Trpo(c) => serde_json::to_value(c),
+        }
+        .expect("hyper-parameters serialize")
+    }
+
+    /// The hyper-parameters as written into every result.
+    pub fn to_json(&self) -> serde_json::Value {
+        self.as_serializable()
+    }
+}
+
+/// Receives what training produces, for the progress bar and recordings.
+pub trait Observer {
+    /// Environment steps taken so far.
+    fn steps(&mut self, _done: u64) {}
+    /// A training episode ended at `step` with return `ret`.
+    fn episode(&mut self, _step: u64, _ret: f64, _len: usize) {}
+    /// Named scalars (losses, temperature, KL, …) at `step`.
+    fn scalars(&mut self, _step: u64, _values: &[(&'static str, f64)]) {}
+}
+
+/// An observer that ignores everything.
+pub struct Quiet;
+impl Observer for Quiet {}
+
+/// What training leaves behind.
+pub struct Trained {
+    /// The deterministic policy, as evaluated and saved.
+    pub policy: policy::Policy,
+    /// Every network's parameters (actor, critics, targets, temperature), for saving.
+    pub state: Vec<(String, tch::Tensor)>,
+    pub episodes: usize,
+    pub env_steps: u64,
+    pub updates: u64,
+}
+
+/// Where and how to train.
+#[derive(Debug, Clone, Copy)]
+pub struct TrainSpec {
+    pub steps: u64,
+    pub seed: u64,
+    pub device: tch::Device,
+}
+
+/// Train `hyper`'s method on `env` for `spec.steps` environment steps.
+pub fn train(hyper: &Hyper, env: &mut Env, spec: TrainSpec, obs: &mut dyn Observer) -> Result<Trained, AgentError> {
+    tch::manual_seed(spec.seed as i64);
+    match hyper {
+        Hyper::Sac(c) => sac::train(c, env, spec, obs),
+        Hyper::Td3(c) => td3::train(c, env, spec, obs),
+        Hyper::Ppo(c) => ppo::train(c, env, spec, obs),
+        Hyper::Trpo(c) => trpo::train(c, env, spec, obs),
+    }
+}
+
+/// Fail with `Diverged` when an observation left the finite numbers.
+pub(crate) fn check_obs(obs: &[f32], step: u64) -> Result<(), AgentError> {
+    if obs.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(AgentError::Diverged(format!("the environment returned a non-finite observation at step {step}")))
+    }
+}

@@ -1,0 +1,278 @@
+//! Proximal Policy Optimization (Schulman et al. 2017), top to bottom:
+//! hyper-parameters, networks, the update, the training loop. Follows
+//! Stable-Baselines3's `PPO` with `VecNormalize` (and CleanRL's
+//! `ppo_continuous_action.py`): separate tanh MLPs for the Gaussian policy mean and
+//! the value, a state-independent log standard deviation, GAE, the clipped surrogate,
+//! observation and reward normalization with running statistics.
+//!
+//! Rollouts run the policy mean on the host (see [`Collector`]); the update runs on
+//! libtorch in minibatches.
+
+use super::nets::{self, finite, gaussian_entropy, gaussian_log_prob, Act, Mlp, MlpInit};
+use super::normalize::{ObsNorm, RewardNorm};
+use super::policy::{Output, Policy};
+use super::rollout::{gae, Collector};
+use super::{AgentError, Observer, TrainSpec, Trained};
+use crate::tasks::Env;
+use rand::rngs::StdRng;
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use serde::{Deserialize, Serialize};
+use tch::nn::{self, OptimizerConfig};
+use tch::{Device, Kind, Tensor};
+
+/// PPO hyper-parameters. Defaults are Stable-Baselines3's `PPO` for MuJoCo.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// Hidden layer sizes of the policy and of the value network.
+    pub hidden: Vec<i64>,
+    pub lr: f64,
+    /// Environment steps per rollout.
+    pub n_steps: usize,
+    /// Minibatch size and passes over each rollout.
+    pub batch_size: usize,
+    pub n_epochs: usize,
+    pub gamma: f64,
+    pub gae_lambda: f64,
+    /// Clip of the probability ratio.
+    pub clip_range: f64,
+    /// Weight of the entropy bonus (SB3 and CleanRL use 0 on MuJoCo).
+    pub ent_coef: f64,
+    pub vf_coef: f64,
+    /// Gradient-norm clip of each update.
+    pub max_grad_norm: f64,
+    pub normalize_advantage: bool,
+    /// Running-statistics normalization of observations and rewards, and their clips.
+    pub norm_obs: bool,
+    pub norm_reward: bool,
+    pub clip_obs: f64,
+    pub clip_reward: f64,
+    /// Initial log standard deviation of the policy.
+    pub log_std_init: f64,
+    /// Stop an update's epochs early when the approximate KL exceeds 1.5 × this.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target_kl: Option<f64>,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            hidden: vec![64, 64],
+            lr: 3e-4,
+            n_steps: 2048,
+            batch_size: 64,
+            n_epochs: 10,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            clip_range: 0.2,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            max_grad_norm: 0.5,
+            normalize_advantage: true,
+            norm_obs: true,
+            norm_reward: true,
+            clip_obs: 10.0,
+            clip_reward: 10.0,
+            log_std_init: 0.0,
+            target_kl: None,
+        }
+    }
+}
+
+impl Config {
+    pub fn validate(&self) -> Result<(), String> {
+        if self.hidden.is_empty() || self.hidden.iter().any(|&h| h < 1) {
+            return Err(format!("hidden = {:?}: give at least one positive layer size", self.hidden));
+        }
+        if self.n_steps < 2 || self.batch_size < 2 || self.n_epochs == 0 {
+            return Err("n_steps and batch_size must be at least 2, n_epochs positive".into());
+        }
+        if !(self.lr > 0.0) || !(self.clip_range > 0.0) || !(self.max_grad_norm > 0.0) {
+            return Err("lr, clip_range and max_grad_norm must be positive".into());
+        }
+        if !(0.0..=1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.gae_lambda) {
+            return Err("gamma and gae_lambda must lie in [0, 1]".into());
+        }
+        Ok(())
+    }
+}
+
+// ---------------------------------------------------------------- networks
+
+/// Optimizer parameter groups: the policy (mean network, log std) and the value network.
+pub(crate) const POLICY_GROUP: usize = 0;
+pub(crate) const VALUE_GROUP: usize = 1;
+
+/// Gaussian policy (tanh MLP mean, state-independent log std) and a separate value MLP.
+pub(crate) struct ActorCritic {
+    pub vs: nn::VarStore,
+    pub pi: Mlp,
+    pub log_std: Tensor,
+    pub vf: Mlp,
+}
+
+impl ActorCritic {
+    pub fn new(device: Device, od: i64, ad: i64, hidden: &[i64], log_std_init: f64) -> ActorCritic {
+        let vs = nn::VarStore::new(device);
+        let mut pi_sizes = vec![od];
+        pi_sizes.extend(hidden);
+        let mut vf_sizes = pi_sizes.clone();
+        pi_sizes.push(ad);
+        vf_sizes.push(1);
+        // SB3's orthogonal initialization: gain 0.01 on the policy output, 1 on the value.
+        let (pg, vg) = (vs.root().set_group(POLICY_GROUP), vs.root().set_group(VALUE_GROUP));
+        let pi = Mlp::new(&(&pg / "pi"), &pi_sizes, Act::Tanh, false, MlpInit::Orthogonal { out_gain: 0.01 });
+        let vf = Mlp::new(&(&vg / "vf"), &vf_sizes, Act::Tanh, false, MlpInit::Orthogonal { out_gain: 1.0 });
+        let log_std = pg.var("log_std", &[ad], nn::Init::Const(log_std_init));
+        ActorCritic { vs, pi, log_std, vf }
+    }
+
+    /// The policy mean network on the host, for rollouts and the saved policy.
+    pub fn host_policy(&self, low: &[f64], high: &[f64]) -> Policy {
+        Policy::from_export(self.pi.export(), Act::Tanh, Output::Clipped, low, high)
+    }
+
+    pub fn std(&self) -> Vec<f32> {
+        nets::to_vec(&self.log_std.exp())
+    }
+}
+
+/// The clipped surrogate loss −E[min(r·A, clip(r, 1 − ε, 1 + ε)·A)].
+pub fn clipped_surrogate(ratio: &Tensor, adv: &Tensor, clip: f64) -> Tensor {
+    let unclipped = adv * ratio;
+    let clipped = adv * ratio.clamp(1.0 - clip, 1.0 + clip);
+    -unclipped.minimum(&clipped).mean(Kind::Float)
+}
+
+/// Standardize advantages (per minibatch, as SB3 does).
+pub(crate) fn standardize(adv: &Tensor) -> Tensor {
+    if adv.size()[0] < 2 {
+        return adv.shallow_clone();
+    }
+    (adv - adv.mean(Kind::Float)) / (adv.std(true) + 1e-8)
+}
+
+// ---------------------------------------------------------------- update
+
+/// Scalars of one PPO update (averaged over its minibatches).
+#[derive(Default)]
+struct Stats {
+    pg: f64,
+    vf: f64,
+    entropy: f64,
+    approx_kl: f64,
+    clip_fraction: f64,
+    n: f64,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn update(c: &Config, ac: &ActorCritic, opt: &mut nn::Optimizer, obs: &Tensor, act: &Tensor, old_logp: &Tensor, adv: &Tensor, ret: &Tensor, rng: &mut StdRng, step: u64) -> Result<Stats, AgentError> {
+    let n = obs.size()[0] as usize;
+    let mut idx: Vec<i64> = (0..n as i64).collect();
+    let mut st = Stats::default();
+    'epochs: for _ in 0..c.n_epochs {
+        idx.shuffle(rng);
+        for chunk in idx.chunks(c.batch_size) {
+            let i = Tensor::from_slice(chunk).to_device(obs.device());
+            let (o, a, lp_old) = (obs.index_select(0, &i), act.index_select(0, &i), old_logp.index_select(0, &i));
+            let mut ad = adv.index_select(0, &i);
+            if c.normalize_advantage {
+                ad = standardize(&ad);
+            }
+            let logp = gaussian_log_prob(&ac.pi.forward(&o), &ac.log_std, &a);
+            let log_ratio = &logp - &lp_old;
+            let ratio = log_ratio.exp();
+            let pg_loss = clipped_surrogate(&ratio, &ad, c.clip_range);
+            let v_loss = ac.vf.forward(&o).mse_loss(&ret.index_select(0, &i), tch::Reduction::Mean);
+            let entropy = gaussian_entropy(&ac.log_std);
+            let loss = &pg_loss - &entropy * c.ent_coef + &v_loss * c.vf_coef;
+            opt.zero_grad();
+            loss.backward();
+            opt.clip_grad_norm(c.max_grad_norm);
+            opt.step();
+
+            st.pg += finite("policy loss", step, &pg_loss)?;
+            st.vf += finite("value loss", step, &v_loss)?;
+            st.entropy += entropy.double_value(&[]);
+            let kl = tch::no_grad(|| ((&ratio - 1.0) - &log_ratio).mean(Kind::Float)).double_value(&[]);
+            st.approx_kl += kl;
+            st.clip_fraction += tch::no_grad(|| (&ratio - 1.0).abs().gt(c.clip_range).to_kind(Kind::Float).mean(Kind::Float)).double_value(&[]);
+            st.n += 1.0;
+            if let Some(t) = c.target_kl {
+                if kl > 1.5 * t {
+                    break 'epochs;
+                }
+            }
+        }
+    }
+    Ok(st)
+}
+
+// ---------------------------------------------------------------- training loop
+
+pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Observer) -> Result<Trained, AgentError> {
+    let (od, ad) = (env.obs_dim(), env.act_dim());
+    let (low, high): (Vec<f64>, Vec<f64>) = { let (l, h) = env.action_bounds(); (l.to_vec(), h.to_vec()) };
+    let dev = spec.device;
+    let ac = ActorCritic::new(dev, od as i64, ad as i64, &c.hidden, c.log_std_init);
+    let mut opt = nn::Adam::default().eps(1e-5).build(&ac.vs, c.lr)?;
+    let mut rng = StdRng::seed_from_u64(spec.seed ^ 0x990);
+    let mut col = Collector::new(
+        env,
+        c.norm_obs.then(|| ObsNorm::new(od, c.clip_obs)),
+        c.norm_reward.then(|| RewardNorm::new(c.gamma, c.clip_reward)),
+    );
+    let (mut done, mut updates) = (0u64, 0u64);
+    while done < spec.steps {
+        let n = c.n_steps.min((spec.steps - done) as usize).max(2);
+        let host = ac.host_policy(&low, &high);
+        let r = col.collect(env, &host, &ac.std(), n, done, &mut rng, observer)?;
+        done += n as u64;
+
+        let (obs, act) = (r.obs_tensor(dev), r.act_tensor(dev));
+        let (values, boot, old_logp) = tch::no_grad(|| {
+            (ac.vf.forward(&obs), ac.vf.forward(&r.boot_tensor(dev)), gaussian_log_prob(&ac.pi.forward(&obs), &ac.log_std, &act))
+        });
+        let values_v = nets::to_vec(&values);
+        let next = r.next_values(&values_v, &nets::to_vec(&boot));
+        let (adv, ret) = gae(&r.rew, &values_v, &next, &r.end, c.gamma as f32, c.gae_lambda as f32);
+        let (adv, ret) = (nets::rows(&adv, 1, dev), nets::rows(&ret, 1, dev));
+        let st = update(c, &ac, &mut opt, &obs, &act, &old_logp, &adv, &ret, &mut rng, done)?;
+        updates += st.n as u64;
+        let k = st.n.max(1.0);
+        observer.scalars(done, &[("loss/policy", st.pg / k), ("loss/value", st.vf / k), ("entropy", st.entropy / k), ("approx_kl", st.approx_kl / k), ("clip_fraction", st.clip_fraction / k), ("std", ac.std().iter().map(|&s| s as f64).sum::<f64>() / ad as f64)]);
+    }
+
+    let mut policy = ac.host_policy(&low, &high);
+    if let Some(n) = &col.obs_norm {
+        let (m, v) = n.frozen();
+        policy.obs_norm = Some((m, v, n.clip as f32));
+    }
+    let mut state = nets::state("actor_critic", &ac.vs);
+    if let Some(n) = &col.obs_norm {
+        state.push(("obs_norm/mean".into(), Tensor::from_slice(&n.rms.mean)));
+        state.push(("obs_norm/var".into(), Tensor::from_slice(&n.rms.var)));
+        state.push(("obs_norm/count".into(), Tensor::from_slice(&[n.rms.count])));
+    }
+    if let Some(n) = &col.rew_norm {
+        state.push(("reward_norm/var".into(), Tensor::from_slice(&n.rms.var)));
+        state.push(("reward_norm/count".into(), Tensor::from_slice(&[n.rms.count])));
+    }
+    Ok(Trained { policy, state, episodes: col.episodes, env_steps: done, updates })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clipped_surrogate_by_hand() {
+        let ratio = Tensor::from_slice(&[0.5f32, 1.1, 1.5, 0.7]);
+        let adv = Tensor::from_slice(&[1.0f32, 2.0, 1.0, -1.0]);
+        // min(r·A, clip(r)·A): min(0.5, 0.8) = 0.5; min(2.2, 2.2) = 2.2;
+        // min(1.5, 1.2) = 1.2; min(−0.7, −0.8) = −0.8.
+        let want = -(0.5 + 2.2 + 1.2 - 0.8) / 4.0;
+        assert!((clipped_surrogate(&ratio, &adv, 0.2).double_value(&[]) - want).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,218 @@
+//! On-policy rollout storage and generalized advantage estimation, shared by PPO and
+//! TRPO. An episode end is either a termination (no bootstrap: the next value is 0) or
+//! a truncation by the time limit (bootstrap from the value of the true final state).
+
+use super::nets::rows;
+use super::normalize::{ObsNorm, RewardNorm};
+use super::policy::Policy;
+use super::{check_obs, AgentError, Observer};
+use crate::tasks::Env;
+use rand::rngs::StdRng;
+use rand::Rng;
+use rand_distr::StandardNormal;
+use tch::{Device, Tensor};
+
+/// One rollout of `n` steps (observations as the agent saw them, i.e. normalized).
+pub struct Rollout {
+    pub od: usize,
+    pub ad: usize,
+    pub obs: Vec<f32>,
+    pub act: Vec<f32>,
+    pub rew: Vec<f32>,
+    /// The episode ended after this step (terminated or truncated).
+    pub end: Vec<bool>,
+    pub terminated: Vec<bool>,
+    /// Observations to bootstrap from: the final observation of every truncated step,
+    /// and the observation after the rollout's last step when its episode goes on.
+    pub boot: Vec<(usize, Vec<f32>)>,
+}
+
+impl Rollout {
+    pub fn new(n: usize, od: usize, ad: usize) -> Rollout {
+        Rollout {
+            od,
+            ad,
+            obs: Vec::with_capacity(n * od),
+            act: Vec::with_capacity(n * ad),
+            rew: Vec::with_capacity(n),
+            end: Vec::with_capacity(n),
+            terminated: Vec::with_capacity(n),
+            boot: Vec::new(),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.rew.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.rew.is_empty()
+    }
+
+    pub fn push(&mut self, obs: &[f32], act: &[f32], rew: f32, terminated: bool, truncated: bool) {
+        self.obs.extend_from_slice(obs);
+        self.act.extend_from_slice(act);
+        self.rew.push(rew);
+        self.end.push(terminated || truncated);
+        self.terminated.push(terminated);
+    }
+
+    pub fn obs_tensor(&self, device: Device) -> Tensor {
+        rows(&self.obs, self.od, device)
+    }
+    pub fn act_tensor(&self, device: Device) -> Tensor {
+        rows(&self.act, self.ad, device)
+    }
+
+    pub fn boot_tensor(&self, device: Device) -> Tensor {
+        let flat: Vec<f32> = self.boot.iter().flat_map(|(_, o)| o.iter().copied()).collect();
+        rows(&flat, self.od, device)
+    }
+
+    /// The value of the state after each step: the next step's value inside an episode,
+    /// 0 after a termination, V(final observation) after a truncation or at the end of
+    /// the rollout. `values` holds V(obs_t); `boot_values` the values of `self.boot`.
+    pub fn next_values(&self, values: &[f32], boot_values: &[f32]) -> Vec<f32> {
+        let n = self.len();
+        let mut next = vec![0f32; n];
+        for t in 0..n {
+            if !self.end[t] && t + 1 < n {
+                next[t] = values[t + 1];
+            }
+        }
+        for ((t, _), v) in self.boot.iter().zip(boot_values) {
+            if !self.terminated[*t] {
+                next[*t] = *v;
+            }
+        }
+        next
+    }
+}
+
+/// Collects rollouts with a diagonal-Gaussian policy whose mean network runs on the
+/// host (the weights are fixed during a rollout, so no torch call per step), keeping the
+/// environment's episode and the normalization statistics across rollouts.
+pub struct Collector {
+    /// The current observation, normalized.
+    cur: Vec<f32>,
+    raw: Vec<f32>,
+    pub obs_norm: Option<ObsNorm>,
+    pub rew_norm: Option<RewardNorm>,
+    pub episodes: usize,
+}
+
+impl Collector {
+    pub fn new(env: &mut Env, obs_norm: Option<ObsNorm>, rew_norm: Option<RewardNorm>) -> Collector {
+        let od = env.obs_dim();
+        let mut c = Collector { cur: vec![0.0; od], raw: vec![0.0; od], obs_norm, rew_norm, episodes: 0 };
+        env.reset(&mut c.raw);
+        c.observe_new();
+        c
+    }
+
+    /// Normalize a freshly observed `raw` into `cur`, updating the statistics.
+    fn observe_new(&mut self) {
+        match &mut self.obs_norm {
+            Some(n) => n.update_normalize(&self.raw, &mut self.cur),
+            None => self.cur.copy_from_slice(&self.raw),
+        }
+    }
+
+    /// `n` steps with actions mean(obs) + std·ε (stored unclipped, clipped by the
+    /// environment). `step0` is the number of environment steps before this rollout.
+    pub fn collect(&mut self, env: &mut Env, mean: &Policy, std: &[f32], n: usize, step0: u64, rng: &mut StdRng, observer: &mut dyn Observer) -> Result<Rollout, AgentError> {
+        let (od, ad) = (env.obs_dim(), env.act_dim());
+        let mut r = Rollout::new(n, od, ad);
+        let mut act = vec![0f32; ad];
+        for t in 0..n {
+            let m = mean.forward(&self.cur);
+            for k in 0..ad {
+                let e: f32 = rng.sample(StandardNormal);
+                act[k] = m[k] + std[k] * e;
+            }
+            let s = env.step(&act, &mut self.raw);
+            let step = step0 + t as u64 + 1;
+            check_obs(&self.raw, step)?;
+            let end = s.terminated || s.truncated;
+            let rew = match &mut self.rew_norm {
+                Some(rn) => rn.normalize(s.reward, end),
+                None => s.reward,
+            } as f32;
+            r.push(&self.cur, &act, rew, s.terminated, s.truncated);
+            if end {
+                if s.truncated {
+                    let mut fin = vec![0f32; od];
+                    match &self.obs_norm {
+                        Some(on) => on.normalize(&self.raw, &mut fin),
+                        None => fin.copy_from_slice(&self.raw),
+                    }
+                    r.boot.push((t, fin));
+                }
+                let ep = env.episode();
+                observer.episode(step, ep.ret, ep.steps);
+                self.episodes += 1;
+                env.reset(&mut self.raw);
+            }
+            self.observe_new();
+            observer.steps(step);
+        }
+        if !r.end[n - 1] {
+            r.boot.push((n - 1, self.cur.clone()));
+        }
+        Ok(r)
+    }
+}
+
+/// Generalized advantage estimation. `next_values[t]` is the value of the state after
+/// step t (see [`Rollout::next_values`]), `end[t]` whether an episode ended after step t.
+/// Returns (advantages, returns = advantages + values).
+pub fn gae(rew: &[f32], values: &[f32], next_values: &[f32], end: &[bool], gamma: f32, lambda: f32) -> (Vec<f32>, Vec<f32>) {
+    let n = rew.len();
+    let mut adv = vec![0f32; n];
+    let mut running = 0f32;
+    for t in (0..n).rev() {
+        let delta = rew[t] + gamma * next_values[t] - values[t];
+        // The sum of discounted TD errors restarts at every episode boundary.
+        let carry = if end[t] { 0.0 } else { running };
+        running = delta + gamma * lambda * carry;
+        adv[t] = running;
+    }
+    let ret = adv.iter().zip(values).map(|(a, v)| a + v).collect();
+    (adv, ret)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gae_by_hand_with_a_truncation_and_a_termination() {
+        // Steps 0,1: episode truncated after step 1 (bootstrap V(final) = 10).
+        // Steps 2,3: terminated after step 3 (no bootstrap).
+        // Step 4: rollout ends mid-episode (bootstrap V(next) = 4).
+        let mut r = Rollout::new(5, 1, 1);
+        for t in 0..5 {
+            r.push(&[t as f32], &[0.0], 1.0, t == 3, t == 1);
+        }
+        r.boot = vec![(1, vec![0.0]), (4, vec![0.0])];
+        let values = [1.0, 2.0, 3.0, 2.0, 5.0];
+        let next = r.next_values(&values, &[10.0, 4.0]);
+        assert_eq!(next, vec![2.0, 10.0, 2.0, 0.0, 4.0]);
+        let (g, l) = (0.5f32, 0.8f32);
+        let (adv, ret) = gae(&r.rew, &values, &next, &r.end, g, l);
+        // δ_t = r + γ V' − V
+        let d = [1.0 + 0.5 * 2.0 - 1.0, 1.0 + 0.5 * 10.0 - 2.0, 1.0 + 0.5 * 2.0 - 3.0, 1.0 - 2.0, 1.0 + 0.5 * 4.0 - 5.0];
+        let want = [d[0] + g * l * d[1], d[1], d[2] + g * l * d[3], d[3], d[4]];
+        for t in 0..5 {
+            assert!((adv[t] - want[t]).abs() < 1e-6, "t={t}: {} vs {}", adv[t], want[t]);
+            assert!((ret[t] - (want[t] + values[t])).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn lambda_one_gives_discounted_returns_to_go() {
+        let rew = [1.0, 1.0, 1.0];
+        let values = [0.0; 3];
+        let (adv, _) = gae(&rew, &values, &[0.0; 3], &[false, false, true], 0.9, 1.0);
+        assert!((adv[0] - (1.0 + 0.9 + 0.81)).abs() < 1e-6);
+    }
+}

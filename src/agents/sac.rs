@@ -1,0 +1,367 @@
+//! Soft Actor-Critic (Haarnoja et al. 2018, with the automatic temperature of the
+//! "SAC and applications" version), written top to bottom: hyper-parameters, networks,
+//! the update, the training loop. Follows Stable-Baselines3's `SAC` (and CleanRL's
+//! `sac_continuous_action.py`): twin Q networks with polyak-averaged targets, a
+//! tanh-squashed Gaussian actor, the temperature tuned towards an entropy of −|A|.
+//!
+//! Actions live in [−1, 1] inside the agent (replay, critics) and are mapped affinely
+//! onto the actuators' control range when stepping the environment.
+
+use super::buffer::{Batch, Replay};
+use super::nets::{self, finite, polyak, Act, Mlp, MlpInit};
+use super::policy::{scale_unit, Output, Policy};
+use super::{check_obs, AgentError, Observer, TrainSpec, Trained};
+use crate::tasks::Env;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+use tch::nn::{self, Module, OptimizerConfig};
+use tch::{Device, Kind, Tensor};
+
+/// SAC hyper-parameters. Defaults are Stable-Baselines3's `SAC` for MuJoCo (with
+/// CleanRL's 5 000 learning starts).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// Hidden layer sizes of the actor and of each Q network.
+    pub hidden: Vec<i64>,
+    /// Adam learning rate of actor, critics and temperature.
+    pub lr: f64,
+    /// Replay capacity (transitions).
+    pub buffer_size: usize,
+    /// Uniform-random actions for this many steps before the first update.
+    pub learning_starts: u64,
+    pub batch_size: usize,
+    /// Polyak coefficient of the target critics.
+    pub tau: f64,
+    pub gamma: f64,
+    /// Environment steps between update phases, and updates per phase.
+    pub train_freq: u64,
+    pub gradient_steps: u64,
+    /// Fixed temperature α; when absent, α is learned (initial value `alpha_init`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub alpha: Option<f64>,
+    pub alpha_init: f64,
+    /// Entropy target of the learned temperature; when absent, −|A|.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target_entropy: Option<f64>,
+    /// Clamp of the actor's log standard deviation (SB3: [−20, 2]).
+    pub log_std_min: f64,
+    pub log_std_max: f64,
+    /// Loss scalars are reported every this many updates.
+    pub log_every: u64,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            hidden: vec![256, 256],
+            lr: 3e-4,
+            buffer_size: 1_000_000,
+            learning_starts: 5_000,
+            batch_size: 256,
+            tau: 0.005,
+            gamma: 0.99,
+            train_freq: 1,
+            gradient_steps: 1,
+            alpha: None,
+            alpha_init: 1.0,
+            target_entropy: None,
+            log_std_min: -20.0,
+            log_std_max: 2.0,
+            log_every: 1000,
+        }
+    }
+}
+
+impl Config {
+    pub fn validate(&self) -> Result<(), String> {
+        if self.hidden.is_empty() || self.hidden.iter().any(|&h| h < 1) {
+            return Err(format!("hidden = {:?}: give at least one positive layer size", self.hidden));
+        }
+        if !(self.lr > 0.0) || !(0.0..=1.0).contains(&self.tau) || !(0.0..=1.0).contains(&self.gamma) {
+            return Err("lr must be positive, tau and gamma in [0, 1]".into());
+        }
+        if self.batch_size == 0 || self.buffer_size == 0 || self.train_freq == 0 || self.log_every == 0 {
+            return Err("batch_size, buffer_size, train_freq and log_every must be positive".into());
+        }
+        if let Some(a) = self.alpha {
+            if !(a >= 0.0) {
+                return Err(format!("alpha = {a}: must be non-negative"));
+            }
+        }
+        if !(self.alpha_init > 0.0) {
+            return Err(format!("alpha_init = {}: must be positive", self.alpha_init));
+        }
+        Ok(())
+    }
+}
+
+// ---------------------------------------------------------------- networks
+
+/// Gaussian actor: a ReLU trunk, then mean and log-std heads.
+struct Actor {
+    trunk: Mlp,
+    mean: nn::Linear,
+    log_std: nn::Linear,
+    log_std_min: f64,
+    log_std_max: f64,
+}
+
+impl Actor {
+    fn new(p: &nn::Path, od: i64, ad: i64, c: &Config) -> Actor {
+        let mut sizes = vec![od];
+        sizes.extend(&c.hidden);
+        let h = *c.hidden.last().unwrap();
+        Actor {
+            trunk: Mlp::new(&(p / "trunk"), &sizes, Act::Relu, true, MlpInit::Torch),
+            mean: nn::linear(p / "mean", h, ad, Default::default()),
+            log_std: nn::linear(p / "log_std", h, ad, Default::default()),
+            log_std_min: c.log_std_min,
+            log_std_max: c.log_std_max,
+        }
+    }
+
+    /// (mean, log std) of the pre-squash Gaussian.
+    fn dist(&self, obs: &Tensor) -> (Tensor, Tensor) {
+        let h = self.trunk.forward(obs);
+        (self.mean.forward(&h), self.log_std.forward(&h).clamp(self.log_std_min, self.log_std_max))
+    }
+
+    /// A reparameterized sample in [−1, 1] and its log-probability.
+    fn sample(&self, obs: &Tensor) -> (Tensor, Tensor) {
+        let (mean, log_std) = self.dist(obs);
+        let eps = mean.randn_like();
+        squashed_gaussian(&mean, &log_std, &eps)
+    }
+
+    /// The deterministic policy (tanh of the mean) for evaluation and saving.
+    fn export(&self, low: &[f64], high: &[f64]) -> Policy {
+        let mut ex = self.trunk.export();
+        let (out, inp) = self.mean.ws.size2().unwrap();
+        ex.push((nets::to_vec(&self.mean.ws), nets::to_vec(self.mean.bs.as_ref().unwrap()), out as usize, inp as usize));
+        Policy::from_export(ex, Act::Relu, Output::TanhScaled, low, high)
+    }
+}
+
+/// a = tanh(u), u = mean + std·eps, and log π(a) = log N(u; mean, std) − Σ log(1 − tanh²u),
+/// the change of variables of the squashing. log(1 − tanh²u) is computed in the stable
+/// form 2(log 2 − u − softplus(−2u)) instead of SB3's log(1 − a² + 1e-6).
+pub fn squashed_gaussian(mean: &Tensor, log_std: &Tensor, eps: &Tensor) -> (Tensor, Tensor) {
+    let u = mean + log_std.exp() * eps;
+    let log_normal = (eps.square() * -0.5) - log_std - 0.5 * (2.0 * std::f64::consts::PI).ln();
+    let log_det = (std::f64::consts::LN_2 - &u - (&u * -2.0).softplus()) * 2.0;
+    let logp = (log_normal - log_det).sum_dim_intlist(-1, true, Kind::Float);
+    (u.tanh(), logp)
+}
+
+/// Twin Q networks Q(s, a) and their polyak-averaged targets.
+struct Critics {
+    vs: nn::VarStore,
+    q1: Mlp,
+    q2: Mlp,
+}
+
+impl Critics {
+    fn new(device: Device, od: i64, ad: i64, c: &Config) -> Critics {
+        let vs = nn::VarStore::new(device);
+        let mut sizes = vec![od + ad];
+        sizes.extend(&c.hidden);
+        sizes.push(1);
+        let q1 = Mlp::new(&(vs.root() / "q1"), &sizes, Act::Relu, false, MlpInit::Torch);
+        let q2 = Mlp::new(&(vs.root() / "q2"), &sizes, Act::Relu, false, MlpInit::Torch);
+        Critics { vs, q1, q2 }
+    }
+
+    fn q(&self, obs: &Tensor, act: &Tensor) -> (Tensor, Tensor) {
+        let x = Tensor::cat(&[obs, act], 1);
+        (self.q1.forward(&x), self.q2.forward(&x))
+    }
+}
+
+// ---------------------------------------------------------------- update
+
+struct Sac<'a> {
+    c: &'a Config,
+    actor_vs: nn::VarStore,
+    actor: Actor,
+    actor_opt: nn::Optimizer,
+    critic: Critics,
+    target: Critics,
+    critic_opt: nn::Optimizer,
+    log_alpha: Tensor,
+    alpha_opt: Option<nn::Optimizer>,
+    _alpha_vs: nn::VarStore,
+    target_entropy: f64,
+}
+
+/// Scalars of one update.
+struct Losses {
+    critic: f64,
+    actor: f64,
+    alpha: f64,
+    entropy: f64,
+}
+
+impl<'a> Sac<'a> {
+    fn new(c: &'a Config, device: Device, od: i64, ad: i64) -> Result<Sac<'a>, AgentError> {
+        let actor_vs = nn::VarStore::new(device);
+        let actor = Actor::new(&actor_vs.root(), od, ad, c);
+        let actor_opt = nn::Adam::default().build(&actor_vs, c.lr)?;
+        let critic = Critics::new(device, od, ad, c);
+        let mut target = Critics::new(device, od, ad, c);
+        target.vs.copy(&critic.vs)?;
+        nets::set_trainable(&target.vs, false);
+        let critic_opt = nn::Adam::default().build(&critic.vs, c.lr)?;
+        let alpha_vs = nn::VarStore::new(device);
+        let init = c.alpha.unwrap_or(c.alpha_init).max(1e-12).ln();
+        let log_alpha = alpha_vs.root().var("log_alpha", &[1], nn::Init::Const(init));
+        let alpha_opt = match c.alpha {
+            None => Some(nn::Adam::default().build(&alpha_vs, c.lr)?),
+            Some(_) => None,
+        };
+        Ok(Sac { c, actor_vs, actor, actor_opt, critic, target, critic_opt, log_alpha, alpha_opt, _alpha_vs: alpha_vs, target_entropy: c.target_entropy.unwrap_or(-(ad as f64)) })
+    }
+
+    /// One gradient step on a minibatch (the order of SB3's `SAC.train`).
+    fn update(&mut self, b: &Batch, step: u64) -> Result<Losses, AgentError> {
+        let c = self.c;
+        // The actor's sample on the current states serves the temperature and actor losses.
+        let (a_pi, logp_pi) = self.actor.sample(&b.obs);
+        let alpha = self.log_alpha.detach().exp();
+        let mut alpha_loss_v = 0.0;
+        if let Some(opt) = &mut self.alpha_opt {
+            let alpha_loss = -(&self.log_alpha * (logp_pi.detach() + self.target_entropy)).mean(Kind::Float);
+            opt.backward_step(&alpha_loss);
+            alpha_loss_v = finite("temperature loss", step, &alpha_loss)?;
+        }
+
+        // Soft Bellman target; bootstrap unless the episode terminated.
+        let y = tch::no_grad(|| {
+            let (a2, logp2) = self.actor.sample(&b.next);
+            let (t1, t2) = self.target.q(&b.next, &a2);
+            let soft = t1.minimum(&t2) - &alpha * logp2;
+            &b.rew + (1.0 - &b.term) * c.gamma * soft
+        });
+        let (q1, q2) = self.critic.q(&b.obs, &b.act);
+        let critic_loss = (q1.mse_loss(&y, tch::Reduction::Mean) + q2.mse_loss(&y, tch::Reduction::Mean)) * 0.5;
+        self.critic_opt.backward_step(&critic_loss);
+        let critic_v = finite("critic loss", step, &critic_loss)?;
+
+        // Actor: maximize min Q − α log π through the reparameterized sample. The critics
+        // are frozen so that no gradient of their weights is computed for this loss.
+        nets::set_trainable(&self.critic.vs, false);
+        let (p1, p2) = self.critic.q(&b.obs, &a_pi);
+        let actor_loss = (&alpha * &logp_pi - p1.minimum(&p2)).mean(Kind::Float);
+        self.actor_opt.backward_step(&actor_loss);
+        nets::set_trainable(&self.critic.vs, true);
+        let actor_v = finite("actor loss", step, &actor_loss)?;
+
+        polyak(&self.target.vs, &self.critic.vs, c.tau);
+        Ok(Losses { critic: critic_v, actor: actor_v, alpha: alpha_loss_v, entropy: -logp_pi.mean(Kind::Float).double_value(&[]) })
+    }
+
+    fn act(&self, obs: &[f32], out: &mut [f32]) {
+        let a = tch::no_grad(|| self.actor.sample(&nets::rows(obs, obs.len(), self.actor_vs.device())).0);
+        out.copy_from_slice(&nets::to_vec(&a));
+    }
+}
+
+// ---------------------------------------------------------------- training loop
+
+pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Observer) -> Result<Trained, AgentError> {
+    let (od, ad) = (env.obs_dim(), env.act_dim());
+    let (low, high): (Vec<f64>, Vec<f64>) = { let (l, h) = env.action_bounds(); (l.to_vec(), h.to_vec()) };
+    let (lowf, highf): (Vec<f32>, Vec<f32>) = (low.iter().map(|&v| v as f32).collect(), high.iter().map(|&v| v as f32).collect());
+    let mut sac = Sac::new(c, spec.device, od as i64, ad as i64)?;
+    let mut rng = StdRng::seed_from_u64(spec.seed ^ 0x5ac);
+    let mut replay = Replay::new(c.buffer_size.min(spec.steps.max(1) as usize), od, ad);
+
+    let (mut obs, mut next) = (vec![0f32; od], vec![0f32; od]);
+    let (mut unit, mut action) = (vec![0f32; ad], vec![0f32; ad]);
+    env.reset(&mut obs);
+    let (mut episodes, mut updates) = (0usize, 0u64);
+    for step in 0..spec.steps {
+        if step < c.learning_starts {
+            unit.iter_mut().for_each(|u| *u = rng.gen_range(-1.0..1.0));
+        } else {
+            sac.act(&obs, &mut unit);
+        }
+        for k in 0..ad {
+            action[k] = scale_unit(unit[k], lowf[k], highf[k]);
+        }
+        let s = env.step(&action, &mut next);
+        check_obs(&next, step)?;
+        replay.push(&obs, &unit, s.reward as f32, &next, s.terminated);
+        if s.terminated || s.truncated {
+            let ep = env.episode();
+            observer.episode(step + 1, ep.ret, ep.steps);
+            episodes += 1;
+            env.reset(&mut obs);
+        } else {
+            std::mem::swap(&mut obs, &mut next);
+        }
+
+        if step + 1 > c.learning_starts && (step + 1) % c.train_freq == 0 {
+            for _ in 0..c.gradient_steps {
+                let b = replay.sample(c.batch_size, &mut rng, spec.device);
+                let l = sac.update(&b, step + 1)?;
+                updates += 1;
+                if updates % c.log_every == 0 {
+                    let alpha = sac.log_alpha.exp().double_value(&[0]);
+                    observer.scalars(step + 1, &[("loss/critic", l.critic), ("loss/actor", l.actor), ("loss/alpha", l.alpha), ("alpha", alpha), ("entropy", l.entropy)]);
+                }
+            }
+        }
+        observer.steps(step + 1);
+    }
+
+    let mut state = nets::state("actor", &sac.actor_vs);
+    state.extend(nets::state("critic", &sac.critic.vs));
+    state.extend(nets::state("critic_target", &sac.target.vs));
+    state.push(("log_alpha".into(), sac.log_alpha.detach()));
+    Ok(Trained { policy: sac.actor.export(&low, &high), state, episodes, env_steps: spec.steps, updates })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The density of a = tanh(u), u ~ N(μ, σ²), by integrating the Gaussian over the
+    /// preimage of [a − h, a + h] (Simpson's rule) and dividing by 2h — no change of
+    /// variables involved.
+    fn numerical_density(a: f64, mu: f64, sigma: f64) -> f64 {
+        let h = 1e-4;
+        let (lo, hi) = ((a - h).atanh(), (a + h).atanh());
+        let pdf = |u: f64| (-(u - mu).powi(2) / (2.0 * sigma * sigma)).exp() / (sigma * (2.0 * std::f64::consts::PI).sqrt());
+        let n = 200;
+        let dx = (hi - lo) / n as f64;
+        let mut s = pdf(lo) + pdf(hi);
+        for i in 1..n {
+            s += pdf(lo + i as f64 * dx) * if i % 2 == 1 { 4.0 } else { 2.0 };
+        }
+        s * dx / 3.0 / (2.0 * h)
+    }
+
+    #[test]
+    fn squashed_log_prob_matches_the_numerical_density() {
+        for &(mu, log_std, eps) in &[(0.0, 0.0, 0.3), (0.5, -1.0, -1.2), (-1.5, 0.5, 0.8), (2.0, -2.0, 1.5)] {
+            let (a, logp) = squashed_gaussian(&Tensor::from_slice(&[mu as f32]).view([1, 1]), &Tensor::from_slice(&[log_std as f32]).view([1, 1]), &Tensor::from_slice(&[eps as f32]).view([1, 1]));
+            let a = a.double_value(&[0, 0]);
+            let want = numerical_density(a, mu, (log_std as f64).exp()).ln();
+            let got = logp.double_value(&[0, 0]);
+            assert!((got - want).abs() < 2e-3, "mu {mu} log_std {log_std}: {got} vs numerical {want}");
+        }
+    }
+
+    #[test]
+    fn log_prob_sums_over_action_dimensions() {
+        let m = Tensor::from_slice(&[0.1f32, -0.2]).view([1, 2]);
+        let s = Tensor::from_slice(&[-0.5f32, 0.3]).view([1, 2]);
+        let e = Tensor::from_slice(&[0.7f32, -0.4]).view([1, 2]);
+        let (_, both) = squashed_gaussian(&m, &s, &e);
+        let (_, a) = squashed_gaussian(&m.narrow(1, 0, 1), &s.narrow(1, 0, 1), &e.narrow(1, 0, 1));
+        let (_, b) = squashed_gaussian(&m.narrow(1, 1, 1), &s.narrow(1, 1, 1), &e.narrow(1, 1, 1));
+        assert!((both.double_value(&[0, 0]) - a.double_value(&[0, 0]) - b.double_value(&[0, 0])).abs() < 1e-5);
+    }
+}

@@ -1,0 +1,270 @@
+//! Twin Delayed DDPG (Fujimoto et al. 2018), top to bottom: hyper-parameters,
+//! networks, the update, the training loop. Follows CleanRL's `td3_continuous_action.py`
+//! and Stable-Baselines3's `TD3`: twin Q networks, target policy smoothing (clipped
+//! Gaussian noise on the target action), delayed actor and target updates, Gaussian
+//! exploration noise.
+//!
+//! Actions live in [−1, 1] inside the agent and are mapped affinely onto the
+//! actuators' control range when stepping the environment.
+
+use super::buffer::{Batch, Replay};
+use super::nets::{self, finite, polyak, Act, Mlp, MlpInit};
+use super::policy::{scale_unit, Output, Policy};
+use super::{check_obs, AgentError, Observer, TrainSpec, Trained};
+use crate::tasks::Env;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+use tch::nn::{self, OptimizerConfig};
+use tch::{Device, Kind, Tensor};
+
+/// TD3 hyper-parameters. Defaults are CleanRL's / SB3's for MuJoCo.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// Hidden layer sizes of the actor and of each Q network.
+    pub hidden: Vec<i64>,
+    /// Adam learning rate of actor and critics.
+    pub lr: f64,
+    pub buffer_size: usize,
+    /// Uniform-random actions for this many steps before the first update.
+    pub learning_starts: u64,
+    pub batch_size: usize,
+    pub tau: f64,
+    pub gamma: f64,
+    /// Actor and target updates happen every `policy_delay` critic updates.
+    pub policy_delay: u64,
+    /// Standard deviation of the exploration noise (fraction of the half-range).
+    pub exploration_noise: f64,
+    /// Target policy smoothing: noise standard deviation and its clip.
+    pub target_noise: f64,
+    pub noise_clip: f64,
+    /// Loss scalars are reported every this many updates.
+    pub log_every: u64,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            hidden: vec![256, 256],
+            lr: 3e-4,
+            buffer_size: 1_000_000,
+            learning_starts: 25_000,
+            batch_size: 256,
+            tau: 0.005,
+            gamma: 0.99,
+            policy_delay: 2,
+            exploration_noise: 0.1,
+            target_noise: 0.2,
+            noise_clip: 0.5,
+            log_every: 1000,
+        }
+    }
+}
+
+impl Config {
+    pub fn validate(&self) -> Result<(), String> {
+        if self.hidden.is_empty() || self.hidden.iter().any(|&h| h < 1) {
+            return Err(format!("hidden = {:?}: give at least one positive layer size", self.hidden));
+        }
+        if !(self.lr > 0.0) || !(0.0..=1.0).contains(&self.tau) || !(0.0..=1.0).contains(&self.gamma) {
+            return Err("lr must be positive, tau and gamma in [0, 1]".into());
+        }
+        if self.batch_size == 0 || self.buffer_size == 0 || self.policy_delay == 0 || self.log_every == 0 {
+            return Err("batch_size, buffer_size, policy_delay and log_every must be positive".into());
+        }
+        if !(self.exploration_noise >= 0.0 && self.target_noise >= 0.0 && self.noise_clip >= 0.0) {
+            return Err("noise parameters must be non-negative".into());
+        }
+        Ok(())
+    }
+}
+
+// ---------------------------------------------------------------- networks
+
+/// Deterministic actor μ(s) ∈ [−1, 1] (tanh output).
+struct Actor {
+    vs: nn::VarStore,
+    net: Mlp,
+}
+
+impl Actor {
+    fn new(device: Device, od: i64, ad: i64, c: &Config) -> Actor {
+        let vs = nn::VarStore::new(device);
+        let mut sizes = vec![od];
+        sizes.extend(&c.hidden);
+        sizes.push(ad);
+        let net = Mlp::new(&(vs.root() / "mu"), &sizes, Act::Relu, false, MlpInit::Torch);
+        Actor { vs, net }
+    }
+    fn mu(&self, obs: &Tensor) -> Tensor {
+        self.net.forward(obs).tanh()
+    }
+}
+
+struct Critics {
+    vs: nn::VarStore,
+    q1: Mlp,
+    q2: Mlp,
+}
+
+impl Critics {
+    fn new(device: Device, od: i64, ad: i64, c: &Config) -> Critics {
+        let vs = nn::VarStore::new(device);
+        let mut sizes = vec![od + ad];
+        sizes.extend(&c.hidden);
+        sizes.push(1);
+        let q1 = Mlp::new(&(vs.root() / "q1"), &sizes, Act::Relu, false, MlpInit::Torch);
+        let q2 = Mlp::new(&(vs.root() / "q2"), &sizes, Act::Relu, false, MlpInit::Torch);
+        Critics { vs, q1, q2 }
+    }
+    fn q(&self, obs: &Tensor, act: &Tensor) -> (Tensor, Tensor) {
+        let x = Tensor::cat(&[obs, act], 1);
+        (self.q1.forward(&x), self.q2.forward(&x))
+    }
+    fn q1(&self, obs: &Tensor, act: &Tensor) -> Tensor {
+        self.q1.forward(&Tensor::cat(&[obs, act], 1))
+    }
+}
+
+/// Target policy smoothing: μ'(s') plus noise clipped to ±`noise_clip`, clipped back
+/// into the action box [−1, 1]. `noise` is the unclipped Gaussian sample.
+pub fn smoothed_target_action(mu_next: &Tensor, noise: &Tensor, noise_clip: f64) -> Tensor {
+    (mu_next + noise.clamp(-noise_clip, noise_clip)).clamp(-1.0, 1.0)
+}
+
+// ---------------------------------------------------------------- update
+
+struct Td3<'a> {
+    c: &'a Config,
+    actor: Actor,
+    actor_target: Actor,
+    actor_opt: nn::Optimizer,
+    critic: Critics,
+    critic_target: Critics,
+    critic_opt: nn::Optimizer,
+    last_actor_loss: f64,
+}
+
+impl<'a> Td3<'a> {
+    fn new(c: &'a Config, device: Device, od: i64, ad: i64) -> Result<Td3<'a>, AgentError> {
+        let actor = Actor::new(device, od, ad, c);
+        let mut actor_target = Actor::new(device, od, ad, c);
+        actor_target.vs.copy(&actor.vs)?;
+        nets::set_trainable(&actor_target.vs, false);
+        let critic = Critics::new(device, od, ad, c);
+        let mut critic_target = Critics::new(device, od, ad, c);
+        critic_target.vs.copy(&critic.vs)?;
+        nets::set_trainable(&critic_target.vs, false);
+        let actor_opt = nn::Adam::default().build(&actor.vs, c.lr)?;
+        let critic_opt = nn::Adam::default().build(&critic.vs, c.lr)?;
+        Ok(Td3 { c, actor, actor_target, actor_opt, critic, critic_target, critic_opt, last_actor_loss: f64::NAN })
+    }
+
+    /// One critic update, and every `policy_delay`-th update the actor and the targets.
+    fn update(&mut self, b: &Batch, n_update: u64, step: u64) -> Result<(f64, f64), AgentError> {
+        let c = self.c;
+        let y = tch::no_grad(|| {
+            let noise = b.act.randn_like() * c.target_noise;
+            let a2 = smoothed_target_action(&self.actor_target.mu(&b.next), &noise, c.noise_clip);
+            let (t1, t2) = self.critic_target.q(&b.next, &a2);
+            &b.rew + (1.0 - &b.term) * c.gamma * t1.minimum(&t2)
+        });
+        let (q1, q2) = self.critic.q(&b.obs, &b.act);
+        let critic_loss = q1.mse_loss(&y, tch::Reduction::Mean) + q2.mse_loss(&y, tch::Reduction::Mean);
+        self.critic_opt.backward_step(&critic_loss);
+        let critic_v = finite("critic loss", step, &critic_loss)?;
+
+        if n_update % c.policy_delay == 0 {
+            nets::set_trainable(&self.critic.vs, false);
+            let actor_loss = -self.critic.q1(&b.obs, &self.actor.mu(&b.obs)).mean(Kind::Float);
+            self.actor_opt.backward_step(&actor_loss);
+            nets::set_trainable(&self.critic.vs, true);
+            self.last_actor_loss = finite("actor loss", step, &actor_loss)?;
+            polyak(&self.critic_target.vs, &self.critic.vs, c.tau);
+            polyak(&self.actor_target.vs, &self.actor.vs, c.tau);
+        }
+        Ok((critic_v, self.last_actor_loss))
+    }
+
+    fn mu(&self, obs: &[f32], out: &mut [f32]) {
+        let a = tch::no_grad(|| self.actor.mu(&nets::rows(obs, obs.len(), self.actor.vs.device())));
+        out.copy_from_slice(&nets::to_vec(&a));
+    }
+}
+
+// ---------------------------------------------------------------- training loop
+
+pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Observer) -> Result<Trained, AgentError> {
+    let (od, ad) = (env.obs_dim(), env.act_dim());
+    let (low, high): (Vec<f64>, Vec<f64>) = { let (l, h) = env.action_bounds(); (l.to_vec(), h.to_vec()) };
+    let (lowf, highf): (Vec<f32>, Vec<f32>) = (low.iter().map(|&v| v as f32).collect(), high.iter().map(|&v| v as f32).collect());
+    let mut td3 = Td3::new(c, spec.device, od as i64, ad as i64)?;
+    let mut rng = StdRng::seed_from_u64(spec.seed ^ 0x7d3);
+    let mut replay = Replay::new(c.buffer_size.min(spec.steps.max(1) as usize), od, ad);
+
+    let (mut obs, mut next) = (vec![0f32; od], vec![0f32; od]);
+    let (mut unit, mut action) = (vec![0f32; ad], vec![0f32; ad]);
+    env.reset(&mut obs);
+    let (mut episodes, mut updates) = (0usize, 0u64);
+    for step in 0..spec.steps {
+        if step < c.learning_starts {
+            unit.iter_mut().for_each(|u| *u = rng.gen_range(-1.0..1.0));
+        } else {
+            td3.mu(&obs, &mut unit);
+            for u in unit.iter_mut() {
+                let n: f32 = rng.sample(StandardNormal);
+                *u = (*u + n * c.exploration_noise as f32).clamp(-1.0, 1.0);
+            }
+        }
+        for k in 0..ad {
+            action[k] = scale_unit(unit[k], lowf[k], highf[k]);
+        }
+        let s = env.step(&action, &mut next);
+        check_obs(&next, step)?;
+        replay.push(&obs, &unit, s.reward as f32, &next, s.terminated);
+        if s.terminated || s.truncated {
+            let ep = env.episode();
+            observer.episode(step + 1, ep.ret, ep.steps);
+            episodes += 1;
+            env.reset(&mut obs);
+        } else {
+            std::mem::swap(&mut obs, &mut next);
+        }
+
+        if step + 1 > c.learning_starts {
+            let b = replay.sample(c.batch_size, &mut rng, spec.device);
+            updates += 1;
+            let (cl, al) = td3.update(&b, updates, step + 1)?;
+            if updates % c.log_every == 0 {
+                observer.scalars(step + 1, &[("loss/critic", cl), ("loss/actor", al)]);
+            }
+        }
+        observer.steps(step + 1);
+    }
+
+    let policy = Policy::from_export(td3.actor.net.export(), Act::Relu, Output::TanhScaled, &low, &high);
+    let mut state = nets::state("actor", &td3.actor.vs);
+    state.extend(nets::state("actor_target", &td3.actor_target.vs));
+    state.extend(nets::state("critic", &td3.critic.vs));
+    state.extend(nets::state("critic_target", &td3.critic_target.vs));
+    Ok(Trained { policy, state, episodes, env_steps: spec.steps, updates })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn target_smoothing_clips_the_noise_then_the_action() {
+        let mu = Tensor::from_slice(&[0.0f32, 0.9, -0.95, 0.2]).view([1, 4]);
+        let noise = Tensor::from_slice(&[0.7f32, 0.3, -0.2, -0.1]).view([1, 4]);
+        let a = nets::to_vec(&smoothed_target_action(&mu, &noise, 0.5));
+        // 0 + clip(0.7) = 0.5; 0.9 + 0.3 = 1.2 → 1; −0.95 − 0.2 → −1; 0.2 − 0.1 = 0.1.
+        let want = [0.5f32, 1.0, -1.0, 0.1];
+        for k in 0..4 {
+            assert!((a[k] - want[k]).abs() < 1e-6, "{a:?}");
+        }
+    }
+}

@@ -1,0 +1,331 @@
+//! Trust Region Policy Optimization (Schulman et al. 2015), top to bottom:
+//! hyper-parameters, networks, the update, the training loop. Follows
+//! Stable-Baselines3-contrib's `TRPO`: the natural-gradient direction by conjugate
+//! gradient on Fisher-vector products (double backpropagation of the mean KL), a
+//! step scaled to the KL bound with a backtracking line search that must improve the
+//! surrogate and respect the bound, and a separately trained value function. GAE and
+//! the observation / reward normalization are PPO's.
+
+use super::nets::{self, finite, gaussian_log_prob};
+use super::normalize::{ObsNorm, RewardNorm};
+use super::ppo::ActorCritic;
+use super::rollout::{gae, Collector};
+use super::{AgentError, Observer, TrainSpec, Trained};
+use crate::tasks::Env;
+use rand::rngs::StdRng;
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use serde::{Deserialize, Serialize};
+use tch::nn::{self, OptimizerConfig};
+use tch::{Kind, Tensor};
+
+/// TRPO hyper-parameters. Defaults are SB3-contrib's `TRPO` for MuJoCo, with 10
+/// conjugate-gradient iterations (OpenAI Baselines / the original paper).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// Hidden layer sizes of the policy and of the value network.
+    pub hidden: Vec<i64>,
+    /// Environment steps per rollout (one policy step each).
+    pub n_steps: usize,
+    pub gamma: f64,
+    pub gae_lambda: f64,
+    /// KL bound δ of each policy step.
+    pub target_kl: f64,
+    /// Conjugate-gradient iterations and the damping added to the Fisher matrix.
+    pub cg_iters: usize,
+    pub cg_damping: f64,
+    /// Line search: step shrink factor and number of tries.
+    pub line_search_shrink: f64,
+    pub line_search_max_iter: usize,
+    /// Value function: Adam learning rate, epochs per rollout, minibatch size.
+    pub vf_lr: f64,
+    pub vf_epochs: usize,
+    pub vf_batch_size: usize,
+    pub normalize_advantage: bool,
+    pub norm_obs: bool,
+    pub norm_reward: bool,
+    pub clip_obs: f64,
+    pub clip_reward: f64,
+    pub log_std_init: f64,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            hidden: vec![64, 64],
+            n_steps: 2048,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            target_kl: 0.01,
+            cg_iters: 10,
+            cg_damping: 0.1,
+            line_search_shrink: 0.8,
+            line_search_max_iter: 10,
+            vf_lr: 1e-3,
+            vf_epochs: 10,
+            vf_batch_size: 128,
+            normalize_advantage: true,
+            norm_obs: true,
+            norm_reward: true,
+            clip_obs: 10.0,
+            clip_reward: 10.0,
+            log_std_init: 0.0,
+        }
+    }
+}
+
+impl Config {
+    pub fn validate(&self) -> Result<(), String> {
+        if self.hidden.is_empty() || self.hidden.iter().any(|&h| h < 1) {
+            return Err(format!("hidden = {:?}: give at least one positive layer size", self.hidden));
+        }
+        if self.n_steps < 2 || self.cg_iters == 0 || self.line_search_max_iter == 0 || self.vf_batch_size == 0 {
+            return Err("n_steps ≥ 2; cg_iters, line_search_max_iter and vf_batch_size positive".into());
+        }
+        if !(self.target_kl > 0.0) || !(self.cg_damping >= 0.0) || !(self.vf_lr > 0.0) {
+            return Err("target_kl and vf_lr must be positive, cg_damping non-negative".into());
+        }
+        if !(self.line_search_shrink > 0.0 && self.line_search_shrink < 1.0) {
+            return Err(format!("line_search_shrink = {}: must lie in (0, 1)", self.line_search_shrink));
+        }
+        Ok(())
+    }
+}
+
+// ---------------------------------------------------------------- the natural-gradient step
+
+/// Solve A x = b for symmetric positive-definite A given only x ↦ A x, by at most
+/// `iters` conjugate-gradient iterations (stops early once the residual vanishes).
+pub fn conjugate_gradient(avp: impl Fn(&Tensor) -> Tensor, b: &Tensor, iters: usize) -> Tensor {
+    let mut x = b.zeros_like();
+    let mut r = b.shallow_clone();
+    let mut p = b.shallow_clone();
+    let mut rr = r.dot(&r).double_value(&[]);
+    for _ in 0..iters {
+        if rr < 1e-10 {
+            break;
+        }
+        let ap = avp(&p);
+        let alpha = rr / p.dot(&ap).double_value(&[]);
+        x = &x + &p * alpha;
+        r = &r - &ap * alpha;
+        let rr_new = r.dot(&r).double_value(&[]);
+        p = &r + &p * (rr_new / rr);
+        rr = rr_new;
+    }
+    x
+}
+
+/// Backtracking line search: try step fractions 1, s, s², … (`shrink` = s) and accept
+/// the first whose (surrogate improvement, KL) from `try_step` improves the surrogate
+/// with KL ≤ `max_kl`. `None` when no fraction does (the policy is then left as it was).
+pub fn line_search(max_kl: f64, shrink: f64, max_iter: usize, mut try_step: impl FnMut(f64) -> (f64, f64)) -> Option<(f64, f64, f64)> {
+    let mut frac = 1.0;
+    for _ in 0..max_iter {
+        let (improve, kl) = try_step(frac);
+        if kl.is_finite() && improve.is_finite() && kl <= max_kl && improve > 0.0 {
+            return Some((frac, improve, kl));
+        }
+        frac *= shrink;
+    }
+    None
+}
+
+/// The policy's parameters (mean network and log std) as one flat vector, and back.
+struct Flat {
+    params: Vec<Tensor>,
+}
+
+impl Flat {
+    fn get(&self) -> Tensor {
+        Tensor::cat(&self.params.iter().map(|p| p.detach().flatten(0, -1)).collect::<Vec<_>>(), 0)
+    }
+    fn set(&self, flat: &Tensor) {
+        let mut at = 0;
+        tch::no_grad(|| {
+            for p in &self.params {
+                let n = p.numel() as i64;
+                let _ = p.shallow_clone().copy_(&flat.narrow(0, at, n).view_as(p));
+                at += n;
+            }
+        });
+    }
+    fn grad(&self, y: &Tensor, create_graph: bool) -> Tensor {
+        let g = Tensor::run_backward(&[y], &self.params, true, create_graph);
+        Tensor::cat(&g.iter().map(|t| t.flatten(0, -1)).collect::<Vec<_>>(), 0)
+    }
+}
+
+/// Mean KL(old ‖ new) of diagonal Gaussians with state-independent log std.
+fn mean_kl(old_mean: &Tensor, old_log_std: &Tensor, mean: &Tensor, log_std: &Tensor) -> Tensor {
+    let var_ratio = (old_log_std * 2.0).exp() / (log_std * 2.0).exp();
+    let diff = (old_mean - mean).square() / (log_std * 2.0).exp();
+    ((log_std - old_log_std) + (var_ratio + diff) * 0.5 - 0.5).sum_dim_intlist(-1, false, Kind::Float).mean(Kind::Float)
+}
+
+struct StepStats {
+    improve: f64,
+    kl: f64,
+    accepted: bool,
+}
+
+fn policy_step(c: &Config, ac: &ActorCritic, flat: &Flat, obs: &Tensor, act: &Tensor, adv: &Tensor, step: u64) -> Result<StepStats, AgentError> {
+    let (old_mean, old_log_std, old_logp) = tch::no_grad(|| {
+        let m = ac.pi.forward(obs);
+        let lp = gaussian_log_prob(&m, &ac.log_std, act);
+        (m, ac.log_std.detach().copy(), lp)
+    });
+    let surrogate = |mean: &Tensor| -> Tensor { ((gaussian_log_prob(mean, &ac.log_std, act) - &old_logp).exp() * adv).mean(Kind::Float) };
+    let mean = ac.pi.forward(obs);
+    let l0 = surrogate(&mean);
+    let l0_v = finite("surrogate", step, &l0)?;
+    let g = flat.grad(&l0, false);
+    // Fisher-vector products: the Hessian of the mean KL at the old policy.
+    let kl = mean_kl(&old_mean, &old_log_std, &mean, &ac.log_std);
+    let grad_kl = flat.grad(&kl, true);
+    let fvp = |v: &Tensor| -> Tensor { flat.grad(&grad_kl.dot(v), false) + v * c.cg_damping };
+    let dir = conjugate_gradient(fvp, &g, c.cg_iters);
+    let shs = dir.dot(&fvp(&dir)).double_value(&[]);
+    if !(shs.is_finite() && shs > 0.0) {
+        return Err(AgentError::Diverged(format!("the Fisher quadratic form is {shs} at step {step}")));
+    }
+    let full = &dir * (2.0 * c.target_kl / shs).sqrt();
+    let start = flat.get();
+    let found = line_search(c.target_kl, c.line_search_shrink, c.line_search_max_iter, |frac| {
+        flat.set(&(&start + &full * frac));
+        tch::no_grad(|| {
+            let m = ac.pi.forward(obs);
+            let improve = surrogate(&m).double_value(&[]) - l0_v;
+            (improve, mean_kl(&old_mean, &old_log_std, &m, &ac.log_std).double_value(&[]))
+        })
+    });
+    match found {
+        Some((frac, improve, kl)) => {
+            flat.set(&(&start + &full * frac));
+            Ok(StepStats { improve, kl, accepted: true })
+        }
+        None => {
+            flat.set(&start);
+            Ok(StepStats { improve: 0.0, kl: 0.0, accepted: false })
+        }
+    }
+}
+
+// ---------------------------------------------------------------- training loop
+
+pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Observer) -> Result<Trained, AgentError> {
+    let (od, ad) = (env.obs_dim(), env.act_dim());
+    let (low, high): (Vec<f64>, Vec<f64>) = { let (l, h) = env.action_bounds(); (l.to_vec(), h.to_vec()) };
+    let dev = spec.device;
+    let ac = ActorCritic::new(dev, od as i64, ad as i64, &c.hidden, c.log_std_init);
+    let mut policy_params: Vec<Tensor> = ac.pi.layers.iter().flat_map(|l| [l.ws.shallow_clone(), l.bs.as_ref().unwrap().shallow_clone()]).collect();
+    policy_params.push(ac.log_std.shallow_clone());
+    let flat = Flat { params: policy_params };
+    // The value network has its own optimizer; the policy moves only by the natural
+    // step, so the policy's parameter group gets learning rate 0.
+    let mut vf_opt = nn::Adam::default().build(&ac.vs, c.vf_lr)?;
+    vf_opt.set_lr_group(super::ppo::POLICY_GROUP, 0.0);
+    let mut rng = StdRng::seed_from_u64(spec.seed ^ 0x7790);
+    let mut col = Collector::new(
+        env,
+        c.norm_obs.then(|| ObsNorm::new(od, c.clip_obs)),
+        c.norm_reward.then(|| RewardNorm::new(c.gamma, c.clip_reward)),
+    );
+    let (mut done, mut updates) = (0u64, 0u64);
+    while done < spec.steps {
+        let n = c.n_steps.min((spec.steps - done) as usize).max(2);
+        let host = ac.host_policy(&low, &high);
+        let r = col.collect(env, &host, &ac.std(), n, done, &mut rng, observer)?;
+        done += n as u64;
+
+        let (obs, act) = (r.obs_tensor(dev), r.act_tensor(dev));
+        let (values, boot) = tch::no_grad(|| (ac.vf.forward(&obs), ac.vf.forward(&r.boot_tensor(dev))));
+        let values_v = nets::to_vec(&values);
+        let next = r.next_values(&values_v, &nets::to_vec(&boot));
+        let (adv, ret) = gae(&r.rew, &values_v, &next, &r.end, c.gamma as f32, c.gae_lambda as f32);
+        let (mut adv, ret) = (nets::rows(&adv, 1, dev), nets::rows(&ret, 1, dev));
+        if c.normalize_advantage {
+            adv = super::ppo::standardize(&adv);
+        }
+        let st = policy_step(c, &ac, &flat, &obs, &act, &adv, done)?;
+
+        // Value regression on the returns, in minibatches.
+        let mut idx: Vec<i64> = (0..n as i64).collect();
+        let mut vf_loss_sum = 0.0;
+        let mut vf_n = 0.0f64;
+        for _ in 0..c.vf_epochs {
+            idx.shuffle(&mut rng);
+            for chunk in idx.chunks(c.vf_batch_size) {
+                let i = Tensor::from_slice(chunk).to_device(dev);
+                let loss = ac.vf.forward(&obs.index_select(0, &i)).mse_loss(&ret.index_select(0, &i), tch::Reduction::Mean);
+                vf_opt.backward_step(&loss);
+                vf_loss_sum += finite("value loss", done, &loss)?;
+                vf_n += 1.0;
+            }
+        }
+        updates += 1;
+        observer.scalars(done, &[("loss/value", vf_loss_sum / vf_n.max(1.0)), ("surrogate_improvement", st.improve), ("approx_kl", st.kl), ("step_accepted", if st.accepted { 1.0 } else { 0.0 }), ("std", ac.std().iter().map(|&s| s as f64).sum::<f64>() / ad as f64)]);
+    }
+
+    let mut policy = ac.host_policy(&low, &high);
+    if let Some(n) = &col.obs_norm {
+        let (m, v) = n.frozen();
+        policy.obs_norm = Some((m, v, n.clip as f32));
+    }
+    let mut state = nets::state("actor_critic", &ac.vs);
+    if let Some(n) = &col.obs_norm {
+        state.push(("obs_norm/mean".into(), Tensor::from_slice(&n.rms.mean)));
+        state.push(("obs_norm/var".into(), Tensor::from_slice(&n.rms.var)));
+        state.push(("obs_norm/count".into(), Tensor::from_slice(&[n.rms.count])));
+    }
+    Ok(Trained { policy, state, episodes: col.episodes, env_steps: done, updates })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn conjugate_gradient_solves_a_known_spd_system() {
+        // A = [[4, 1], [1, 3]], b = [1, 2]: x = [1/11, 7/11], exact in 2 iterations.
+        let a = Tensor::from_slice(&[4.0f64, 1.0, 1.0, 3.0]).view([2, 2]);
+        let b = Tensor::from_slice(&[1.0f64, 2.0]);
+        let x = conjugate_gradient(|v| a.mv(v), &b, 10);
+        assert!((x.double_value(&[0]) - 1.0 / 11.0).abs() < 1e-10);
+        assert!((x.double_value(&[1]) - 7.0 / 11.0).abs() < 1e-10);
+        // 3×3, a fixed number of iterations < n does not solve it exactly, n does.
+        let a3 = Tensor::from_slice(&[6.0f64, 2.0, 1.0, 2.0, 5.0, 2.0, 1.0, 2.0, 4.0]).view([3, 3]);
+        let b3 = Tensor::from_slice(&[1.0f64, -1.0, 2.0]);
+        let x3 = conjugate_gradient(|v| a3.mv(v), &b3, 3);
+        let resid = (a3.mv(&x3) - &b3).abs().max().double_value(&[]);
+        assert!(resid < 1e-10, "residual {resid}");
+    }
+
+    #[test]
+    fn line_search_takes_the_largest_fraction_inside_the_trust_region() {
+        // A 1-D Gaussian mean moved by frac·s: KL = (frac·s)²/2, surrogate gain = frac·s.
+        let s = 0.3;
+        let (frac, _, kl) = line_search(0.01, 0.8, 10, |f| (f * s, (f * s).powi(2) / 2.0)).unwrap();
+        // Need frac ≤ √0.02 / 0.3 = 0.4714: 0.8^4 = 0.4096 is the first accepted fraction.
+        assert!((frac - 0.8f64.powi(4)).abs() < 1e-12, "{frac}");
+        assert!(kl <= 0.01);
+        // A step that never improves the surrogate is rejected.
+        assert!(line_search(0.01, 0.8, 10, |f| (-f, 0.0)).is_none());
+        // The KL bound binds even when the surrogate improves.
+        assert!(line_search(0.01, 0.5, 3, |_| (1.0, 0.02)).is_none());
+    }
+
+    #[test]
+    fn kl_of_identical_policies_is_zero_and_matches_the_formula() {
+        let m = Tensor::from_slice(&[0.0f32, 1.0]).view([1, 2]);
+        let ls = Tensor::from_slice(&[0.0f32, 0.5]);
+        assert!(mean_kl(&m, &ls, &m, &ls).double_value(&[]).abs() < 1e-7);
+        // KL(N(0,1) ‖ N(1, e²)) = 1 + (1 + 1)/(2e²) − ½ (one dimension).
+        let m0 = Tensor::from_slice(&[0.0f32]).view([1, 1]);
+        let m1 = Tensor::from_slice(&[1.0f32]).view([1, 1]);
+        let want = 1.0 + 2.0 / (2.0 * 1f64.exp().powi(2)) - 0.5;
+        let got = mean_kl(&m0, &Tensor::from_slice(&[0.0f32]), &m1, &Tensor::from_slice(&[1.0f32])).double_value(&[]);
+        assert!((got - want).abs() < 1e-5, "{got} vs {want}");
+    }
+}
