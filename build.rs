@@ -19,8 +19,25 @@ fn main() {
     // users never need LD_LIBRARY_PATH. torch-sys exports the directory to direct
     // dependents as DEP_TCH_LIBTORCH_LIB (its `links = "tch"`).
     println!("cargo:rerun-if-env-changed=DEP_TCH_LIBTORCH_LIB");
+    println!("cargo::rustc-check-cfg=cfg(famjoco_cuda)");
+    println!("cargo:rerun-if-env-changed=FAMJOCO_CUDA");
     match env::var("DEP_TCH_LIBTORCH_LIB") {
-        Ok(dir) => println!("cargo:rustc-link-arg=-Wl,-rpath,{dir}"),
+        Ok(dir) => {
+            println!("cargo:rustc-link-arg=-Wl,-rpath,{dir}");
+            // torch-sys asks for libtorch_cuda, but the linker drops it as unused, so
+            // CUDA would never be available. Keep it where a GPU can use it: an NVIDIA
+            // driver on the build machine, or FAMJOCO_CUDA=1. On CPU-only machines it
+            // stays out (it costs ~0.2 s and ~400 MB of mappings at every job start).
+            let wanted = match env::var("FAMJOCO_CUDA").as_deref() {
+                Ok("1") => true,
+                Ok("0") => false,
+                _ => std::path::Path::new("/proc/driver/nvidia/version").exists(),
+            };
+            if wanted && std::path::Path::new(&dir).join("libtorch_cuda.so").exists() {
+                println!("cargo:rustc-link-arg=-Wl,--no-as-needed,-ltorch_cuda,--as-needed");
+                println!("cargo:rustc-cfg=famjoco_cuda");
+            }
+        }
         Err(_) => panic!(
             "torch-sys did not report its libtorch directory: build through scripts/setup.sh \
              (LIBTORCH_USE_PYTORCH=1 with the project's .venv active)"

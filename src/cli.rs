@@ -150,6 +150,12 @@ enum Cmd {
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
     },
+    /// Train and evaluate methods on the points of a family (one model per point MDP,
+    /// method and seed), resumably, and print the scores.
+    Run(RunCmd),
+    /// (internal) One job of `famjoco run`, in its own process.
+    #[command(hide = true)]
+    Job { spec: PathBuf },
     /// Write a Markdown report with all tables and charts (SVG and PNG) to DIR.
     Report {
         #[command(flatten)]
@@ -162,6 +168,55 @@ enum Cmd {
         #[arg(long, default_value_t = 50)]
         sensitivity_reps: usize,
     },
+}
+
+#[derive(Args)]
+struct RunCmd {
+    #[command(flatten)]
+    family: FamilyArg,
+    /// Comma-separated methods: sac, td3, ppo, trpo.
+    #[arg(long, value_delimiter = ',', default_value = "sac")]
+    methods: Vec<String>,
+    /// `all`, or point ids and special names (nominal, generic, simplified), comma-separated.
+    #[arg(long, default_value = "all", conflicts_with = "selection")]
+    points: String,
+    /// Run the points of a selection written by `famjoco select` (its weights are used
+    /// for the estimate).
+    #[arg(long, value_name = "FILE")]
+    selection: Option<PathBuf>,
+    /// Seeds per (point, method): 0, 1, …, N−1.
+    #[arg(long, default_value_t = 1)]
+    seeds: u64,
+    /// Training budget per job, in environment steps.
+    #[arg(long, default_value_t = 1_000_000)]
+    steps: u64,
+    /// Deterministic evaluation episodes of the final policy.
+    #[arg(long, default_value_t = 10)]
+    eval_episodes: usize,
+    /// Jobs in parallel (default: one per core).
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Torch threads per job.
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Results directory (default: results/FAMILY).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// cpu, cuda or cuda:N.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+    /// Hyper-parameter file: TOML tables [sac], [td3], [ppo], [trpo].
+    #[arg(long, value_name = "FILE")]
+    hyper: Option<PathBuf>,
+    /// Override one hyper-parameter: METHOD.KEY=VALUE (TOML value), repeatable.
+    #[arg(long = "set", value_name = "METHOD.KEY=VALUE")]
+    sets: Vec<String>,
+    /// Redo jobs whose record says `failed` or `diverged`.
+    #[arg(long)]
+    retry_failed: bool,
+    /// Per-job rerun recording: save (an .rrd next to the result), spawn (a viewer), off.
+    #[arg(long, default_value = "save")]
+    rerun: String,
 }
 
 /// Where scores come from: a results dir or a CSV table, and its family.
@@ -248,6 +303,32 @@ pub fn run() -> Result<()> {
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
     match cli.cmd {
+        Cmd::Run(r) => {
+            let family = r.family.load()?;
+            let args = crate::run::RunArgs {
+                out: r.out.clone().unwrap_or_else(|| PathBuf::from("results").join(&family.name)),
+                family,
+                methods: r.methods.clone(),
+                points: match &r.selection {
+                    Some(p) => crate::run::Points::Selection(p.clone()),
+                    None => crate::run::Points::Ids(r.points.clone()),
+                },
+                seeds: r.seeds,
+                steps: r.steps,
+                eval_episodes: r.eval_episodes,
+                workers: r.workers.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)),
+                threads: r.threads,
+                device: r.device.clone(),
+                hyper_file: r.hyper.clone(),
+                sets: r.sets.clone(),
+                retry_failed: r.retry_failed,
+                rerun: r.rerun.clone(),
+            };
+            let summary = crate::run::run(&args)?;
+            crate::run::print_table(&args.family, &summary, &mut out)?;
+            writeln!(out, "results: {}", args.out.display())?;
+        }
+        Cmd::Job { spec } => crate::run::job::run_job(&spec)?,
         Cmd::Families => {
             writeln!(out, "{:<14} {:<13} {:>6}  features", "family", "task", "points")?;
             for (name, _) in SHIPPED_FAMILIES {

@@ -336,6 +336,9 @@ pub struct Family {
     pub model: String,
     #[serde(skip)]
     pub model_xml: String,
+    /// The family file's TOML text, as read (results directories keep a copy).
+    #[serde(skip)]
+    pub text: String,
     pub task: TaskKind,
     pub episode_steps: usize,
     pub frame_skip: usize,
@@ -533,6 +536,7 @@ impl Family {
             source: file.to_string(),
             model: raw.model,
             model_xml,
+            text: text.to_string(),
             task: raw.task,
             episode_steps: raw.episode_steps,
             frame_skip: raw.frame_skip,

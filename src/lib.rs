@@ -15,6 +15,7 @@ pub mod family;
 pub mod mjcf;
 pub mod mujoco;
 pub mod point_model;
+pub mod run;
 pub mod tasks;
 
 /// Errors the command line reports. User-input errors exit with status 2.
@@ -37,8 +38,12 @@ pub enum Error {
 /// Exit status for an error: 2 for bad input (a family, point, model or argument the
 /// user gave), 1 for anything else.
 pub fn exit_code(e: &anyhow::Error) -> i32 {
+    if let Some(r) = e.chain().find_map(|c| c.downcast_ref::<run::RunError>()) {
+        return if r.is_usage() { 2 } else { 1 };
+    }
     let user = e.chain().any(|c| {
         c.is::<Error>()
+            || c.downcast_ref::<agents::AgentError>().is_some_and(|a| matches!(a, agents::AgentError::UnknownMethod(_) | agents::AgentError::Config { .. }))
             || c.is::<aggregate::TableError>()
             || c.is::<aggregate::select::SelectionError>()
             || c.is::<family::FamilyError>() || c.is::<point_model::PointError>() || c.is::<tasks::TaskError>()

@@ -100,6 +100,117 @@ impl Mlp {
     }
 }
 
+/// A set of parameters re-homed into one contiguous buffer: every parameter's data
+/// becomes a view of `flat`. Optimizer steps, gradient norms and polyak averaging are
+/// then a handful of tensor operations in all, instead of a handful per layer (with
+/// 64-unit networks the per-operation overhead, not arithmetic, bounds an update).
+pub struct FlatParams {
+    pub params: Vec<Tensor>,
+    pub flat: Tensor,
+}
+
+impl FlatParams {
+    pub fn new(params: Vec<Tensor>) -> FlatParams {
+        let flat = tch::no_grad(|| Tensor::cat(&params.iter().map(|p| p.detach().flatten(0, -1)).collect::<Vec<_>>(), 0));
+        let mut at = 0;
+        for p in &params {
+            let n = p.numel() as i64;
+            let view = flat.narrow(0, at, n).view(p.size().as_slice());
+            p.shallow_clone().set_data(&view);
+            at += n;
+        }
+        FlatParams { params, flat }
+    }
+
+    /// ∂loss/∂params as one flat vector. Only these parameters' gradients are computed
+    /// (a critic the loss passes through gets no weight gradients).
+    pub fn grad(&self, loss: &Tensor, keep_graph: bool, create_graph: bool) -> Tensor {
+        let g = Tensor::run_backward(&[loss], &self.params, keep_graph, create_graph);
+        Tensor::cat(&g.iter().map(|t| t.flatten(0, -1)).collect::<Vec<_>>(), 0)
+    }
+
+    pub fn numel(&self) -> i64 {
+        self.flat.numel() as i64
+    }
+}
+
+/// The parameters of a linear layer, weight then bias.
+pub fn linear_params(l: &nn::Linear) -> Vec<Tensor> {
+    let mut v = vec![l.ws.shallow_clone()];
+    if let Some(b) = &l.bs {
+        v.push(b.shallow_clone());
+    }
+    v
+}
+
+impl Mlp {
+    pub fn params(&self) -> Vec<Tensor> {
+        self.layers.iter().flat_map(linear_params).collect()
+    }
+}
+
+/// Adam (Kingma & Ba; PyTorch's update rule and defaults β = (0.9, 0.999), ε = 1e-8) on
+/// a [`FlatParams`], with optional gradient-norm clipping.
+pub struct Adam {
+    pub p: FlatParams,
+    m: Tensor,
+    v: Tensor,
+    t: i32,
+    pub lr: f64,
+    b1: f64,
+    b2: f64,
+    eps: f64,
+}
+
+impl Adam {
+    pub fn new(p: FlatParams, lr: f64) -> Adam {
+        let m = p.flat.zeros_like();
+        let v = p.flat.zeros_like();
+        Adam { p, m, v, t: 0, lr, b1: 0.9, b2: 0.999, eps: 1e-8 }
+    }
+
+    pub fn eps(mut self, eps: f64) -> Adam {
+        self.eps = eps;
+        self
+    }
+
+    /// One step along the gradient `g` (flat).
+    pub fn step(&mut self, g: &Tensor) {
+        self.t += 1;
+        let bc1 = 1.0 - self.b1.powi(self.t);
+        let bc2 = 1.0 - self.b2.powi(self.t);
+        tch::no_grad(|| {
+            let _ = self.m.lerp_(g, 1.0 - self.b1);
+            let _ = self.v.g_mul_scalar_(self.b2).addcmul_(g, &g.g_mul_scalar(1.0 - self.b2));
+            let denom = (&self.v / bc2).sqrt() + self.eps;
+            let _ = self.p.flat.addcdiv_(&(&self.m * (-self.lr / bc1)), &denom);
+        });
+    }
+
+    /// Backpropagate `loss` to the parameters, clip the gradient's norm to `max_norm`,
+    /// step. Returns the gradient norm before clipping.
+    pub fn minimize(&mut self, loss: &Tensor, keep_graph: bool, max_norm: Option<f64>) -> f64 {
+        let mut g = self.p.grad(loss, keep_graph, false);
+        let mut norm = f64::NAN;
+        if let Some(max) = max_norm {
+            norm = g.norm().double_value(&[]);
+            let coef = max / (norm + 1e-6);
+            if coef < 1.0 {
+                g = g * coef;
+            }
+        }
+        self.step(&g);
+        norm
+    }
+}
+
+/// Polyak averaging of flat buffers with the same layout: target ← (1 − τ)·target + τ·source.
+pub fn polyak_flat(target: &FlatParams, source: &FlatParams, tau: f64) {
+    tch::no_grad(|| {
+        let _ = target.flat.shallow_clone().lerp_(&source.flat, tau);
+    });
+}
+
 /// Log-density of `act` under a diagonal Gaussian N(mean, exp(log_std)²), summed over
 /// the action dimensions: shape `[B, 1]`.
 pub fn gaussian_log_prob(mean: &Tensor, log_std: &Tensor, act: &Tensor) -> Tensor {
@@ -126,18 +237,6 @@ pub fn rows(data: &[f32], d: usize, device: Device) -> Tensor {
     } else {
         t.to_device(device)
     }
-}
-
-/// Polyak averaging: every target variable becomes (1 − τ)·target + τ·source.
-/// Variables are matched by name; the stores must have the same structure.
-pub fn polyak(target: &nn::VarStore, source: &nn::VarStore, tau: f64) {
-    let src = source.variables();
-    tch::no_grad(|| {
-        for (name, mut t) in target.variables() {
-            let s = &src[&name];
-            let _ = t.lerp_(s, tau);
-        }
-    });
 }
 
 /// A scalar tensor's value, or `Diverged` naming `what` and the step when it is NaN or inf.
@@ -170,16 +269,53 @@ mod tests {
     use super::*;
 
     #[test]
-    fn polyak_moves_targets_by_tau() {
-        let src = nn::VarStore::new(Device::Cpu);
-        let tgt = nn::VarStore::new(Device::Cpu);
-        let _a = src.root().var("w", &[2], Init::Const(1.0));
-        let b = tgt.root().var("w", &[2], Init::Const(3.0));
-        polyak(&tgt, &src, 0.25);
-        // 0.75 · 3 + 0.25 · 1 = 2.5
+    fn flat_adam_matches_torch_adam() {
+        // Same start, same losses: the flat Adam and libtorch's Adam agree step by step.
+        use tch::nn::OptimizerConfig;
+        let make = || {
+            let vs = nn::VarStore::new(Device::Cpu);
+            let m = Mlp::new(&vs.root(), &[3, 4, 2], Act::Tanh, false, MlpInit::Orthogonal { out_gain: 1.0 });
+            (vs, m)
+        };
+        let (vs_a, a) = make();
+        let (mut vs_b, b) = make();
+        vs_b.copy(&vs_a).unwrap();
+        let mut ours = Adam::new(FlatParams::new(a.params()), 0.01);
+        let mut theirs = nn::Adam::default().build(&vs_b, 0.01).unwrap();
+        let x = Tensor::from_slice(&[0.5f32, -1.0, 2.0, 0.1, 0.2, 0.3]).view([2, 3]);
+        for _ in 0..5 {
+            let la = a.forward(&x).square().sum(Kind::Float);
+            ours.minimize(&la, false, None);
+            let lb = b.forward(&x).square().sum(Kind::Float);
+            theirs.backward_step(&lb);
+        }
+        for (pa, pb) in a.params().iter().zip(b.params()) {
+            assert!(pa.allclose(&pb, 1e-5, 1e-6, false), "{pa} vs {pb}");
+        }
+        // The parameters really live in the flat buffer.
+        assert_eq!(ours.p.numel(), 4 * 3 + 4 + 2 * 4 + 2);
+        let _ = ours.p.flat.shallow_clone().fill_(0.0);
+        assert_eq!(to_vec(&a.layers[0].ws), vec![0.0; 12]);
+    }
+
+    #[test]
+    fn gradient_norm_is_reported_before_clipping() {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let w = vs.root().var("w", &[2], Init::Const(0.0));
+        let mut opt = Adam::new(FlatParams::new(vec![w.shallow_clone()]), 0.1);
+        let loss = (&w * Tensor::from_slice(&[30.0f32, 40.0])).sum(Kind::Float);
+        let norm = opt.minimize(&loss, false, Some(0.5));
+        assert!((norm - 50.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn flat_polyak_moves_targets_by_tau() {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let a = vs.root().var("a", &[2], Init::Const(1.0));
+        let b = vs.root().var("b", &[2], Init::Const(3.0));
+        let (fa, fb) = (FlatParams::new(vec![a.shallow_clone()]), FlatParams::new(vec![b.shallow_clone()]));
+        polyak_flat(&fb, &fa, 0.25);
         assert_eq!(to_vec(&b), vec![2.5, 2.5]);
-        polyak(&tgt, &src, 1.0);
-        assert_eq!(to_vec(&b), vec![1.0, 1.0]);
     }
 
     #[test]

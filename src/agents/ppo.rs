@@ -8,7 +8,7 @@
 //! Rollouts run the policy mean on the host (see [`Collector`]); the update runs on
 //! libtorch in minibatches.
 
-use super::nets::{self, finite, gaussian_entropy, gaussian_log_prob, Act, Mlp, MlpInit};
+use super::nets::{self, finite, gaussian_entropy, gaussian_log_prob, Act, Adam, FlatParams, Mlp, MlpInit};
 use super::normalize::{ObsNorm, RewardNorm};
 use super::policy::{Output, Policy};
 use super::rollout::{gae, Collector};
@@ -18,7 +18,7 @@ use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
-use tch::nn::{self, OptimizerConfig};
+use tch::nn;
 use tch::{Device, Kind, Tensor};
 
 /// PPO hyper-parameters. Defaults are Stable-Baselines3's `PPO` for MuJoCo.
@@ -100,10 +100,6 @@ impl Config {
 
 // ---------------------------------------------------------------- networks
 
-/// Optimizer parameter groups: the policy (mean network, log std) and the value network.
-pub(crate) const POLICY_GROUP: usize = 0;
-pub(crate) const VALUE_GROUP: usize = 1;
-
 /// Gaussian policy (tanh MLP mean, state-independent log std) and a separate value MLP.
 pub(crate) struct ActorCritic {
     pub vs: nn::VarStore,
@@ -121,16 +117,22 @@ impl ActorCritic {
         pi_sizes.push(ad);
         vf_sizes.push(1);
         // SB3's orthogonal initialization: gain 0.01 on the policy output, 1 on the value.
-        let (pg, vg) = (vs.root().set_group(POLICY_GROUP), vs.root().set_group(VALUE_GROUP));
-        let pi = Mlp::new(&(&pg / "pi"), &pi_sizes, Act::Tanh, false, MlpInit::Orthogonal { out_gain: 0.01 });
-        let vf = Mlp::new(&(&vg / "vf"), &vf_sizes, Act::Tanh, false, MlpInit::Orthogonal { out_gain: 1.0 });
-        let log_std = pg.var("log_std", &[ad], nn::Init::Const(log_std_init));
+        let pi = Mlp::new(&(vs.root() / "pi"), &pi_sizes, Act::Tanh, false, MlpInit::Orthogonal { out_gain: 0.01 });
+        let vf = Mlp::new(&(vs.root() / "vf"), &vf_sizes, Act::Tanh, false, MlpInit::Orthogonal { out_gain: 1.0 });
+        let log_std = vs.root().var("log_std", &[ad], nn::Init::Const(log_std_init));
         ActorCritic { vs, pi, log_std, vf }
     }
 
     /// The policy mean network on the host, for rollouts and the saved policy.
     pub fn host_policy(&self, low: &[f64], high: &[f64]) -> Policy {
         Policy::from_export(self.pi.export(), Act::Tanh, Output::Clipped, low, high)
+    }
+
+    /// The policy's parameters: mean network, then log std.
+    pub fn policy_params(&self) -> Vec<Tensor> {
+        let mut p = self.pi.params();
+        p.push(self.log_std.shallow_clone());
+        p
     }
 
     pub fn std(&self) -> Vec<f32> {
@@ -167,16 +169,21 @@ struct Stats {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn update(c: &Config, ac: &ActorCritic, opt: &mut nn::Optimizer, obs: &Tensor, act: &Tensor, old_logp: &Tensor, adv: &Tensor, ret: &Tensor, rng: &mut StdRng, step: u64) -> Result<Stats, AgentError> {
+fn update(c: &Config, ac: &ActorCritic, opt: &mut Adam, obs: &Tensor, act: &Tensor, old_logp: &Tensor, adv: &Tensor, ret: &Tensor, rng: &mut StdRng, step: u64) -> Result<Stats, AgentError> {
     let n = obs.size()[0] as usize;
     let mut idx: Vec<i64> = (0..n as i64).collect();
     let mut st = Stats::default();
+    let bs = c.batch_size;
     'epochs: for _ in 0..c.n_epochs {
+        // Shuffle the rollout once per epoch; minibatches are then contiguous views.
         idx.shuffle(rng);
-        for chunk in idx.chunks(c.batch_size) {
-            let i = Tensor::from_slice(chunk).to_device(obs.device());
-            let (o, a, lp_old) = (obs.index_select(0, &i), act.index_select(0, &i), old_logp.index_select(0, &i));
-            let mut ad = adv.index_select(0, &i);
+        let perm = Tensor::from_slice(&idx).to_device(obs.device());
+        let (obs_p, act_p, lp_p, adv_p, ret_p) = (obs.index_select(0, &perm), act.index_select(0, &perm), old_logp.index_select(0, &perm), adv.index_select(0, &perm), ret.index_select(0, &perm));
+        for start in (0..n).step_by(bs) {
+            let len = bs.min(n - start) as i64;
+            let s0 = start as i64;
+            let (o, a, lp_old) = (obs_p.narrow(0, s0, len), act_p.narrow(0, s0, len), lp_p.narrow(0, s0, len));
+            let mut ad = adv_p.narrow(0, s0, len);
             if c.normalize_advantage {
                 ad = standardize(&ad);
             }
@@ -184,13 +191,10 @@ fn update(c: &Config, ac: &ActorCritic, opt: &mut nn::Optimizer, obs: &Tensor, a
             let log_ratio = &logp - &lp_old;
             let ratio = log_ratio.exp();
             let pg_loss = clipped_surrogate(&ratio, &ad, c.clip_range);
-            let v_loss = ac.vf.forward(&o).mse_loss(&ret.index_select(0, &i), tch::Reduction::Mean);
+            let v_loss = ac.vf.forward(&o).mse_loss(&ret_p.narrow(0, s0, len), tch::Reduction::Mean);
             let entropy = gaussian_entropy(&ac.log_std);
             let loss = &pg_loss - &entropy * c.ent_coef + &v_loss * c.vf_coef;
-            opt.zero_grad();
-            loss.backward();
-            opt.clip_grad_norm(c.max_grad_norm);
-            opt.step();
+            opt.minimize(&loss, false, Some(c.max_grad_norm));
 
             st.pg += finite("policy loss", step, &pg_loss)?;
             st.vf += finite("value loss", step, &v_loss)?;
@@ -216,7 +220,10 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
     let (low, high): (Vec<f64>, Vec<f64>) = { let (l, h) = env.action_bounds(); (l.to_vec(), h.to_vec()) };
     let dev = spec.device;
     let ac = ActorCritic::new(dev, od as i64, ad as i64, &c.hidden, c.log_std_init);
-    let mut opt = nn::Adam::default().eps(1e-5).build(&ac.vs, c.lr)?;
+    // One optimizer over policy and value (SB3), with SB3's ε = 1e-5.
+    let mut params = ac.policy_params();
+    params.extend(ac.vf.params());
+    let mut opt = Adam::new(FlatParams::new(params), c.lr).eps(1e-5);
     let mut rng = StdRng::seed_from_u64(spec.seed ^ 0x990);
     let mut col = Collector::new(
         env,

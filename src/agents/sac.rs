@@ -8,14 +8,14 @@
 //! onto the actuators' control range when stepping the environment.
 
 use super::buffer::{Batch, Replay};
-use super::nets::{self, finite, polyak, Act, Mlp, MlpInit};
+use super::nets::{self, finite, linear_params, polyak_flat, Act, Adam, FlatParams, Mlp, MlpInit};
 use super::policy::{scale_unit, Output, Policy};
 use super::{check_obs, AgentError, Observer, TrainSpec, Trained};
 use crate::tasks::Env;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
-use tch::nn::{self, Module, OptimizerConfig};
+use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
 /// SAC hyper-parameters. Defaults are Stable-Baselines3's `SAC` for MuJoCo (with
@@ -135,6 +135,13 @@ impl Actor {
         squashed_gaussian(&mean, &log_std, &eps)
     }
 
+    fn params(&self) -> Vec<Tensor> {
+        let mut p = self.trunk.params();
+        p.extend(linear_params(&self.mean));
+        p.extend(linear_params(&self.log_std));
+        p
+    }
+
     /// The deterministic policy (tanh of the mean) for evaluation and saving.
     fn export(&self, low: &[f64], high: &[f64]) -> Policy {
         let mut ex = self.trunk.export();
@@ -177,6 +184,12 @@ impl Critics {
         let x = Tensor::cat(&[obs, act], 1);
         (self.q1.forward(&x), self.q2.forward(&x))
     }
+
+    fn params(&self) -> Vec<Tensor> {
+        let mut p = self.q1.params();
+        p.extend(self.q2.params());
+        p
+    }
 }
 
 // ---------------------------------------------------------------- update
@@ -185,12 +198,13 @@ struct Sac<'a> {
     c: &'a Config,
     actor_vs: nn::VarStore,
     actor: Actor,
-    actor_opt: nn::Optimizer,
+    actor_opt: Adam,
     critic: Critics,
     target: Critics,
-    critic_opt: nn::Optimizer,
+    critic_opt: Adam,
+    target_flat: FlatParams,
     log_alpha: Tensor,
-    alpha_opt: Option<nn::Optimizer>,
+    alpha_opt: Option<Adam>,
     _alpha_vs: nn::VarStore,
     target_entropy: f64,
 }
@@ -207,20 +221,22 @@ impl<'a> Sac<'a> {
     fn new(c: &'a Config, device: Device, od: i64, ad: i64) -> Result<Sac<'a>, AgentError> {
         let actor_vs = nn::VarStore::new(device);
         let actor = Actor::new(&actor_vs.root(), od, ad, c);
-        let actor_opt = nn::Adam::default().build(&actor_vs, c.lr)?;
+        let actor_opt = Adam::new(FlatParams::new(actor.params()), c.lr);
         let critic = Critics::new(device, od, ad, c);
         let mut target = Critics::new(device, od, ad, c);
         target.vs.copy(&critic.vs)?;
         nets::set_trainable(&target.vs, false);
-        let critic_opt = nn::Adam::default().build(&critic.vs, c.lr)?;
+        // Same parameter order in both flat buffers, so polyak averaging is one lerp.
+        let critic_opt = Adam::new(FlatParams::new(critic.params()), c.lr);
+        let target_flat = FlatParams::new(target.params());
         let alpha_vs = nn::VarStore::new(device);
         let init = c.alpha.unwrap_or(c.alpha_init).max(1e-12).ln();
         let log_alpha = alpha_vs.root().var("log_alpha", &[1], nn::Init::Const(init));
         let alpha_opt = match c.alpha {
-            None => Some(nn::Adam::default().build(&alpha_vs, c.lr)?),
+            None => Some(Adam::new(FlatParams::new(vec![log_alpha.shallow_clone()]), c.lr)),
             Some(_) => None,
         };
-        Ok(Sac { c, actor_vs, actor, actor_opt, critic, target, critic_opt, log_alpha, alpha_opt, _alpha_vs: alpha_vs, target_entropy: c.target_entropy.unwrap_or(-(ad as f64)) })
+        Ok(Sac { c, actor_vs, actor, actor_opt, critic, target, critic_opt, target_flat, log_alpha, alpha_opt, _alpha_vs: alpha_vs, target_entropy: c.target_entropy.unwrap_or(-(ad as f64)) })
     }
 
     /// One gradient step on a minibatch (the order of SB3's `SAC.train`).
@@ -232,7 +248,7 @@ impl<'a> Sac<'a> {
         let mut alpha_loss_v = 0.0;
         if let Some(opt) = &mut self.alpha_opt {
             let alpha_loss = -(&self.log_alpha * (logp_pi.detach() + self.target_entropy)).mean(Kind::Float);
-            opt.backward_step(&alpha_loss);
+            opt.minimize(&alpha_loss, false, None);
             alpha_loss_v = finite("temperature loss", step, &alpha_loss)?;
         }
 
@@ -245,19 +261,17 @@ impl<'a> Sac<'a> {
         });
         let (q1, q2) = self.critic.q(&b.obs, &b.act);
         let critic_loss = (q1.mse_loss(&y, tch::Reduction::Mean) + q2.mse_loss(&y, tch::Reduction::Mean)) * 0.5;
-        self.critic_opt.backward_step(&critic_loss);
+        self.critic_opt.minimize(&critic_loss, false, None);
         let critic_v = finite("critic loss", step, &critic_loss)?;
 
-        // Actor: maximize min Q − α log π through the reparameterized sample. The critics
-        // are frozen so that no gradient of their weights is computed for this loss.
-        nets::set_trainable(&self.critic.vs, false);
+        // Actor: maximize min Q − α log π through the reparameterized sample. Only the
+        // actor's gradients are computed; the critics' weights get none from this loss.
         let (p1, p2) = self.critic.q(&b.obs, &a_pi);
         let actor_loss = (&alpha * &logp_pi - p1.minimum(&p2)).mean(Kind::Float);
-        self.actor_opt.backward_step(&actor_loss);
-        nets::set_trainable(&self.critic.vs, true);
+        self.actor_opt.minimize(&actor_loss, false, None);
         let actor_v = finite("actor loss", step, &actor_loss)?;
 
-        polyak(&self.target.vs, &self.critic.vs, c.tau);
+        polyak_flat(&self.target_flat, &self.critic_opt.p, c.tau);
         Ok(Losses { critic: critic_v, actor: actor_v, alpha: alpha_loss_v, entropy: -logp_pi.mean(Kind::Float).double_value(&[]) })
     }
 

@@ -8,7 +8,7 @@
 //! actuators' control range when stepping the environment.
 
 use super::buffer::{Batch, Replay};
-use super::nets::{self, finite, polyak, Act, Mlp, MlpInit};
+use super::nets::{self, finite, polyak_flat, Act, Adam, FlatParams, Mlp, MlpInit};
 use super::policy::{scale_unit, Output, Policy};
 use super::{check_obs, AgentError, Observer, TrainSpec, Trained};
 use crate::tasks::Env;
@@ -16,7 +16,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
-use tch::nn::{self, OptimizerConfig};
+use tch::nn;
 use tch::{Device, Kind, Tensor};
 
 /// TD3 hyper-parameters. Defaults are CleanRL's / SB3's for MuJoCo.
@@ -126,6 +126,11 @@ impl Critics {
     fn q1(&self, obs: &Tensor, act: &Tensor) -> Tensor {
         self.q1.forward(&Tensor::cat(&[obs, act], 1))
     }
+    fn params(&self) -> Vec<Tensor> {
+        let mut p = self.q1.params();
+        p.extend(self.q2.params());
+        p
+    }
 }
 
 /// Target policy smoothing: μ'(s') plus noise clipped to ±`noise_clip`, clipped back
@@ -140,10 +145,12 @@ struct Td3<'a> {
     c: &'a Config,
     actor: Actor,
     actor_target: Actor,
-    actor_opt: nn::Optimizer,
+    actor_opt: Adam,
+    actor_target_flat: FlatParams,
     critic: Critics,
     critic_target: Critics,
-    critic_opt: nn::Optimizer,
+    critic_opt: Adam,
+    critic_target_flat: FlatParams,
     last_actor_loss: f64,
 }
 
@@ -157,9 +164,12 @@ impl<'a> Td3<'a> {
         let mut critic_target = Critics::new(device, od, ad, c);
         critic_target.vs.copy(&critic.vs)?;
         nets::set_trainable(&critic_target.vs, false);
-        let actor_opt = nn::Adam::default().build(&actor.vs, c.lr)?;
-        let critic_opt = nn::Adam::default().build(&critic.vs, c.lr)?;
-        Ok(Td3 { c, actor, actor_target, actor_opt, critic, critic_target, critic_opt, last_actor_loss: f64::NAN })
+        // Same parameter order in source and target buffers: polyak averaging is one lerp.
+        let actor_opt = Adam::new(FlatParams::new(actor.net.params()), c.lr);
+        let actor_target_flat = FlatParams::new(actor_target.net.params());
+        let critic_opt = Adam::new(FlatParams::new(critic.params()), c.lr);
+        let critic_target_flat = FlatParams::new(critic_target.params());
+        Ok(Td3 { c, actor, actor_target, actor_opt, actor_target_flat, critic, critic_target, critic_opt, critic_target_flat, last_actor_loss: f64::NAN })
     }
 
     /// One critic update, and every `policy_delay`-th update the actor and the targets.
@@ -173,17 +183,16 @@ impl<'a> Td3<'a> {
         });
         let (q1, q2) = self.critic.q(&b.obs, &b.act);
         let critic_loss = q1.mse_loss(&y, tch::Reduction::Mean) + q2.mse_loss(&y, tch::Reduction::Mean);
-        self.critic_opt.backward_step(&critic_loss);
+        self.critic_opt.minimize(&critic_loss, false, None);
         let critic_v = finite("critic loss", step, &critic_loss)?;
 
         if n_update % c.policy_delay == 0 {
-            nets::set_trainable(&self.critic.vs, false);
+            // Only the actor's gradients are computed through Q1.
             let actor_loss = -self.critic.q1(&b.obs, &self.actor.mu(&b.obs)).mean(Kind::Float);
-            self.actor_opt.backward_step(&actor_loss);
-            nets::set_trainable(&self.critic.vs, true);
+            self.actor_opt.minimize(&actor_loss, false, None);
             self.last_actor_loss = finite("actor loss", step, &actor_loss)?;
-            polyak(&self.critic_target.vs, &self.critic.vs, c.tau);
-            polyak(&self.actor_target.vs, &self.actor.vs, c.tau);
+            polyak_flat(&self.critic_target_flat, &self.critic_opt.p, c.tau);
+            polyak_flat(&self.actor_target_flat, &self.actor_opt.p, c.tau);
         }
         Ok((critic_v, self.last_actor_loss))
     }

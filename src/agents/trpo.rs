@@ -6,7 +6,7 @@
 //! surrogate and respect the bound, and a separately trained value function. GAE and
 //! the observation / reward normalization are PPO's.
 
-use super::nets::{self, finite, gaussian_log_prob};
+use super::nets::{self, finite, gaussian_log_prob, Adam, FlatParams};
 use super::normalize::{ObsNorm, RewardNorm};
 use super::ppo::ActorCritic;
 use super::rollout::{gae, Collector};
@@ -16,7 +16,6 @@ use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
-use tch::nn::{self, OptimizerConfig};
 use tch::{Kind, Tensor};
 
 /// TRPO hyper-parameters. Defaults are SB3-contrib's `TRPO` for MuJoCo, with 10
@@ -132,28 +131,20 @@ pub fn line_search(max_kl: f64, shrink: f64, max_iter: usize, mut try_step: impl
     None
 }
 
-/// The policy's parameters (mean network and log std) as one flat vector, and back.
-struct Flat {
-    params: Vec<Tensor>,
-}
+/// The policy's parameters (mean network and log std) as one flat vector.
+struct Flat(FlatParams);
 
 impl Flat {
     fn get(&self) -> Tensor {
-        Tensor::cat(&self.params.iter().map(|p| p.detach().flatten(0, -1)).collect::<Vec<_>>(), 0)
+        self.0.flat.detach().copy()
     }
-    fn set(&self, flat: &Tensor) {
-        let mut at = 0;
+    fn set(&self, x: &Tensor) {
         tch::no_grad(|| {
-            for p in &self.params {
-                let n = p.numel() as i64;
-                let _ = p.shallow_clone().copy_(&flat.narrow(0, at, n).view_as(p));
-                at += n;
-            }
+            let _ = self.0.flat.shallow_clone().copy_(x);
         });
     }
     fn grad(&self, y: &Tensor, create_graph: bool) -> Tensor {
-        let g = Tensor::run_backward(&[y], &self.params, true, create_graph);
-        Tensor::cat(&g.iter().map(|t| t.flatten(0, -1)).collect::<Vec<_>>(), 0)
+        self.0.grad(y, true, create_graph)
     }
 }
 
@@ -219,13 +210,9 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
     let (low, high): (Vec<f64>, Vec<f64>) = { let (l, h) = env.action_bounds(); (l.to_vec(), h.to_vec()) };
     let dev = spec.device;
     let ac = ActorCritic::new(dev, od as i64, ad as i64, &c.hidden, c.log_std_init);
-    let mut policy_params: Vec<Tensor> = ac.pi.layers.iter().flat_map(|l| [l.ws.shallow_clone(), l.bs.as_ref().unwrap().shallow_clone()]).collect();
-    policy_params.push(ac.log_std.shallow_clone());
-    let flat = Flat { params: policy_params };
-    // The value network has its own optimizer; the policy moves only by the natural
-    // step, so the policy's parameter group gets learning rate 0.
-    let mut vf_opt = nn::Adam::default().build(&ac.vs, c.vf_lr)?;
-    vf_opt.set_lr_group(super::ppo::POLICY_GROUP, 0.0);
+    let flat = Flat(FlatParams::new(ac.policy_params()));
+    // The value network has its own optimizer; the policy moves only by the natural step.
+    let mut vf_opt = Adam::new(FlatParams::new(ac.vf.params()), c.vf_lr);
     let mut rng = StdRng::seed_from_u64(spec.seed ^ 0x7790);
     let mut col = Collector::new(
         env,
@@ -259,7 +246,7 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
             for chunk in idx.chunks(c.vf_batch_size) {
                 let i = Tensor::from_slice(chunk).to_device(dev);
                 let loss = ac.vf.forward(&obs.index_select(0, &i)).mse_loss(&ret.index_select(0, &i), tch::Reduction::Mean);
-                vf_opt.backward_step(&loss);
+                vf_opt.minimize(&loss, false, None);
                 vf_loss_sum += finite("value loss", done, &loss)?;
                 vf_n += 1.0;
             }

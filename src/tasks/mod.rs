@@ -94,6 +94,8 @@ pub struct Env {
     terminated: bool,
     warnings: [u32; NWARNING],
     last_warn: [u32; NWARNING],
+    /// Warnings over the environment's lifetime (all episodes).
+    warnings_total: u64,
 }
 
 impl Env {
@@ -138,6 +140,7 @@ impl Env {
             terminated: false,
             warnings: [0; NWARNING],
             last_warn: [0; NWARNING],
+            warnings_total: 0,
         };
         let mut obs = vec![0.0; env.obs_dim()];
         env.reset(&mut obs);
@@ -165,6 +168,10 @@ impl Env {
     }
     pub fn data(&self) -> &Data {
         &self.data
+    }
+    /// MuJoCo warnings raised since this environment was made (all episodes).
+    pub fn warnings_total(&self) -> u64 {
+        self.warnings_total
     }
     pub fn term_names(&self) -> &'static [&'static str] {
         self.logic.term_names()
@@ -216,6 +223,7 @@ impl Env {
         for k in 0..NWARNING {
             let add = if cur[k] >= self.last_warn[k] { cur[k] - self.last_warn[k] } else { cur[k] };
             self.warnings[k] += add;
+            self.warnings_total += add as u64;
         }
         self.last_warn = cur;
     }

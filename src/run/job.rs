@@ -1,0 +1,194 @@
+//! One job in its own process (`famjoco job SPEC`, started by `famjoco run`): train one
+//! method with one seed on one point MDP, evaluate the final policy, save the policy and
+//! the full network state, and write the record last.
+//!
+//! A process per job isolates what cannot be recovered in-process: a MuJoCo engine
+//! error exits the process (C cannot unwind), and a job killed with SIGKILL loses only
+//! its own partial training.
+
+use super::record::{now, JobRecord, JobSpec};
+use super::RunError;
+use crate::agents::{self, AgentError, Hyper, Method, Observer, TrainSpec};
+use crate::evaluate::{run_episodes, summarize};
+use crate::family::Family;
+use crate::point_model::{compile_base, compile_point};
+use crate::tasks::Env;
+use std::io::{Read, Write};
+use std::path::Path;
+use std::time::Instant;
+
+/// Reports progress to the parent run on stdout (`progress STEPS` lines), about every
+/// 1 % of the job and at least every 2 000 steps.
+struct Progress {
+    every: u64,
+    next: u64,
+}
+
+impl Observer for Progress {
+    fn steps(&mut self, done: u64) {
+        if done >= self.next {
+            let mut o = std::io::stdout().lock();
+            let _ = writeln!(o, "progress {done}");
+            let _ = o.flush();
+            self.next = done + self.every;
+        }
+    }
+}
+
+/// Parse `cpu`, `cuda` or `cuda:N`; CUDA must exist.
+pub fn device(s: &str) -> Result<tch::Device, RunError> {
+    let d = match s {
+        "cpu" => return Ok(tch::Device::Cpu),
+        "cuda" => 0,
+        _ => match s.strip_prefix("cuda:").and_then(|n| n.parse::<usize>().ok()) {
+            Some(n) => n,
+            None => return Err(RunError::Usage(format!("--device {s}: expected cpu, cuda or cuda:N"))),
+        },
+    };
+    if !cfg!(famjoco_cuda) {
+        return Err(RunError::Usage(format!(
+            "--device {s}: this famjoco was built without CUDA (no NVIDIA driver on the build machine; rebuild with FAMJOCO_CUDA=1 to force it)"
+        )));
+    }
+    let n = tch::Cuda::device_count() as usize;
+    if d >= n {
+        return Err(RunError::Usage(format!("--device {s}: torch sees {n} CUDA device(s) on this machine")));
+    }
+    Ok(tch::Device::Cuda(d))
+}
+
+pub fn hyper_from(method: Method, v: &serde_json::Value) -> Result<Hyper, serde_json::Error> {
+    Ok(match method {
+        Method::Sac => Hyper::Sac(serde_json::from_value(v.clone())?),
+        Method::Td3 => Hyper::Td3(serde_json::from_value(v.clone())?),
+        Method::Ppo => Hyper::Ppo(serde_json::from_value(v.clone())?),
+        Method::Trpo => Hyper::Trpo(serde_json::from_value(v.clone())?),
+    })
+}
+
+/// The evaluation seed is distinct from every training seed's stream.
+pub fn eval_seed(seed: u64) -> u64 {
+    seed ^ 0x00e7_a100_0000_0000
+}
+
+pub fn run_job(spec_path: &Path) -> Result<(), RunError> {
+    let text = std::fs::read_to_string(spec_path).map_err(|e| RunError::io(spec_path, e))?;
+    let spec: JobSpec = serde_json::from_str(&text).map_err(|e| RunError::Usage(format!("{}: {e}", spec_path.display())))?;
+    // The run holds our stdin open; if it dies (even by SIGKILL) the pipe closes and this
+    // job stops too, instead of training on as an orphan.
+    std::thread::spawn(|| {
+        let mut sink = [0u8; 64];
+        let mut stdin = std::io::stdin();
+        while let Ok(n) = stdin.read(&mut sink) {
+            if n == 0 {
+                break;
+            }
+        }
+        eprintln!("error: the run that started this job went away; stopping");
+        std::process::exit(4);
+    });
+    tch::set_num_threads(spec.threads as i32);
+    tch::set_num_interop_threads(1);
+    let device = device(&spec.device)?;
+    let method = Method::parse(&spec.method)?;
+    let hyper = hyper_from(method, &spec.settings.hyper).map_err(|e| RunError::Usage(format!("{}: hyper-parameters: {e}", spec_path.display())))?;
+    let family = Family::from_file(&spec.family_file)?;
+    let point = family
+        .points
+        .get(spec.point)
+        .ok_or_else(|| RunError::Usage(format!("{}: point {} is not in family `{}`", spec_path.display(), spec.point, family.name)))?
+        .clone();
+    let base = compile_base(&family)?;
+    let pm = compile_point(&family, &base, &point)?;
+    let mut env = Env::new(family.task, pm.model.clone(), family.frame_skip, family.episode_steps, spec.seed)?;
+
+    let t0 = Instant::now();
+    let mut progress = Progress { every: (spec.settings.steps / 100).clamp(1, 2000), next: 0 };
+    let trained = agents::train(&hyper, &mut env, TrainSpec { steps: spec.settings.steps, seed: spec.seed, device }, &mut progress);
+    let train_seconds = t0.elapsed().as_secs_f64();
+    let warnings_train = env.warnings_total();
+
+    let mut rec = JobRecord {
+        point: point.id,
+        method: method.name().into(),
+        seed: spec.seed,
+        status: "ok".into(),
+        reason: None,
+        score_raw: None,
+        score: None,
+        failure: None,
+        mean_return: None,
+        metrics: Default::default(),
+        eval_returns: vec![],
+        family: family.name.clone(),
+        context: point.context.clone(),
+        context_named: family.features.iter().map(|f| f.name.clone()).zip(point.context.iter().copied()).collect(),
+        settings: spec.settings.clone(),
+        train_steps: 0,
+        train_episodes: 0,
+        updates: 0,
+        train_seconds,
+        eval_seconds: 0.0,
+        wall_seconds: 0.0,
+        steps_per_second: 0.0,
+        warnings_train,
+        warnings_eval: 0,
+        device: spec.device.clone(),
+        threads: spec.threads,
+        policy: None,
+        state: None,
+        recording: None,
+        famjoco_version: env!("CARGO_PKG_VERSION").into(),
+        finished_at: 0,
+    };
+    let out_dir = spec.record.parent().and_then(|p| p.parent()).unwrap_or(Path::new("."));
+    let rel = |p: &Path| p.strip_prefix(out_dir).unwrap_or(p).display().to_string();
+    match trained {
+        Ok(t) => {
+            rec.train_steps = t.env_steps;
+            rec.train_episodes = t.episodes;
+            rec.updates = t.updates;
+            rec.steps_per_second = t.env_steps as f64 / train_seconds.max(1e-9);
+            let policy_path = spec.dir.join("policy.safetensors");
+            let state_path = spec.dir.join("state.safetensors");
+            t.policy.save(&policy_path)?;
+            crate::aggregate::write_atomic_with(&state_path, |tmp| tch::Tensor::write_safetensors(&t.state, tmp).map_err(|e| e.to_string()))
+                .map_err(|msg| RunError::Usage(format!("{}: {msg}", state_path.display())))?;
+            rec.policy = Some(rel(&policy_path));
+            rec.state = Some(rel(&state_path));
+
+            let t1 = Instant::now();
+            let mut eval_env = Env::new(family.task, pm.model.clone(), family.frame_skip, family.episode_steps, eval_seed(spec.seed))?;
+            let policy = &t.policy;
+            let eps = run_episodes(&mut eval_env, spec.settings.eval_episodes, |o, a| policy.act(o, a));
+            rec.eval_seconds = t1.elapsed().as_secs_f64();
+            let ev = summarize(&family, &eps);
+            rec.warnings_eval = ev.warnings;
+            rec.eval_returns = eps.iter().map(|e| e.ret).collect();
+            rec.metrics = ev.metrics.iter().cloned().collect();
+            if ev.score_raw.is_finite() && ev.mean_return.is_finite() {
+                rec.score_raw = Some(ev.score_raw);
+                rec.score = Some(ev.score);
+                rec.failure = Some(ev.failure);
+                rec.mean_return = Some(ev.mean_return);
+            } else {
+                rec.status = "diverged".into();
+                rec.reason = Some(format!("the evaluation gave score {} and return {}", ev.score_raw, ev.mean_return));
+            }
+        }
+        Err(AgentError::Diverged(reason)) => {
+            rec.status = "diverged".into();
+            rec.reason = Some(reason);
+        }
+        Err(e) => return Err(e.into()),
+    }
+    rec.wall_seconds = t0.elapsed().as_secs_f64();
+    rec.finished_at = now();
+    write_record(&spec.record, &rec)
+}
+
+pub fn write_record(path: &Path, rec: &JobRecord) -> Result<(), RunError> {
+    let mut bytes = serde_json::to_vec_pretty(rec).expect("records serialize");
+    bytes.push(b'\n');
+    crate::aggregate::write_atomic(path, &bytes).map_err(|e| RunError::io(path, e))
+}

@@ -1,0 +1,566 @@
+//! `famjoco run`: train and evaluate every selected (point, method, seed) job of a
+//! family, in parallel worker processes, into a results directory that survives being
+//! killed at any moment and resumes where it stopped.
+//!
+//! Layout of a results directory `OUT`:
+//! - `family.toml` (+ its model file): the family, so the directory is self-contained;
+//! - `records/p0007-sac-s0.json`: one record per finished job, written atomically by
+//!   the job as its last act (see [`record`]);
+//! - `jobs/p0007-sac-s0/`: the job's spec, saved policy, full network state, log;
+//! - `selection.toml` when the run used `--selection`.
+//!
+//! A rerun of the same command skips jobs with a record and redoes the others.
+
+pub mod job;
+pub mod record;
+
+use crate::agents::{AgentError, Hyper, Method};
+use crate::aggregate::select::SelectionFile;
+use crate::aggregate::write_atomic;
+use crate::family::{Family, TaskKind};
+use crate::point_model::{compile_base, compile_point};
+use record::{job_dir, job_key, record_path, JobRecord, JobSpec, Settings};
+use std::collections::{BTreeMap, VecDeque};
+use std::io::{BufRead, BufReader, Read, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// Bad flags, files or settings (exit status 2).
+    #[error("{0}")]
+    Usage(String),
+    #[error("{path}: {err}")]
+    Io { path: String, err: std::io::Error },
+    #[error(transparent)]
+    Family(#[from] crate::family::FamilyError),
+    #[error(transparent)]
+    Point(#[from] crate::point_model::PointError),
+    #[error(transparent)]
+    Task(#[from] crate::tasks::TaskError),
+    #[error(transparent)]
+    Agent(#[from] AgentError),
+    #[error(transparent)]
+    Selection(#[from] crate::aggregate::select::SelectionError),
+    /// Some jobs did not finish or failed; everything else is saved.
+    #[error("{0}")]
+    Incomplete(String),
+}
+
+impl RunError {
+    pub fn io(path: &Path, err: std::io::Error) -> RunError {
+        RunError::Io { path: path.display().to_string(), err }
+    }
+    /// Whether the error is the user's input (exit status 2).
+    pub fn is_usage(&self) -> bool {
+        match self {
+            RunError::Usage(_) | RunError::Family(_) | RunError::Point(_) | RunError::Task(_) | RunError::Selection(_) => true,
+            RunError::Agent(a) => matches!(a, AgentError::UnknownMethod(_) | AgentError::Config { .. }),
+            _ => false,
+        }
+    }
+}
+
+/// Which points to run.
+#[derive(Debug, Clone)]
+pub enum Points {
+    /// `all`, or a comma list of ids and special names.
+    Ids(String),
+    /// A selection file written by `famjoco select`.
+    Selection(PathBuf),
+}
+
+/// Everything `famjoco run` was asked.
+#[derive(Debug, Clone)]
+pub struct RunArgs {
+    pub family: Family,
+    pub methods: Vec<String>,
+    pub points: Points,
+    pub seeds: u64,
+    pub steps: u64,
+    pub eval_episodes: usize,
+    pub workers: usize,
+    pub threads: usize,
+    pub out: PathBuf,
+    pub device: String,
+    pub hyper_file: Option<PathBuf>,
+    pub sets: Vec<String>,
+    pub retry_failed: bool,
+    pub rerun: String,
+}
+
+struct Job {
+    point: usize,
+    method: Method,
+    seed: u64,
+    key: String,
+}
+
+/// Resolve the point list.
+fn resolve_points(f: &Family, p: &Points) -> Result<(Vec<usize>, Option<String>), RunError> {
+    match p {
+        Points::Ids(s) if s.trim() == "all" => Ok(((0..f.points.len()).collect(), None)),
+        Points::Ids(s) => {
+            let mut ids = Vec::new();
+            for tok in s.split(',').map(str::trim).filter(|t| !t.is_empty()) {
+                let id = f.point(tok)?.id;
+                if !ids.contains(&id) {
+                    ids.push(id);
+                }
+            }
+            if ids.is_empty() {
+                return Err(RunError::Usage("--points: give `all`, point ids or nominal/generic/simplified".into()));
+            }
+            Ok((ids, None))
+        }
+        Points::Selection(path) => {
+            let sel = SelectionFile::load(path, f)?;
+            let mut ids: Vec<usize> = sel.chosen().into_iter().map(|c| c.id).collect();
+            ids.sort_unstable();
+            ids.dedup();
+            let text = std::fs::read_to_string(path).map_err(|e| RunError::io(path, e))?;
+            Ok((ids, Some(text)))
+        }
+    }
+}
+
+/// Hyper-parameters per method: defaults < `--hyper FILE` tables < `--set m.key=value`.
+fn resolve_hyper(methods: &[Method], file: Option<&Path>, sets: &[String]) -> Result<BTreeMap<Method, Hyper>, RunError> {
+    let table: Option<(String, toml::Table)> = match file {
+        None => None,
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| RunError::io(p, e))?;
+            let t: toml::Table = toml::from_str(&text).map_err(|e| RunError::Usage(format!("{}: {}", p.display(), e.message())))?;
+            for k in t.keys() {
+                if Method::parse(k).is_err() {
+                    return Err(RunError::Usage(format!("{}: unknown method table [{k}] (known: sac, td3, ppo, trpo)", p.display())));
+                }
+            }
+            Some((p.display().to_string(), t))
+        }
+    };
+    let mut per: BTreeMap<Method, Vec<(String, String)>> = BTreeMap::new();
+    for s in sets {
+        let (lhs, value) = s.split_once('=').ok_or_else(|| RunError::Usage(format!("--set {s}: expected METHOD.KEY=VALUE")))?;
+        let (m, key) = lhs.split_once('.').ok_or_else(|| RunError::Usage(format!("--set {s}: expected METHOD.KEY=VALUE")))?;
+        let m = Method::parse(m)?;
+        if !methods.contains(&m) {
+            return Err(RunError::Usage(format!("--set {s}: {m} is not among --methods")));
+        }
+        per.entry(m).or_default().push((key.trim().to_string(), value.trim().to_string()));
+    }
+    let mut out = BTreeMap::new();
+    for &m in methods {
+        let sub = match &table {
+            Some((name, t)) => match t.get(m.name()) {
+                Some(toml::Value::Table(tt)) => Some((name.as_str(), tt)),
+                Some(_) => return Err(RunError::Usage(format!("{name}: [{m}] must be a table"))),
+                None => None,
+            },
+            None => None,
+        };
+        let h = Hyper::resolve(m, sub, per.get(&m).map(|v| v.as_slice()).unwrap_or(&[]))?;
+        out.insert(m, h);
+    }
+    Ok(out)
+}
+
+/// The family file as recorded in a results directory: its text, with `model` pointing
+/// at the copy of the model next to it.
+fn recorded_family(f: &Family) -> Result<(String, String), RunError> {
+    let base = Path::new(&f.model).file_name().and_then(|n| n.to_str()).unwrap_or("model.xml").to_string();
+    if base == f.model {
+        return Ok((f.text.clone(), base));
+    }
+    let mut t: toml::Table = toml::from_str(&f.text).map_err(|e| RunError::Usage(e.to_string()))?;
+    t.insert("model".into(), toml::Value::String(base.clone()));
+    Ok((toml::to_string(&t).map_err(|e| RunError::Usage(e.to_string()))?, base))
+}
+
+/// Make or reopen the results directory; returns the lock that keeps a second run out.
+fn prepare_out(a: &RunArgs, selection: Option<&str>) -> Result<std::fs::File, RunError> {
+    let out = &a.out;
+    std::fs::create_dir_all(out.join("records")).map_err(|e| RunError::io(out, e))?;
+    std::fs::create_dir_all(out.join("jobs")).map_err(|e| RunError::io(out, e))?;
+    let lock_path = out.join(".lock");
+    let lock = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&lock_path).map_err(|e| RunError::io(&lock_path, e))?;
+    if lock.try_lock().is_err() {
+        return Err(RunError::Usage(format!("{}: another famjoco run is using this results directory", out.display())));
+    }
+    let (text, model_name) = recorded_family(&a.family)?;
+    let fam_path = out.join("family.toml");
+    if fam_path.exists() {
+        let old = std::fs::read_to_string(&fam_path).map_err(|e| RunError::io(&fam_path, e))?;
+        if old != text {
+            return Err(RunError::Usage(format!(
+                "{}: this results directory holds another family file (`{}`): resume with the same family, or choose another --out",
+                fam_path.display(),
+                Family::parse(&old, &fam_path.display().to_string(), Some(out)).map(|f| f.name).unwrap_or_else(|_| "unreadable".into())
+            )));
+        }
+    } else {
+        write_atomic(&out.join(&model_name), a.family.model_xml.as_bytes()).map_err(|e| RunError::io(out, e))?;
+        write_atomic(&fam_path, text.as_bytes()).map_err(|e| RunError::io(&fam_path, e))?;
+    }
+    if let Some(sel) = selection {
+        write_atomic(&out.join("selection.toml"), sel.as_bytes()).map_err(|e| RunError::io(out, e))?;
+    }
+    // Temporary files of writes that a kill interrupted.
+    for dir in [out.join("records")].into_iter().chain(std::fs::read_dir(out.join("jobs")).into_iter().flatten().flatten().map(|e| e.path())) {
+        for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+            let name = e.file_name().to_string_lossy().to_string();
+            if name.starts_with('.') && name.contains(".tmp") {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+    Ok(lock)
+}
+
+/// What a finished run reports.
+pub struct Summary {
+    pub records: Vec<JobRecord>,
+    pub points: Vec<usize>,
+    pub methods: Vec<Method>,
+    pub weights: Option<Vec<(usize, f64)>>,
+}
+
+pub fn run(a: &RunArgs) -> Result<Summary, RunError> {
+    let f = &a.family;
+    if f.task == TaskKind::External {
+        return Err(RunError::Usage(format!("family `{}` is external (scores come from elsewhere): there is nothing to train", f.name)));
+    }
+    if a.seeds == 0 || a.steps == 0 || a.eval_episodes == 0 || a.workers == 0 || a.threads == 0 {
+        return Err(RunError::Usage("--seeds, --steps, --eval-episodes, --workers and --threads must be at least 1".into()));
+    }
+    if !["save", "spawn", "off"].contains(&a.rerun.as_str()) {
+        return Err(RunError::Usage(format!("--rerun {}: expected save, spawn or off", a.rerun)));
+    }
+    let mut methods = Vec::new();
+    for m in &a.methods {
+        let m = Method::parse(m)?;
+        if !methods.contains(&m) {
+            methods.push(m);
+        }
+    }
+    if methods.is_empty() {
+        return Err(RunError::Usage("--methods: name at least one of sac, td3, ppo, trpo".into()));
+    }
+    job::device(&a.device)?;
+    let hyper = resolve_hyper(&methods, a.hyper_file.as_deref(), &a.sets)?;
+    let (points, selection_text) = resolve_points(f, &a.points)?;
+    let weights = match &a.points {
+        Points::Selection(p) => Some(SelectionFile::load(p, f)?.chosen().into_iter().map(|c| (c.id, c.weight)).collect()),
+        Points::Ids(_) => None,
+    };
+
+    // A context MuJoCo rejects fails here, before any training.
+    let base = compile_base(f)?;
+    for &p in &points {
+        compile_point(f, &base, &f.points[p])?;
+    }
+
+    let _lock = prepare_out(a, selection_text.as_deref())?;
+    let fam_file = a.out.join("family.toml");
+
+    // Jobs, and what is already finished.
+    let mut todo = VecDeque::new();
+    let mut records = Vec::new();
+    let mut total = 0usize;
+    for &p in &points {
+        for &m in &methods {
+            for seed in 0..a.seeds {
+                total += 1;
+                let key = job_key(p, m.name(), seed);
+                let rp = record_path(&a.out, &key);
+                let settings = Settings { steps: a.steps, eval_episodes: a.eval_episodes, hyper: hyper[&m].to_json() };
+                if rp.exists() {
+                    let text = std::fs::read_to_string(&rp).map_err(|e| RunError::io(&rp, e))?;
+                    let r: JobRecord = serde_json::from_str(&text).map_err(|e| RunError::Usage(format!("{}: not a job record: {e}", rp.display())))?;
+                    if r.settings != settings {
+                        return Err(RunError::Usage(format!(
+                            "{}: this job finished with other settings ({}) than this run asks for ({}): resume with the same flags, or choose another --out",
+                            rp.display(),
+                            describe_settings(&r.settings),
+                            describe_settings(&settings)
+                        )));
+                    }
+                    if !(a.retry_failed && r.status != "ok") {
+                        records.push(r);
+                        continue;
+                    }
+                }
+                let dir = job_dir(&a.out, &key);
+                let spec = JobSpec {
+                    family_file: fam_file.clone(),
+                    point: p,
+                    method: m.name().into(),
+                    seed,
+                    settings,
+                    device: a.device.clone(),
+                    threads: a.threads,
+                    rerun: a.rerun.clone(),
+                    record: rp,
+                    dir: dir.clone(),
+                };
+                let mut bytes = serde_json::to_vec_pretty(&spec).expect("spec serializes");
+                bytes.push(b'\n');
+                write_atomic(&dir.join("spec.json"), &bytes).map_err(|e| RunError::io(&dir, e))?;
+                todo.push_back(Job { point: p, method: m, seed, key });
+            }
+        }
+    }
+
+    let already = records.len();
+    let n_todo = todo.len();
+    if n_todo > 0 {
+        eprintln!(
+            "famjoco run: {} — {} jobs ({} points × {} methods × {} seeds), {} already finished, {} to run on {} worker(s) × {} torch thread(s), {} env-steps each → {}",
+            f.name,
+            total,
+            points.len(),
+            methods.len(),
+            a.seeds,
+            already,
+            n_todo,
+            a.workers.min(n_todo),
+            a.threads,
+            a.steps,
+            a.out.display()
+        );
+    }
+    let finished = run_jobs(a, todo, total, already)?;
+    let mut unfinished = Vec::new();
+    let mut failed = Vec::new();
+    for (key, r) in finished {
+        match r {
+            Some(r) => {
+                if r.status == "failed" {
+                    failed.push(format!("{key}: {}", r.reason.clone().unwrap_or_default()));
+                }
+                records.push(r);
+            }
+            None => unfinished.push(key),
+        }
+    }
+    records.sort_by(|x, y| (x.point, &x.method, x.seed).cmp(&(y.point, &y.method, y.seed)));
+    let summary = Summary { records, points, methods, weights };
+    if !unfinished.is_empty() || !failed.is_empty() {
+        let mut msg = String::new();
+        if !failed.is_empty() {
+            msg += &format!("{} job(s) failed (records kept; `--retry-failed` redoes them):\n  {}\n", failed.len(), failed.join("\n  "));
+        }
+        if !unfinished.is_empty() {
+            msg += &format!("{} job(s) did not finish ({}): rerun the same command to redo them\n", unfinished.len(), unfinished.join(", "));
+        }
+        print_table(&a.family, &summary, &mut std::io::stdout().lock()).ok();
+        return Err(RunError::Incomplete(msg.trim_end().to_string()));
+    }
+    Ok(summary)
+}
+
+fn describe_settings(s: &Settings) -> String {
+    format!("steps {}, eval episodes {}, hyper-parameters {}", s.steps, s.eval_episodes, s.hyper)
+}
+
+/// Run the jobs on `a.workers` worker threads, each driving one job process at a time.
+/// Returns each job's record, or `None` when its process was killed.
+fn run_jobs(a: &RunArgs, todo: VecDeque<Job>, total: usize, already: usize) -> Result<Vec<(String, Option<JobRecord>)>, RunError> {
+    if todo.is_empty() {
+        return Ok(Vec::new());
+    }
+    let exe = std::env::current_exe().map_err(|e| RunError::Usage(format!("cannot find the famjoco executable: {e}")))?;
+    let n = todo.len();
+    let bar = indicatif::ProgressBar::new(n as u64 * a.steps);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {human_pos}/{human_len} env-steps ({per_sec}, ETA {eta})")
+            .expect("static template")
+            .progress_chars("=> "),
+    );
+    let done = AtomicU64::new(0);
+    bar.set_message(format!("jobs {already}/{total}"));
+    let queue = Mutex::new(todo);
+    let results = Mutex::new(Vec::new());
+    let t0 = Instant::now();
+    std::thread::scope(|s| {
+        for _ in 0..a.workers.min(n) {
+            s.spawn(|| loop {
+                let Some(job) = queue.lock().unwrap().pop_front() else { break };
+                let r = run_one(a, &exe, &job, &bar);
+                let k = done.fetch_add(1, Ordering::SeqCst) + 1;
+                bar.set_message(format!("jobs {}/{total}", already as u64 + k));
+                let line = match &r {
+                    Some(r) => describe_record(r),
+                    None => "killed before it finished (no record; a rerun redoes it)".into(),
+                };
+                bar.suspend(|| eprintln!("[{}/{}] {}: {} ({:.0} s into the run)", already as u64 + k, total, job.key, line, t0.elapsed().as_secs_f64()));
+                results.lock().unwrap().push((job.key.clone(), r));
+            });
+        }
+    });
+    bar.finish_and_clear();
+    Ok(results.into_inner().unwrap())
+}
+
+fn describe_record(r: &JobRecord) -> String {
+    match r.status.as_str() {
+        "ok" => format!(
+            "ok, score {:.4} (return {:.1}) in {:.0} s, {:.0} env-steps/s",
+            r.score.unwrap_or(f64::NAN),
+            r.mean_return.unwrap_or(f64::NAN),
+            r.wall_seconds,
+            r.steps_per_second
+        ),
+        s => format!("{s}: {}", r.reason.clone().unwrap_or_default()),
+    }
+}
+
+/// One job process: progress from its stdout, its stderr kept in the job's log.
+fn run_one(a: &RunArgs, exe: &Path, job: &Job, bar: &indicatif::ProgressBar) -> Option<JobRecord> {
+    let dir = job_dir(&a.out, &job.key);
+    let rp = record_path(&a.out, &job.key);
+    let _ = std::fs::remove_file(&rp); // only reached for unfinished or retried jobs
+    let spawned = Command::new(exe).arg("job").arg(dir.join("spec.json")).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn();
+    let mut child = match spawned {
+        Ok(c) => c,
+        Err(e) => return Some(failed_record(a, job, format!("cannot start the job process: {e}"))),
+    };
+    let _stdin = child.stdin.take(); // held open: closing it tells the job we are gone
+    let mut err = child.stderr.take().unwrap();
+    let stderr_reader = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = err.read_to_string(&mut s);
+        s
+    });
+    let mut reported = 0u64;
+    for line in BufReader::new(child.stdout.take().unwrap()).lines().map_while(Result::ok) {
+        if let Some(v) = line.strip_prefix("progress ").and_then(|v| v.trim().parse::<u64>().ok()) {
+            if v > reported {
+                bar.inc(v - reported);
+                reported = v;
+            }
+        }
+    }
+    let status = child.wait();
+    let stderr = stderr_reader.join().unwrap_or_default();
+    let _ = std::fs::write(dir.join("job.log"), &stderr);
+    bar.inc(a.steps.saturating_sub(reported));
+    match status {
+        Ok(st) if st.success() => match std::fs::read_to_string(&rp).ok().and_then(|t| serde_json::from_str::<JobRecord>(&t).ok()) {
+            Some(r) => Some(r),
+            None => Some(failed_record(a, job, "the job exited without writing its record".into())),
+        },
+        Ok(st) => match st.code() {
+            Some(code) => {
+                let last = stderr.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("no message").trim().to_string();
+                let r = failed_record(a, job, format!("exit status {code}: {last}"));
+                Some(r)
+            }
+            None => None, // killed by a signal: unfinished, not failed
+        },
+        Err(e) => Some(failed_record(a, job, format!("cannot wait for the job process: {e}"))),
+    }
+}
+
+/// Record a job whose process failed (an engine error, a crash), so the run's results
+/// say what happened; `--retry-failed` redoes it.
+fn failed_record(a: &RunArgs, job: &Job, reason: String) -> JobRecord {
+    let f = &a.family;
+    let p = &f.points[job.point];
+    let spec_text = std::fs::read_to_string(job_dir(&a.out, &job.key).join("spec.json")).ok();
+    let settings = spec_text
+        .and_then(|t| serde_json::from_str::<JobSpec>(&t).ok())
+        .map(|s| s.settings)
+        .unwrap_or(Settings { steps: a.steps, eval_episodes: a.eval_episodes, hyper: serde_json::Value::Null });
+    let r = JobRecord {
+        point: job.point,
+        method: job.method.name().into(),
+        seed: job.seed,
+        status: "failed".into(),
+        reason: Some(reason),
+        score_raw: None,
+        score: None,
+        failure: None,
+        mean_return: None,
+        metrics: Default::default(),
+        eval_returns: vec![],
+        family: f.name.clone(),
+        context: p.context.clone(),
+        context_named: f.features.iter().map(|x| x.name.clone()).zip(p.context.iter().copied()).collect(),
+        settings,
+        train_steps: 0,
+        train_episodes: 0,
+        updates: 0,
+        train_seconds: 0.0,
+        eval_seconds: 0.0,
+        wall_seconds: 0.0,
+        steps_per_second: 0.0,
+        warnings_train: 0,
+        warnings_eval: 0,
+        device: a.device.clone(),
+        threads: a.threads,
+        policy: None,
+        state: None,
+        recording: None,
+        famjoco_version: env!("CARGO_PKG_VERSION").into(),
+        finished_at: record::now(),
+    };
+    let _ = job::write_record(&record_path(&a.out, &job.key), &r);
+    r
+}
+
+/// Scores per point (rows) and method (columns): the mean normalized score over the
+/// seeds that finished `ok`, then the importance-weighted mean per method.
+pub fn print_table(f: &Family, s: &Summary, out: &mut impl Write) -> std::io::Result<()> {
+    let feats: Vec<&str> = f.features.iter().map(|x| x.name.as_str()).collect();
+    writeln!(out, "\n{} — score: {} ({}; normalized)", f.name, f.score.metric, f.score.direction.word())?;
+    write!(out, "{:>6}  {:<28}", "point", feats.join(", "))?;
+    for m in &s.methods {
+        write!(out, " {:>24}", m.name())?;
+    }
+    writeln!(out)?;
+    let mut per_method: Vec<Vec<(usize, f64)>> = vec![Vec::new(); s.methods.len()];
+    for &p in &s.points {
+        let ctx: Vec<String> = f.points[p].context.iter().map(|v| format!("{v}")).collect();
+        write!(out, "{:>6}  {:<28}", p, ctx.join(", "))?;
+        for (mi, m) in s.methods.iter().enumerate() {
+            let rs: Vec<&JobRecord> = s.records.iter().filter(|r| r.point == p && r.method == m.name()).collect();
+            let ok: Vec<&JobRecord> = rs.iter().copied().filter(|r| r.status == "ok").collect();
+            let cell = if ok.is_empty() {
+                match rs.first() {
+                    Some(r) => r.status.clone(),
+                    None => "-".into(),
+                }
+            } else {
+                let sc = ok.iter().map(|r| r.score.unwrap_or(f64::NAN)).sum::<f64>() / ok.len() as f64;
+                let ret = ok.iter().map(|r| r.mean_return.unwrap_or(f64::NAN)).sum::<f64>() / ok.len() as f64;
+                per_method[mi].push((p, sc));
+                let bad = rs.len() - ok.len();
+                format!("{sc:.3} (R {ret:.0}){}", if bad > 0 { format!(" +{bad}!") } else { String::new() })
+            };
+            write!(out, " {cell:>24}")?;
+        }
+        writeln!(out)?;
+    }
+    let label = match &s.weights {
+        Some(_) => "selection estimate of E_R",
+        None if s.points.len() == f.points.len() => "E_R (importance-weighted)",
+        None => "importance-weighted mean over these points",
+    };
+    write!(out, "{:>6}  {:<28}", "", label)?;
+    for pm in &per_method {
+        let w = |p: usize| match &s.weights {
+            Some(ws) => ws.iter().filter(|(id, _)| *id == p).map(|(_, w)| w).sum::<f64>(),
+            None => f.points[p].importance,
+        };
+        let tw: f64 = pm.iter().map(|(p, _)| w(*p)).sum();
+        let v = if tw > 0.0 { pm.iter().map(|(p, x)| w(*p) * x).sum::<f64>() / tw } else { f64::NAN };
+        write!(out, " {:>24}", format!("{v:.3}"))?;
+    }
+    writeln!(out)?;
+    writeln!(out, "(cells: mean normalized score over ok seeds, R = mean evaluation return; +n! = n seeds diverged or failed)")?;
+    Ok(())
+}

@@ -1,0 +1,104 @@
+//! What one job of `famjoco run` leaves: its spec (written by the run before the job
+//! starts) and its record (written by the job, atomically, as its very last act: a
+//! record exists exactly when the job finished). The record is a superset of
+//! [`crate::aggregate::ScoreRecord`], which the aggregation reads.
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The settings that determine a job's result; a resumed run must ask for the same.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Settings {
+    pub steps: u64,
+    pub eval_episodes: usize,
+    /// The method's hyper-parameters, every field.
+    pub hyper: serde_json::Value,
+}
+
+/// Everything a job process needs.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct JobSpec {
+    /// The results directory's copy of the family file.
+    pub family_file: PathBuf,
+    pub point: usize,
+    pub method: String,
+    pub seed: u64,
+    pub settings: Settings,
+    pub device: String,
+    pub threads: usize,
+    /// Recording mode (`save`, `spawn`, `off`).
+    pub rerun: String,
+    /// Where the record goes, and the job's directory for its artifacts.
+    pub record: PathBuf,
+    pub dir: PathBuf,
+}
+
+/// A finished job.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct JobRecord {
+    pub point: usize,
+    pub method: String,
+    pub seed: u64,
+    /// `ok`, `diverged` or `failed`.
+    pub status: String,
+    /// Why a job diverged or failed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+    /// The family's score metric of the final evaluation (mean over episodes), and
+    /// its normalized value.
+    pub score_raw: Option<f64>,
+    pub score: Option<f64>,
+    pub failure: Option<bool>,
+    pub mean_return: Option<f64>,
+    /// Task metrics of the evaluation, averaged over its episodes.
+    #[serde(default)]
+    pub metrics: BTreeMap<String, f64>,
+    #[serde(default)]
+    pub eval_returns: Vec<f64>,
+    pub family: String,
+    pub context: Vec<f64>,
+    /// Feature name → value.
+    pub context_named: BTreeMap<String, f64>,
+    pub settings: Settings,
+    pub train_steps: u64,
+    pub train_episodes: usize,
+    pub updates: u64,
+    pub train_seconds: f64,
+    pub eval_seconds: f64,
+    pub wall_seconds: f64,
+    /// Training env-steps per second (including updates).
+    pub steps_per_second: f64,
+    /// MuJoCo warnings during training and during the evaluation.
+    pub warnings_train: u64,
+    pub warnings_eval: u64,
+    pub device: String,
+    pub threads: usize,
+    /// Saved artifacts, relative to the results directory.
+    #[serde(default)]
+    pub policy: Option<String>,
+    #[serde(default)]
+    pub state: Option<String>,
+    #[serde(default)]
+    pub recording: Option<String>,
+    pub famjoco_version: String,
+    /// Unix time the job finished.
+    pub finished_at: u64,
+}
+
+/// The file name stem of a job: `p0007-sac-s0`.
+pub fn job_key(point: usize, method: &str, seed: u64) -> String {
+    format!("p{point:04}-{method}-s{seed}")
+}
+
+pub fn record_path(out: &Path, key: &str) -> PathBuf {
+    out.join("records").join(format!("{key}.json"))
+}
+
+pub fn job_dir(out: &Path, key: &str) -> PathBuf {
+    out.join("jobs").join(key)
+}
+
+pub fn now() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0)
+}

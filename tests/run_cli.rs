@@ -1,0 +1,150 @@
+//! `famjoco run` end to end: records, resume after SIGKILL, divergence, pinned errors.
+use assert_cmd::Command;
+use predicates::prelude::*;
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+fn famjoco() -> Command {
+    Command::cargo_bin("famjoco").unwrap()
+}
+
+fn fails_with(args: &[&str], msg: &str) {
+    famjoco().args(args).assert().code(2).stdout("").stderr(predicate::str::contains(msg));
+}
+
+/// Every record of a results dir: file name → bytes.
+fn records(out: &Path) -> BTreeMap<String, Vec<u8>> {
+    std::fs::read_dir(out.join("records"))
+        .map(|d| {
+            d.flatten()
+                .filter(|e| e.file_name().to_string_lossy().ends_with(".json") && !e.file_name().to_string_lossy().starts_with('.'))
+                .map(|e| (e.file_name().to_string_lossy().to_string(), std::fs::read(e.path()).unwrap()))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+const SMALL: &[&str] = &["run", "pendulum5", "--methods", "ppo,trpo", "--steps", "1024", "--eval-episodes", "2", "--set", "ppo.n_steps=512", "--set", "trpo.n_steps=512", "--rerun", "off"];
+
+#[test]
+fn a_run_writes_one_complete_record_per_job_and_a_rerun_skips_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("res");
+    let mut args: Vec<&str> = SMALL.to_vec();
+    args.extend(["--points", "0,generic", "--seeds", "2", "--workers", "2", "--out", out.to_str().unwrap()]);
+    let o = famjoco().args(&args).assert().success().get_output().stdout.clone();
+    let table = String::from_utf8(o).unwrap();
+    assert!(table.contains("pendulum5 — score: swing_up_steps (lower is better; normalized)"), "{table}");
+    assert!(table.lines().any(|l| l.trim_start().starts_with("2 ")), "generic point row:\n{table}");
+    let recs = records(&out);
+    assert_eq!(recs.len(), 2 * 2 * 2, "{:?}", recs.keys());
+    for (name, bytes) in &recs {
+        let r: serde_json::Value = serde_json::from_slice(bytes).unwrap();
+        assert_eq!(r["status"], "ok", "{name}");
+        assert_eq!(r["train_steps"], 1024);
+        assert_eq!(r["eval_returns"].as_array().unwrap().len(), 2);
+        assert!(r["score"].as_f64().unwrap().is_finite());
+        assert!(r["metrics"]["swing_up_steps"].as_f64().is_some());
+        assert_eq!(r["settings"]["hyper"]["n_steps"], 512, "the hyper-parameters used are recorded");
+        let job = name.trim_end_matches(".json");
+        for f in ["policy.safetensors", "state.safetensors", "spec.json", "job.log"] {
+            assert!(out.join("jobs").join(job).join(f).exists(), "{job}/{f}");
+        }
+    }
+    // The aggregation reads the directory as it is.
+    famjoco().args(["aggregate", out.to_str().unwrap(), "--reps", "50"]).assert().success().stdout(predicate::str::contains("ppo"));
+    // Rerun: nothing to do, the records are untouched.
+    famjoco().args(&args).assert().success();
+    assert_eq!(records(&out), recs);
+    // Other settings into the same directory are refused, naming the difference.
+    let mut other = args.clone();
+    other[4] = "2048";
+    famjoco().args(&other).assert().code(2).stderr(predicate::str::contains("this job finished with other settings (steps 1024").and(predicate::str::contains("steps 2048")));
+}
+
+#[test]
+fn a_run_killed_mid_way_resumes_to_the_same_set_of_records() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("res");
+    let mut args: Vec<String> = SMALL.iter().map(|s| s.to_string()).collect();
+    args.extend(["--points", "all", "--seeds", "2", "--workers", "1", "--out", out.to_str().unwrap()].map(String::from));
+    let bin = assert_cmd::cargo::cargo_bin("famjoco");
+    let mut child = std::process::Command::new(&bin).args(&args).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let t0 = Instant::now();
+    while records(&out).len() < 2 {
+        assert!(t0.elapsed() < Duration::from_secs(120), "no records appeared");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap(); // SIGKILL, in the middle of the third job
+    child.wait().unwrap();
+    let before = records(&out);
+    assert!(before.len() >= 2 && before.len() < 20, "{} records", before.len());
+    // The job processes notice that their run is gone and stop.
+    std::thread::sleep(Duration::from_millis(500));
+    famjoco().args(&args).assert().success();
+    let after = records(&out);
+    assert_eq!(after.len(), 5 * 2 * 2);
+    let mut keys = std::collections::BTreeSet::new();
+    for (name, bytes) in &after {
+        let r: serde_json::Value = serde_json::from_slice(bytes).unwrap();
+        assert_eq!(r["status"], "ok");
+        assert!(keys.insert((r["point"].as_u64().unwrap(), r["method"].as_str().unwrap().to_string(), r["seed"].as_u64().unwrap())), "duplicate {name}");
+        if let Some(b) = before.get(name) {
+            assert_eq!(b, bytes, "{name} was finished before the kill and must not be redone");
+        }
+    }
+    let leftovers: Vec<_> = std::fs::read_dir(out.join("records")).unwrap().flatten().filter(|e| e.file_name().to_string_lossy().starts_with('.')).collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+}
+
+#[test]
+fn a_diverging_job_is_recorded_as_diverged_and_the_run_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("res");
+    famjoco()
+        .args(["run", "pendulum5", "--points", "nominal", "--methods", "sac,ppo", "--steps", "600", "--eval-episodes", "1", "--rerun", "off"])
+        .args(["--set", "sac.learning_starts=50", "--set", "sac.lr=1e30", "--set", "sac.hidden=[16]", "--set", "ppo.n_steps=200"])
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("diverged"));
+    let sac: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("records/p0000-sac-s0.json")).unwrap()).unwrap();
+    assert_eq!(sac["status"], "diverged");
+    let reason = sac["reason"].as_str().unwrap();
+    assert!(reason.contains("is NaN at step") || reason.contains("is inf at step") || reason.contains("non-finite"), "{reason}");
+    let ppo: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("records/p0000-ppo-s0.json")).unwrap()).unwrap();
+    assert_eq!(ppo["status"], "ok");
+}
+
+#[test]
+fn bad_run_arguments_name_the_problem() {
+    fails_with(&["run", "pendulum5", "--methods", "sac,dqn"], "unknown method `dqn` (known: sac, td3, ppo, trpo)");
+    fails_with(&["run", "pendulum5", "--set", "sac.learning_rate=1"], "--set sac.learning_rate=1: sac hyper-parameters: unknown field `learning_rate`");
+    fails_with(&["run", "pendulum5", "--set", "sac.batch_size=\"big\""], "sac hyper-parameters: invalid type: string \"big\", expected usize");
+    fails_with(&["run", "pendulum5", "--methods", "sac", "--set", "ppo.lr=1"], "--set ppo.lr=1: ppo is not among --methods");
+    fails_with(&["run", "pendulum5", "--set", "sac.tau=2"], "lr must be positive, tau and gamma in [0, 1]");
+    fails_with(&["run", "pendulum5", "--points", "7"], "point id `7`");
+    fails_with(&["run", "pendulum5", "--seeds", "0"], "--seeds, --steps, --eval-episodes, --workers and --threads must be at least 1");
+    fails_with(&["run", "pendulum5", "--rerun", "always"], "--rerun always: expected save, spawn or off");
+    fails_with(&["run", "pendulum5", "--device", "tpu"], "--device tpu: expected cpu, cuda or cuda:N");
+    if !std::path::Path::new("/proc/driver/nvidia/version").exists() {
+        fails_with(&["run", "pendulum5", "--device", "cuda"], "--device cuda: this famjoco was built without CUDA");
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let hyper = dir.path().join("hyper.toml");
+    std::fs::write(&hyper, "[sac]\nlr = 1e-3\n[dqn]\nlr = 1\n").unwrap();
+    fails_with(&["run", "pendulum5", "--hyper", hyper.to_str().unwrap()], "hyper.toml: unknown method table [dqn] (known: sac, td3, ppo, trpo)");
+    std::fs::write(&hyper, "[sac]\ngamma = \"high\"\n").unwrap();
+    fails_with(&["run", "pendulum5", "--hyper", hyper.to_str().unwrap()], "hyper.toml [sac]: sac hyper-parameters: invalid type: string \"high\", expected f64");
+}
+
+#[test]
+fn a_results_dir_of_another_family_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("res");
+    let o = out.to_str().unwrap();
+    famjoco().args(["run", "pendulum5", "--points", "0", "--methods", "ppo", "--steps", "256", "--set", "ppo.n_steps=256", "--eval-episodes", "1", "--rerun", "off", "--out", o]).assert().success();
+    fails_with(&["run", "cartpole", "--points", "0", "--methods", "ppo", "--out", o], "this results directory holds another family file (`pendulum5`)");
+}
