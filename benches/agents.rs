@@ -9,7 +9,7 @@
 //!   (target ≥ 1.8×).
 //!
 //! Sizes: FAMJOCO_BENCH_SAC_STEPS (default 3000), FAMJOCO_BENCH_PPO_STEPS (default 3 × 2048),
-//! FAMJOCO_BENCH_WORKER_STEPS (steps per job of the workers comparison, default 8 × 2048).
+//! FAMJOCO_BENCH_WORKER_STEPS (steps per job of the workers comparison, default 16 × 2048).
 
 use famjoco::agents::{self, Hyper, Method, Observer, TrainSpec};
 use famjoco::family::Family;
@@ -76,7 +76,7 @@ fn workers_wall(workers: usize, steps: u64) -> f64 {
     let dir = tempfile::tempdir().unwrap();
     let t0 = Instant::now();
     let st = Command::new(env!("CARGO_BIN_EXE_famjoco"))
-        .args(["run", "half_cheetah", "--methods", "ppo", "--points", "0,1,2,3", "--steps", &steps.to_string(), "--eval-episodes", "1", "--rerun", "off"])
+        .args(["run", "half_cheetah", "--methods", "ppo", "--points", "0,1,2,3", "--steps", &steps.to_string(), "--eval-episodes", "1"])
         .args(["--workers", &workers.to_string(), "--out"])
         .arg(dir.path())
         .output()
@@ -99,7 +99,7 @@ fn main() {
     let ours_ppo = famjoco_rate(Method::Ppo, 0, ppo_steps);
     let sb3_sac = sb3_rate("sac", ls, sac_steps);
     let sb3_ppo = sb3_rate("ppo", 0, ppo_steps);
-    let wsteps = env_u64("FAMJOCO_BENCH_WORKER_STEPS", 8 * 2048);
+    let wsteps = env_u64("FAMJOCO_BENCH_WORKER_STEPS", 16 * 2048);
     // The VM's cores are noisy: best of three, alternating, for each worker count.
     let (mut w1, mut w2) = (f64::INFINITY, f64::INFINITY);
     for _ in 0..3 {

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Set up, build, and run the main job on a small default: verify every point of the
-# pendulum5 family against its compiled model, then roll out a random and a zero
-# policy on its nominal and generic points, with task scores.
+# Set up, build, and run the main job on a small default: SAC trained on every point
+# MDP of pendulum5 (10 000 env-steps each, 2 workers on this 2-core machine), each final
+# policy evaluated for 10 episodes, then the table of scores per point and method.
+# The results directory (results/pendulum5) resumes: rerunning skips finished jobs.
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/setup.sh"
 cd "$ROOT"
@@ -9,6 +10,5 @@ cargo build --release
 BIN="$CARGO_TARGET_DIR/release/famjoco"
 "$BIN" families
 "$BIN" check pendulum5
-"$BIN" rollout pendulum5 --point nominal --policy random --episodes 3
-"$BIN" rollout pendulum5 --point generic --policy zero --episodes 1
+"$BIN" run pendulum5 --methods sac --steps 10000 --set sac.learning_starts=1000 --eval-episodes 10 --out results/pendulum5
 echo "famjoco binary: $BIN"

@@ -214,9 +214,6 @@ struct RunCmd {
     /// Redo jobs whose record says `failed` or `diverged`.
     #[arg(long)]
     retry_failed: bool,
-    /// Per-job rerun recording: save (an .rrd next to the result), spawn (a viewer), off.
-    #[arg(long, default_value = "save")]
-    rerun: String,
 }
 
 /// Where scores come from: a results dir or a CSV table, and its family.
@@ -322,7 +319,6 @@ pub fn run() -> Result<()> {
                 hyper_file: r.hyper.clone(),
                 sets: r.sets.clone(),
                 retry_failed: r.retry_failed,
-                rerun: r.rerun.clone(),
             };
             let summary = crate::run::run(&args)?;
             crate::run::print_table(&args.family, &summary, &mut out)?;

@@ -20,7 +20,7 @@ fn train(family: &str, method: &str, steps: u64, extra: &[&str]) -> serde_json::
     let out = dir.path().join("res");
     Command::cargo_bin("famjoco")
         .unwrap()
-        .args(["run", family, "--points", "nominal", "--methods", method, "--steps", &steps.to_string(), "--eval-episodes", "10", "--workers", "1", "--rerun", "off"])
+        .args(["run", family, "--points", "nominal", "--methods", method, "--steps", &steps.to_string(), "--eval-episodes", "10", "--workers", "1"])
         .args(extra)
         .arg("--out")
         .arg(&out)
@@ -35,7 +35,7 @@ fn train(family: &str, method: &str, steps: u64, extra: &[&str]) -> serde_json::
 
 fn pendulum_swing_up(method: &str) {
     let ls = format!("{method}.learning_starts=1000");
-    let r = train("pendulum", method, 10_000, &["--set", &ls]);
+    let r = train("pendulum", method, 15_000, &["--set", &ls]);
     let ret = r["mean_return"].as_f64().unwrap();
     let swing = r["metrics"]["swing_up_steps"].as_f64().unwrap();
     eprintln!("{method}: mean return {ret:.1}, swing-up steps {swing:.1}, returns {}", r["eval_returns"]);

@@ -25,7 +25,7 @@ fn records(out: &Path) -> BTreeMap<String, Vec<u8>> {
         .unwrap_or_default()
 }
 
-const SMALL: &[&str] = &["run", "pendulum5", "--methods", "ppo,trpo", "--steps", "1024", "--eval-episodes", "2", "--set", "ppo.n_steps=512", "--set", "trpo.n_steps=512", "--rerun", "off"];
+const SMALL: &[&str] = &["run", "pendulum5", "--methods", "ppo,trpo", "--steps", "1024", "--eval-episodes", "2", "--set", "ppo.n_steps=512", "--set", "trpo.n_steps=512"];
 
 #[test]
 fn a_run_writes_one_complete_record_per_job_and_a_rerun_skips_them() {
@@ -52,14 +52,14 @@ fn a_run_writes_one_complete_record_per_job_and_a_rerun_skips_them() {
             assert!(out.join("jobs").join(job).join(f).exists(), "{job}/{f}");
         }
     }
-    // The aggregation reads the directory as it is.
-    famjoco().args(["aggregate", out.to_str().unwrap(), "--reps", "50"]).assert().success().stdout(predicate::str::contains("ppo"));
+    // Two of five points are not a family estimate: the aggregation says so.
+    fails_with(&["aggregate", out.to_str().unwrap()], "method `ppo` has no score for 3 of 5 points (ids 1, 3, 4)");
     // Rerun: nothing to do, the records are untouched.
     famjoco().args(&args).assert().success();
     assert_eq!(records(&out), recs);
     // Other settings into the same directory are refused, naming the difference.
     let mut other = args.clone();
-    other[4] = "2048";
+    other[5] = "2048";
     famjoco().args(&other).assert().code(2).stderr(predicate::str::contains("this job finished with other settings (steps 1024").and(predicate::str::contains("steps 2048")));
 }
 
@@ -94,6 +94,8 @@ fn a_run_killed_mid_way_resumes_to_the_same_set_of_records() {
             assert_eq!(b, bytes, "{name} was finished before the kill and must not be redone");
         }
     }
+    // The aggregation reads the directory as it is.
+    famjoco().args(["aggregate", out.to_str().unwrap(), "--reps", "50"]).assert().success().stdout(predicate::str::contains("trpo"));
     let leftovers: Vec<_> = std::fs::read_dir(out.join("records")).unwrap().flatten().filter(|e| e.file_name().to_string_lossy().starts_with('.')).collect();
     assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
 }
@@ -103,7 +105,7 @@ fn a_diverging_job_is_recorded_as_diverged_and_the_run_goes_on() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("res");
     famjoco()
-        .args(["run", "pendulum5", "--points", "nominal", "--methods", "sac,ppo", "--steps", "600", "--eval-episodes", "1", "--rerun", "off"])
+        .args(["run", "pendulum5", "--points", "nominal", "--methods", "sac,ppo", "--steps", "600", "--eval-episodes", "1"])
         .args(["--set", "sac.learning_starts=50", "--set", "sac.lr=1e30", "--set", "sac.hidden=[16]", "--set", "ppo.n_steps=200"])
         .arg("--out")
         .arg(&out)
@@ -125,9 +127,8 @@ fn bad_run_arguments_name_the_problem() {
     fails_with(&["run", "pendulum5", "--set", "sac.batch_size=\"big\""], "sac hyper-parameters: invalid type: string \"big\", expected usize");
     fails_with(&["run", "pendulum5", "--methods", "sac", "--set", "ppo.lr=1"], "--set ppo.lr=1: ppo is not among --methods");
     fails_with(&["run", "pendulum5", "--set", "sac.tau=2"], "lr must be positive, tau and gamma in [0, 1]");
-    fails_with(&["run", "pendulum5", "--points", "7"], "point id `7`");
+    fails_with(&["run", "pendulum5", "--points", "0,7"], "no point with id `7` (family `pendulum5` has ids 0..=4)");
     fails_with(&["run", "pendulum5", "--seeds", "0"], "--seeds, --steps, --eval-episodes, --workers and --threads must be at least 1");
-    fails_with(&["run", "pendulum5", "--rerun", "always"], "--rerun always: expected save, spawn or off");
     fails_with(&["run", "pendulum5", "--device", "tpu"], "--device tpu: expected cpu, cuda or cuda:N");
     if !std::path::Path::new("/proc/driver/nvidia/version").exists() {
         fails_with(&["run", "pendulum5", "--device", "cuda"], "--device cuda: this famjoco was built without CUDA");
@@ -145,6 +146,29 @@ fn a_results_dir_of_another_family_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("res");
     let o = out.to_str().unwrap();
-    famjoco().args(["run", "pendulum5", "--points", "0", "--methods", "ppo", "--steps", "256", "--set", "ppo.n_steps=256", "--eval-episodes", "1", "--rerun", "off", "--out", o]).assert().success();
+    famjoco().args(["run", "pendulum5", "--points", "0", "--methods", "ppo", "--steps", "256", "--set", "ppo.n_steps=256", "--eval-episodes", "1", "--out", o]).assert().success();
     fails_with(&["run", "cartpole", "--points", "0", "--methods", "ppo", "--out", o], "this results directory holds another family file (`pendulum5`)");
+}
+
+#[test]
+fn a_selection_runs_only_its_points_and_weights_the_estimate() {
+    let dir = tempfile::tempdir().unwrap();
+    let sel = dir.path().join("sel.toml");
+    let out = dir.path().join("res");
+    famjoco().args(["select", "pendulum5", "--budget", "2", "--method", "m3", "--out", sel.to_str().unwrap()]).assert().success();
+    let text = std::fs::read_to_string(&sel).unwrap();
+    let o = famjoco()
+        .args(["run", "pendulum5", "--methods", "ppo", "--steps", "256", "--set", "ppo.n_steps=256", "--eval-episodes", "1", "--selection", sel.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .assert()
+        .success()
+        .get_output()
+        .stdout
+        .clone();
+    let table = String::from_utf8(o).unwrap();
+    assert!(table.contains("selection estimate of E_R"), "{table}");
+    assert_eq!(records(&out).len(), 2);
+    assert_eq!(std::fs::read_to_string(out.join("selection.toml")).unwrap(), text);
+    // The aggregation estimates from the same selection.
+    famjoco().args(["aggregate", out.to_str().unwrap(), "--selection", sel.to_str().unwrap(), "--reps", "20"]).assert().success();
+    fails_with(&["run", "pendulum5", "--points", "0", "--selection", sel.to_str().unwrap()], "cannot be used with");
 }

@@ -179,11 +179,16 @@ impl Adam {
         self.t += 1;
         let bc1 = 1.0 - self.b1.powi(self.t);
         let bc2 = 1.0 - self.b2.powi(self.t);
+        // p −= lr/bc1 · m / (√v/√bc2 + ε), rearranged as p += m / −(k1·√v + k2) so that
+        // the whole step is 7 passes over the buffer with 2 temporaries.
+        let k1 = bc1 / (self.lr * bc2.sqrt());
+        let k2 = self.eps * bc1 / self.lr;
         tch::no_grad(|| {
             let _ = self.m.lerp_(g, 1.0 - self.b1);
-            let _ = self.v.g_mul_scalar_(self.b2).addcmul_(g, &g.g_mul_scalar(1.0 - self.b2));
-            let denom = (&self.v / bc2).sqrt() + self.eps;
-            let _ = self.p.flat.addcdiv_(&(&self.m * (-self.lr / bc1)), &denom);
+            let _ = self.v.lerp_(&g.square(), 1.0 - self.b2);
+            let mut denom = self.v.sqrt();
+            let _ = denom.g_mul_scalar_(-k1).g_sub_scalar_(k2);
+            let _ = self.p.flat.addcdiv_(&self.m, &denom);
         });
     }
 

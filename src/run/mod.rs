@@ -89,7 +89,6 @@ pub struct RunArgs {
     pub hyper_file: Option<PathBuf>,
     pub sets: Vec<String>,
     pub retry_failed: bool,
-    pub rerun: String,
 }
 
 struct Job {
@@ -236,9 +235,6 @@ pub fn run(a: &RunArgs) -> Result<Summary, RunError> {
     if a.seeds == 0 || a.steps == 0 || a.eval_episodes == 0 || a.workers == 0 || a.threads == 0 {
         return Err(RunError::Usage("--seeds, --steps, --eval-episodes, --workers and --threads must be at least 1".into()));
     }
-    if !["save", "spawn", "off"].contains(&a.rerun.as_str()) {
-        return Err(RunError::Usage(format!("--rerun {}: expected save, spawn or off", a.rerun)));
-    }
     let mut methods = Vec::new();
     for m in &a.methods {
         let m = Method::parse(m)?;
@@ -302,7 +298,6 @@ pub fn run(a: &RunArgs) -> Result<Summary, RunError> {
                     settings,
                     device: a.device.clone(),
                     threads: a.threads,
-                    rerun: a.rerun.clone(),
                     record: rp,
                     dir: dir.clone(),
                 };
