@@ -11,7 +11,7 @@
 use super::nets::{self, finite, gaussian_entropy, gaussian_log_prob, Act, Adam, FlatParams, Mlp, MlpInit};
 use super::normalize::{ObsNorm, RewardNorm};
 use super::policy::{Output, Policy};
-use super::rollout::{gae, Collector};
+use super::rollout::{gae, Collector, Rollout};
 use super::{AgentError, Observer, TrainSpec, Trained};
 use crate::tasks::Env;
 use rand::rngs::StdRng;
@@ -155,6 +155,36 @@ pub(crate) fn standardize(adv: &Tensor) -> Tensor {
     (adv - adv.mean(Kind::Float)) / (adv.std(true) + 1e-8)
 }
 
+/// The values of a rollout's states and bootstrap states, then GAE: (advantages,
+/// returns) as `[n, 1]` tensors. Shared with TRPO.
+pub(crate) fn advantages(ac: &ActorCritic, r: &Rollout, obs: &Tensor, gamma: f64, lambda: f64) -> (Tensor, Tensor) {
+    let dev = obs.device();
+    let (values, boot) = tch::no_grad(|| (ac.vf.forward(obs), ac.vf.forward(&r.boot_tensor(dev))));
+    let values = nets::to_vec(&values);
+    let next = r.next_values(&values, &nets::to_vec(&boot));
+    let (adv, ret) = gae(&r.rew, &values, &next, &r.end, gamma as f32, lambda as f32);
+    (nets::rows(&adv, 1, dev), nets::rows(&ret, 1, dev))
+}
+
+/// The trained deterministic policy (with the frozen observation normalization) and
+/// every tensor worth saving. Shared with TRPO.
+pub(crate) fn finish(ac: &ActorCritic, col: &Collector, low: &[f64], high: &[f64]) -> (Policy, Vec<(String, Tensor)>) {
+    let mut policy = ac.host_policy(low, high);
+    let mut state = nets::state("actor_critic", &ac.vs);
+    if let Some(n) = &col.obs_norm {
+        let (m, v) = n.frozen();
+        policy.obs_norm = Some((m, v, n.clip as f32));
+        state.push(("obs_norm/mean".into(), Tensor::from_slice(&n.rms.mean)));
+        state.push(("obs_norm/var".into(), Tensor::from_slice(&n.rms.var)));
+        state.push(("obs_norm/count".into(), Tensor::from_slice(&[n.rms.count])));
+    }
+    if let Some(n) = &col.rew_norm {
+        state.push(("reward_norm/var".into(), Tensor::from_slice(&n.rms.var)));
+        state.push(("reward_norm/count".into(), Tensor::from_slice(&[n.rms.count])));
+    }
+    (policy, state)
+}
+
 // ---------------------------------------------------------------- update
 
 /// Scalars of one PPO update (averaged over its minibatches).
@@ -238,34 +268,15 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
         done += n as u64;
 
         let (obs, act) = (r.obs_tensor(dev), r.act_tensor(dev));
-        let (values, boot, old_logp) = tch::no_grad(|| {
-            (ac.vf.forward(&obs), ac.vf.forward(&r.boot_tensor(dev)), gaussian_log_prob(&ac.pi.forward(&obs), &ac.log_std, &act))
-        });
-        let values_v = nets::to_vec(&values);
-        let next = r.next_values(&values_v, &nets::to_vec(&boot));
-        let (adv, ret) = gae(&r.rew, &values_v, &next, &r.end, c.gamma as f32, c.gae_lambda as f32);
-        let (adv, ret) = (nets::rows(&adv, 1, dev), nets::rows(&ret, 1, dev));
+        let old_logp = tch::no_grad(|| gaussian_log_prob(&ac.pi.forward(&obs), &ac.log_std, &act));
+        let (adv, ret) = advantages(&ac, &r, &obs, c.gamma, c.gae_lambda);
         let st = update(c, &ac, &mut opt, &obs, &act, &old_logp, &adv, &ret, &mut rng, done)?;
         updates += st.n as u64;
         let k = st.n.max(1.0);
         observer.scalars(done, &[("loss/policy", st.pg / k), ("loss/value", st.vf / k), ("entropy", st.entropy / k), ("approx_kl", st.approx_kl / k), ("clip_fraction", st.clip_fraction / k), ("std", ac.std().iter().map(|&s| s as f64).sum::<f64>() / ad as f64)]);
     }
 
-    let mut policy = ac.host_policy(&low, &high);
-    if let Some(n) = &col.obs_norm {
-        let (m, v) = n.frozen();
-        policy.obs_norm = Some((m, v, n.clip as f32));
-    }
-    let mut state = nets::state("actor_critic", &ac.vs);
-    if let Some(n) = &col.obs_norm {
-        state.push(("obs_norm/mean".into(), Tensor::from_slice(&n.rms.mean)));
-        state.push(("obs_norm/var".into(), Tensor::from_slice(&n.rms.var)));
-        state.push(("obs_norm/count".into(), Tensor::from_slice(&[n.rms.count])));
-    }
-    if let Some(n) = &col.rew_norm {
-        state.push(("reward_norm/var".into(), Tensor::from_slice(&n.rms.var)));
-        state.push(("reward_norm/count".into(), Tensor::from_slice(&[n.rms.count])));
-    }
+    let (policy, state) = finish(&ac, &col, &low, &high);
     Ok(Trained { policy, state, episodes: col.episodes, env_steps: done, updates })
 }
 

@@ -6,10 +6,10 @@
 //! surrogate and respect the bound, and a separately trained value function. GAE and
 //! the observation / reward normalization are PPO's.
 
-use super::nets::{self, finite, gaussian_log_prob, Adam, FlatParams};
+use super::nets::{finite, gaussian_log_prob, Adam, FlatParams};
 use super::normalize::{ObsNorm, RewardNorm};
-use super::ppo::ActorCritic;
-use super::rollout::{gae, Collector};
+use super::ppo::{advantages, finish, ActorCritic};
+use super::rollout::Collector;
 use super::{AgentError, Observer, TrainSpec, Trained};
 use crate::tasks::Env;
 use rand::rngs::StdRng;
@@ -227,11 +227,7 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
         done += n as u64;
 
         let (obs, act) = (r.obs_tensor(dev), r.act_tensor(dev));
-        let (values, boot) = tch::no_grad(|| (ac.vf.forward(&obs), ac.vf.forward(&r.boot_tensor(dev))));
-        let values_v = nets::to_vec(&values);
-        let next = r.next_values(&values_v, &nets::to_vec(&boot));
-        let (adv, ret) = gae(&r.rew, &values_v, &next, &r.end, c.gamma as f32, c.gae_lambda as f32);
-        let (mut adv, ret) = (nets::rows(&adv, 1, dev), nets::rows(&ret, 1, dev));
+        let (mut adv, ret) = advantages(&ac, &r, &obs, c.gamma, c.gae_lambda);
         if c.normalize_advantage {
             adv = super::ppo::standardize(&adv);
         }
@@ -255,17 +251,7 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
         observer.scalars(done, &[("loss/value", vf_loss_sum / vf_n.max(1.0)), ("surrogate_improvement", st.improve), ("approx_kl", st.kl), ("step_accepted", if st.accepted { 1.0 } else { 0.0 }), ("std", ac.std().iter().map(|&s| s as f64).sum::<f64>() / ad as f64)]);
     }
 
-    let mut policy = ac.host_policy(&low, &high);
-    if let Some(n) = &col.obs_norm {
-        let (m, v) = n.frozen();
-        policy.obs_norm = Some((m, v, n.clip as f32));
-    }
-    let mut state = nets::state("actor_critic", &ac.vs);
-    if let Some(n) = &col.obs_norm {
-        state.push(("obs_norm/mean".into(), Tensor::from_slice(&n.rms.mean)));
-        state.push(("obs_norm/var".into(), Tensor::from_slice(&n.rms.var)));
-        state.push(("obs_norm/count".into(), Tensor::from_slice(&[n.rms.count])));
-    }
+    let (policy, state) = finish(&ac, &col, &low, &high);
     Ok(Trained { policy, state, episodes: col.episodes, env_steps: done, updates })
 }
 

@@ -108,39 +108,9 @@ pub fn run_job(spec_path: &Path) -> Result<(), RunError> {
     let train_seconds = t0.elapsed().as_secs_f64();
     let warnings_train = env.warnings_total();
 
-    let mut rec = JobRecord {
-        point: point.id,
-        method: method.name().into(),
-        seed: spec.seed,
-        status: "ok".into(),
-        reason: None,
-        score_raw: None,
-        score: None,
-        failure: None,
-        mean_return: None,
-        metrics: Default::default(),
-        eval_returns: vec![],
-        family: family.name.clone(),
-        context: point.context.clone(),
-        context_named: family.features.iter().map(|f| f.name.clone()).zip(point.context.iter().copied()).collect(),
-        settings: spec.settings.clone(),
-        train_steps: 0,
-        train_episodes: 0,
-        updates: 0,
-        train_seconds,
-        eval_seconds: 0.0,
-        wall_seconds: 0.0,
-        steps_per_second: 0.0,
-        warnings_train,
-        warnings_eval: 0,
-        device: spec.device.clone(),
-        threads: spec.threads,
-        policy: None,
-        state: None,
-        recording: None,
-        famjoco_version: env!("CARGO_PKG_VERSION").into(),
-        finished_at: 0,
-    };
+    let mut rec = JobRecord::blank(&family, point.id, method.name(), spec.seed, spec.settings.clone(), &spec.device, spec.threads);
+    rec.train_seconds = train_seconds;
+    rec.warnings_train = warnings_train;
     let out_dir = spec.record.parent().and_then(|p| p.parent()).unwrap_or(Path::new("."));
     let rel = |p: &Path| p.strip_prefix(out_dir).unwrap_or(p).display().to_string();
     match trained {

@@ -464,45 +464,15 @@ fn run_one(a: &RunArgs, exe: &Path, job: &Job, bar: &indicatif::ProgressBar) -> 
 /// say what happened; `--retry-failed` redoes it.
 fn failed_record(a: &RunArgs, job: &Job, reason: String) -> JobRecord {
     let f = &a.family;
-    let p = &f.points[job.point];
     let spec_text = std::fs::read_to_string(job_dir(&a.out, &job.key).join("spec.json")).ok();
     let settings = spec_text
         .and_then(|t| serde_json::from_str::<JobSpec>(&t).ok())
         .map(|s| s.settings)
         .unwrap_or(Settings { steps: a.steps, eval_episodes: a.eval_episodes, hyper: serde_json::Value::Null });
-    let r = JobRecord {
-        point: job.point,
-        method: job.method.name().into(),
-        seed: job.seed,
-        status: "failed".into(),
-        reason: Some(reason),
-        score_raw: None,
-        score: None,
-        failure: None,
-        mean_return: None,
-        metrics: Default::default(),
-        eval_returns: vec![],
-        family: f.name.clone(),
-        context: p.context.clone(),
-        context_named: f.features.iter().map(|x| x.name.clone()).zip(p.context.iter().copied()).collect(),
-        settings,
-        train_steps: 0,
-        train_episodes: 0,
-        updates: 0,
-        train_seconds: 0.0,
-        eval_seconds: 0.0,
-        wall_seconds: 0.0,
-        steps_per_second: 0.0,
-        warnings_train: 0,
-        warnings_eval: 0,
-        device: a.device.clone(),
-        threads: a.threads,
-        policy: None,
-        state: None,
-        recording: None,
-        famjoco_version: env!("CARGO_PKG_VERSION").into(),
-        finished_at: record::now(),
-    };
+    let mut r = JobRecord::blank(f, job.point, job.method.name(), job.seed, settings, &a.device, a.threads);
+    r.status = "failed".into();
+    r.reason = Some(reason);
+    r.finished_at = record::now();
     let _ = job::write_record(&record_path(&a.out, &job.key), &r);
     r
 }

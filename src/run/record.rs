@@ -84,6 +84,46 @@ pub struct JobRecord {
     pub finished_at: u64,
 }
 
+impl JobRecord {
+    /// A record of a job on `point` with nothing measured yet (status `ok`).
+    pub fn blank(family: &crate::family::Family, point: usize, method: &str, seed: u64, settings: Settings, device: &str, threads: usize) -> JobRecord {
+        let p = &family.points[point];
+        JobRecord {
+            point,
+            method: method.to_string(),
+            seed,
+            status: "ok".into(),
+            reason: None,
+            score_raw: None,
+            score: None,
+            failure: None,
+            mean_return: None,
+            metrics: BTreeMap::new(),
+            eval_returns: vec![],
+            family: family.name.clone(),
+            context: p.context.clone(),
+            context_named: family.features.iter().map(|f| f.name.clone()).zip(p.context.iter().copied()).collect(),
+            settings,
+            train_steps: 0,
+            train_episodes: 0,
+            updates: 0,
+            train_seconds: 0.0,
+            eval_seconds: 0.0,
+            wall_seconds: 0.0,
+            steps_per_second: 0.0,
+            warnings_train: 0,
+            warnings_eval: 0,
+            device: device.to_string(),
+            threads,
+            policy: None,
+            state: None,
+            recording: None,
+            famjoco_version: env!("CARGO_PKG_VERSION").into(),
+            finished_at: 0,
+        }
+    }
+}
+
 /// The file name stem of a job: `p0007-sac-s0`.
 pub fn job_key(point: usize, method: &str, seed: u64) -> String {
     format!("p{point:04}-{method}-s{seed}")
