@@ -6,7 +6,9 @@
 //!   with the same hyper-parameters (target ≥ 1.4×);
 //! - PPO env-steps/s over whole rollouts + updates (target ≥ 4×);
 //! - family throughput of `famjoco run --workers 2` vs `--workers 1` on four PPO jobs
-//!   (target ≥ 1.8×).
+//!   (target ≥ 1.8×);
+//! - the training throughput of a PPO job with `--rerun save` against `--rerun off`
+//!   (target: at most 5 % slower).
 //!
 //! Sizes: FAMJOCO_BENCH_SAC_STEPS (default 3000), FAMJOCO_BENCH_PPO_STEPS (default 3 × 2048),
 //! FAMJOCO_BENCH_WORKER_STEPS (steps per job of the workers comparison, default 16 × 2048).
@@ -85,6 +87,19 @@ fn workers_wall(workers: usize, steps: u64) -> f64 {
     t0.elapsed().as_secs_f64()
 }
 
+/// Training env-steps/s of one PPO job on half_cheetah with `--rerun MODE`.
+fn recorded_rate(mode: &str, steps: u64) -> f64 {
+    let dir = tempfile::tempdir().unwrap();
+    let st = Command::new(env!("CARGO_BIN_EXE_famjoco"))
+        .args(["run", "half_cheetah", "--methods", "ppo", "--points", "0", "--steps", &steps.to_string(), "--eval-episodes", "1", "--workers", "1", "--rerun", mode, "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("records/p0000-ppo-s0.json")).unwrap()).unwrap();
+    r["steps_per_second"].as_f64().unwrap()
+}
+
 fn main() {
     if std::env::args().any(|a| a == "--list") {
         return;
@@ -107,6 +122,12 @@ fn main() {
         w2 = w2.min(workers_wall(2, wsteps));
     }
 
+    let (mut on, mut off) = (0f64, 0f64);
+    for _ in 0..3 {
+        off = off.max(recorded_rate("off", wsteps));
+        on = on.max(recorded_rate("save", wsteps));
+    }
+
     println!("\ntraining throughput on half_cheetah (nominal), one torch thread, env-steps/s");
     println!("{:<34} {:>10} {:>10} {:>8} {:>8}", "", "famjoco", "SB3", "ratio", "target");
     for (name, ours, theirs, target) in [("SAC (learning phase)", ours_sac, &sb3_sac, 1.4), ("PPO (rollouts + updates)", ours_ppo, &sb3_ppo, 4.0)] {
@@ -115,5 +136,6 @@ fn main() {
             Err(e) => println!("{name:<34} {ours:>10.1} {:>10} ({e})", "n/a"),
         }
     }
+    println!("\nrecording cost, one PPO job × {wsteps} steps (best of 3): --rerun off {off:.0} env-steps/s, --rerun save {on:.0}: {:.1} % slower (target ≤ 5 %)", 100.0 * (1.0 - on / off));
     println!("\nfamily throughput, 4 PPO jobs × {wsteps} steps (best of 3): --workers 1 {w1:.1} s, --workers 2 {w2:.1} s: {:.2}x (target 1.8x)", w1 / w2);
 }

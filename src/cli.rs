@@ -153,6 +153,36 @@ enum Cmd {
     /// Train and evaluate methods on the points of a family (one model per point MDP,
     /// method and seed), resumably, and print the scores.
     Run(RunCmd),
+    /// Re-run a job's saved policy on its point MDP and record the rollout (no retraining).
+    Replay {
+        /// A `famjoco run` results directory.
+        results: PathBuf,
+        /// Point id, or nominal / generic / simplified.
+        #[arg(long)]
+        point: String,
+        #[arg(long)]
+        method: String,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Episodes to run; the last one is recorded in 3D.
+        #[arg(long, default_value_t = 1)]
+        episodes: usize,
+        #[arg(long, value_name = "FILE.rrd")]
+        out: PathBuf,
+    },
+    /// One recording of the per-point scores over two context features, per method.
+    FamilyView {
+        /// A `famjoco run` results directory.
+        results: PathBuf,
+        /// Feature on the horizontal axis.
+        #[arg(long)]
+        x: String,
+        /// Feature on the vertical axis.
+        #[arg(long)]
+        y: String,
+        #[arg(long, value_name = "FILE.rrd")]
+        out: PathBuf,
+    },
     /// (internal) One job of `famjoco run`, in its own process.
     #[command(hide = true)]
     Job { spec: PathBuf },
@@ -214,6 +244,9 @@ struct RunCmd {
     /// Redo jobs whose record says `failed` or `diverged`.
     #[arg(long)]
     retry_failed: bool,
+    /// Per-job rerun recording: save (jobs/KEY/recording.rrd), spawn (a live viewer), off.
+    #[arg(long, default_value = "save")]
+    rerun: String,
 }
 
 /// Where scores come from: a results dir or a CSV table, and its family.
@@ -319,12 +352,26 @@ pub fn run() -> Result<()> {
                 hyper_file: r.hyper.clone(),
                 sets: r.sets.clone(),
                 retry_failed: r.retry_failed,
+                rerun: r.rerun.clone(),
             };
             let summary = crate::run::run(&args)?;
             crate::run::print_table(&args.family, &summary, &mut out)?;
             writeln!(out, "results: {}", args.out.display())?;
         }
         Cmd::Job { spec } => crate::run::job::run_job(&spec)?,
+        Cmd::Replay { results, point, method, seed, episodes, out: file } => {
+            let r = crate::run::replay::replay(&results, &point, &method, seed, episodes, &file)?;
+            let rets: Vec<String> = r.returns.iter().map(|x| format!("{x:.1}")).collect();
+            writeln!(out, "{}: returns [{}], score {:.4} (recorded at the end of training: {})", r.key, rets.join(", "), r.score, r.recorded_score.map(|s| format!("{s:.4}")).unwrap_or_else(|| "none".into()))?;
+            writeln!(out, "recording: {} (open with `rerun {}`, viewer {})", file.display(), file.display(), crate::recording::RERUN_VERSION)?;
+        }
+        Cmd::FamilyView { results, x, y, out: file } => {
+            let by = crate::run::replay::family_view(&results, &x, &y, &file)?;
+            for (m, pts) in &by {
+                writeln!(out, "{m}: {} points", pts.len())?;
+            }
+            writeln!(out, "recording: {} (open with `rerun {}`, viewer {})", file.display(), file.display(), crate::recording::RERUN_VERSION)?;
+        }
         Cmd::Families => {
             writeln!(out, "{:<14} {:<13} {:>6}  features", "family", "task", "points")?;
             for (name, _) in SHIPPED_FAMILIES {

@@ -15,6 +15,7 @@ pub mod family;
 pub mod mjcf;
 pub mod mujoco;
 pub mod point_model;
+pub mod recording;
 pub mod run;
 pub mod tasks;
 

@@ -12,6 +12,7 @@ use crate::agents::{self, AgentError, Hyper, Method, Observer, TrainSpec};
 use crate::evaluate::{run_episodes, summarize};
 use crate::family::Family;
 use crate::point_model::{compile_base, compile_point};
+use crate::recording::{Mode, Recording};
 use crate::tasks::Env;
 use std::io::{Read, Write};
 use std::path::Path;
@@ -24,15 +25,62 @@ struct Progress {
     next: u64,
 }
 
-impl Observer for Progress {
+/// What a job observes of its training: progress for the run, and the recording's
+/// scalars (episode returns, the algorithm's losses at its own rate, steps/s every
+/// 1 000 steps).
+struct JobObserver<'a> {
+    progress: Progress,
+    rec: &'a Recording,
+    clock: (Instant, u64),
+}
+
+impl Observer for JobObserver<'_> {
     fn steps(&mut self, done: u64) {
-        if done >= self.next {
+        let p = &mut self.progress;
+        if done >= p.next {
             let mut o = std::io::stdout().lock();
             let _ = writeln!(o, "progress {done}");
             let _ = o.flush();
-            self.next = done + self.every;
+            p.next = done + p.every;
+        }
+        if self.rec.is_on() && done % 1000 == 0 {
+            let dt = self.clock.0.elapsed().as_secs_f64();
+            self.rec.scalar("env_step", done, "train/steps_per_second", (done - self.clock.1) as f64 / dt.max(1e-9));
+            self.clock = (Instant::now(), done);
         }
     }
+    fn episode(&mut self, step: u64, ret: f64, _len: usize) {
+        self.rec.scalar("env_step", step, "train/episode_return", ret);
+    }
+    fn scalars(&mut self, step: u64, values: &[(&'static str, f64)]) {
+        for (k, v) in values {
+            self.rec.scalar("env_step", step, &format!("train/{k}"), *v);
+        }
+    }
+}
+
+/// Run `k` deterministic evaluation episodes; the last one is recorded frame by frame
+/// (frame 0 is the state after the reset, frame t the state after t control steps).
+pub fn evaluate_recorded(env: &mut Env, k: usize, policy: &crate::agents::policy::Policy, rec: &mut Recording, model: &crate::mujoco::Model) -> Vec<crate::tasks::EpisodeStats> {
+    let mut eps = run_episodes(env, k.saturating_sub(1), |o, a| policy.act(o, a));
+    rec.model(model);
+    let mut obs = vec![0f32; env.obs_dim()];
+    let mut act = vec![0f32; env.act_dim()];
+    env.reset(&mut obs);
+    rec.frame(0, env.data());
+    let mut t = 0u64;
+    loop {
+        policy.act(&obs, &mut act);
+        let s = env.step(&act, &mut obs);
+        t += 1;
+        rec.frame(t, env.data());
+        rec.scalar("eval_frame", t, "eval/reward", s.reward);
+        if s.terminated || s.truncated {
+            break;
+        }
+    }
+    eps.push(env.episode());
+    eps
 }
 
 /// Parse `cpu`, `cuda` or `cuda:N`; CUDA must exist.
@@ -102,9 +150,15 @@ pub fn run_job(spec_path: &Path) -> Result<(), RunError> {
     let pm = compile_point(&family, &base, &point)?;
     let mut env = Env::new(family.task, pm.model.clone(), family.frame_skip, family.episode_steps, spec.seed)?;
 
+    let mode = Mode::parse(&spec.rerun).ok_or_else(|| RunError::Usage(format!("--rerun {}: expected save, spawn or off", spec.rerun)))?;
+    let rec_path = spec.dir.join("recording.rrd");
+    let key = super::record::job_key(point.id, method.name(), spec.seed);
+    let mut recording = Recording::open(mode, &rec_path, &format!("{} {key}", family.name))?;
+    recording.context(&family, &point, Some(method.name()), Some(spec.seed));
+
     let t0 = Instant::now();
-    let mut progress = Progress { every: (spec.settings.steps / 100).clamp(1, 2000), next: 0 };
-    let trained = agents::train(&hyper, &mut env, TrainSpec { steps: spec.settings.steps, seed: spec.seed, device }, &mut progress);
+    let mut observer = JobObserver { progress: Progress { every: (spec.settings.steps / 100).clamp(1, 2000), next: 0 }, rec: &recording, clock: (Instant::now(), 0) };
+    let trained = agents::train(&hyper, &mut env, TrainSpec { steps: spec.settings.steps, seed: spec.seed, device }, &mut observer);
     let train_seconds = t0.elapsed().as_secs_f64();
     let warnings_train = env.warnings_total();
 
@@ -129,13 +183,16 @@ pub fn run_job(spec_path: &Path) -> Result<(), RunError> {
 
             let t1 = Instant::now();
             let mut eval_env = Env::new(family.task, pm.model.clone(), family.frame_skip, family.episode_steps, eval_seed(spec.seed))?;
-            let policy = &t.policy;
-            let eps = run_episodes(&mut eval_env, spec.settings.eval_episodes, |o, a| policy.act(o, a));
+            let eps = evaluate_recorded(&mut eval_env, spec.settings.eval_episodes, &t.policy, &mut recording, &pm.model);
             rec.eval_seconds = t1.elapsed().as_secs_f64();
             let ev = summarize(&family, &eps);
             rec.warnings_eval = ev.warnings;
             rec.eval_returns = eps.iter().map(|e| e.ret).collect();
             rec.metrics = ev.metrics.iter().cloned().collect();
+            let steps = spec.settings.steps;
+            recording.scalar("env_step", steps, "eval/return", ev.mean_return);
+            recording.scalar("env_step", steps, "eval/score", ev.score);
+            recording.scalar("env_step", steps, "eval/score_raw", ev.score_raw);
             if ev.score_raw.is_finite() && ev.mean_return.is_finite() {
                 rec.score_raw = Some(ev.score_raw);
                 rec.score = Some(ev.score);
@@ -151,6 +208,9 @@ pub fn run_job(spec_path: &Path) -> Result<(), RunError> {
             rec.reason = Some(reason);
         }
         Err(e) => return Err(e.into()),
+    }
+    if let Some(p) = recording.finish()? {
+        rec.recording = Some(rel(&p));
     }
     rec.wall_seconds = t0.elapsed().as_secs_f64();
     rec.finished_at = now();

@@ -13,6 +13,7 @@
 
 pub mod job;
 pub mod record;
+pub mod replay;
 
 use crate::agents::{AgentError, Hyper, Method};
 use crate::aggregate::select::SelectionFile;
@@ -45,6 +46,8 @@ pub enum RunError {
     Agent(#[from] AgentError),
     #[error(transparent)]
     Selection(#[from] crate::aggregate::select::SelectionError),
+    #[error(transparent)]
+    Recording(#[from] crate::recording::RecordingError),
     /// Some jobs did not finish or failed; everything else is saved.
     #[error("{0}")]
     Incomplete(String),
@@ -89,6 +92,8 @@ pub struct RunArgs {
     pub hyper_file: Option<PathBuf>,
     pub sets: Vec<String>,
     pub retry_failed: bool,
+    /// Per-job rerun recording: `save`, `spawn` or `off`.
+    pub rerun: String,
 }
 
 struct Job {
@@ -235,6 +240,9 @@ pub fn run(a: &RunArgs) -> Result<Summary, RunError> {
     if a.seeds == 0 || a.steps == 0 || a.eval_episodes == 0 || a.workers == 0 || a.threads == 0 {
         return Err(RunError::Usage("--seeds, --steps, --eval-episodes, --workers and --threads must be at least 1".into()));
     }
+    if crate::recording::Mode::parse(&a.rerun).is_none() {
+        return Err(RunError::Usage(format!("--rerun {}: expected save, spawn or off", a.rerun)));
+    }
     let mut methods = Vec::new();
     for m in &a.methods {
         let m = Method::parse(m)?;
@@ -298,6 +306,7 @@ pub fn run(a: &RunArgs) -> Result<Summary, RunError> {
                     settings,
                     device: a.device.clone(),
                     threads: a.threads,
+                    rerun: a.rerun.clone(),
                     record: rp,
                     dir: dir.clone(),
                 };

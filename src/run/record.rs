@@ -27,6 +27,8 @@ pub struct JobSpec {
     pub settings: Settings,
     pub device: String,
     pub threads: usize,
+    /// Recording mode (`save`, `spawn`, `off`).
+    pub rerun: String,
     /// Where the record goes, and the job's directory for its artifacts.
     pub record: PathBuf,
     pub dir: PathBuf,

@@ -1,0 +1,227 @@
+//! Rerun recordings, behind one small module: nothing else in famjoco names a rerun
+//! type. A [`Recording`] is either a file being written (`.rrd`, renamed into place
+//! when finished, so a killed job never leaves a half file under the final name), a
+//! live viewer, or nothing.
+//!
+//! What a job's recording holds (timeline `env_step` for training, `eval_frame` for
+//! the evaluation rollout):
+//! - `info/summary` (static, Markdown) and `info/context` (static, JSON: family, point
+//!   id, method, seed, context by feature name);
+//! - scalars `train/episode_return`, `train/<loss or statistic>` (as each algorithm
+//!   reports them), `train/steps_per_second`, `eval/return`, `eval/score`,
+//!   `eval/score_raw`, and per frame `eval/reward`;
+//! - `world/geoms/<id>_<name>`: every geom of the compiled model with its type and
+//!   size (static), and its world pose from `mjData` at every evaluation frame.
+//!
+//! A family view holds, per method, `family/<method>`: one 2-D point per point MDP at
+//! two chosen features, coloured by its score.
+
+use crate::family::{Family, Point};
+use crate::mujoco::{Data, GeomType, Model, Obj};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum RecordingError {
+    #[error("rerun recording {path}: {msg}")]
+    Io { path: String, msg: String },
+    #[error("--rerun spawn: cannot start or reach a rerun viewer ({0}); install the viewer matching rerun {version} (`pip install rerun-sdk=={version}`) or use --rerun save", version = RERUN_VERSION)]
+    Spawn(String),
+}
+
+/// The rerun version recordings are written with (open them with the same viewer).
+pub const RERUN_VERSION: &str = "0.36.3";
+
+/// Where a recording goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// An `.rrd` file.
+    Save,
+    /// A live viewer (started if none is running).
+    Spawn,
+    Off,
+}
+
+impl Mode {
+    pub fn parse(s: &str) -> Option<Mode> {
+        match s {
+            "save" => Some(Mode::Save),
+            "spawn" => Some(Mode::Spawn),
+            "off" => Some(Mode::Off),
+            _ => None,
+        }
+    }
+}
+
+pub struct Recording {
+    rec: Option<rerun::RecordingStream>,
+    /// (temporary path being written, final path) in save mode.
+    files: Option<(PathBuf, PathBuf)>,
+    /// The geoms' entity paths, once the model was logged.
+    geoms: Vec<String>,
+}
+
+impl Recording {
+    pub fn disabled() -> Recording {
+        Recording { rec: None, files: None, geoms: Vec::new() }
+    }
+
+    /// A recording named `name`; in save mode written to `path`.
+    pub fn open(mode: Mode, path: &Path, name: &str) -> Result<Recording, RecordingError> {
+        let builder = rerun::RecordingStreamBuilder::new("famjoco").recording_name(name);
+        match mode {
+            Mode::Off => Ok(Recording::disabled()),
+            Mode::Spawn => {
+                let rec = builder.spawn().map_err(|e| RecordingError::Spawn(e.to_string()))?;
+                Ok(Recording { rec: Some(rec), files: None, geoms: Vec::new() })
+            }
+            Mode::Save => {
+                let io = |msg: String| RecordingError::Io { path: path.display().to_string(), msg };
+                let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+                std::fs::create_dir_all(dir).map_err(|e| io(e.to_string()))?;
+                let file = path.file_name().and_then(|n| n.to_str()).unwrap_or("recording.rrd");
+                let tmp = dir.join(format!(".{file}.tmp{}", std::process::id()));
+                let rec = builder.save(&tmp).map_err(|e| io(e.to_string()))?;
+                Ok(Recording { rec: Some(rec), files: Some((tmp, path.to_path_buf())), geoms: Vec::new() })
+            }
+        }
+    }
+
+    pub fn is_on(&self) -> bool {
+        self.rec.is_some()
+    }
+
+    /// The family, point and (for a job) method and seed, as static data.
+    pub fn context(&self, family: &Family, point: &Point, method: Option<&str>, seed: Option<u64>) {
+        let Some(rec) = &self.rec else { return };
+        let ctx: serde_json::Map<String, serde_json::Value> = family.features.iter().zip(&point.context).map(|(f, v)| (f.name.clone(), serde_json::json!(v))).collect();
+        let json = serde_json::json!({ "family": family.name, "point": point.id, "method": method, "seed": seed, "context": ctx });
+        let mut md = format!("# {} — point {}\n\n", family.name, point.id);
+        if let (Some(m), Some(s)) = (method, seed) {
+            md += &format!("method **{m}**, seed {s}\n\n");
+        }
+        md += "| feature | value | unit |\n|---|---|---|\n";
+        for (f, v) in family.features.iter().zip(&point.context) {
+            md += &format!("| {} | {v} | {} |\n", f.name, f.unit);
+        }
+        md += &format!("\nscore: `{}` ({})\n", family.score.metric, family.score.direction.word());
+        let _ = rec.log_static("info/summary", &rerun::TextDocument::from_markdown(md));
+        let _ = rec.log_static("info/context", &rerun::TextDocument::new(json.to_string()));
+    }
+
+    /// One scalar sample of `key` at `t` on `timeline`.
+    pub fn scalar(&self, timeline: &'static str, t: u64, key: &str, v: f64) {
+        let Some(rec) = &self.rec else { return };
+        rec.set_time_sequence(timeline, t as i64);
+        let _ = rec.log(key, &rerun::Scalars::single(v));
+    }
+
+    /// Every geom of the model, with its type, size and colour (static). Meshes and
+    /// height fields are drawn as small boxes at their frame (the shipped models have none).
+    pub fn model(&mut self, model: &Model) {
+        let Some(rec) = &self.rec else { return };
+        let _ = rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP());
+        let size = model.geom_size();
+        let rgba = model.geom_rgba();
+        self.geoms.clear();
+        for g in 0..model.ngeom() {
+            let name = model.name(Obj::Geom, g);
+            let path = format!("world/geoms/{g}_{}", if name.is_empty() { "geom" } else { &name });
+            let (s0, s1, s2) = (size[3 * g] as f32, size[3 * g + 1] as f32, size[3 * g + 2] as f32);
+            let c = &rgba[4 * g..4 * g + 4];
+            let color = rerun::Color::from_unmultiplied_rgba((c[0] * 255.0) as u8, (c[1] * 255.0) as u8, (c[2] * 255.0) as u8, (c[3] * 255.0) as u8);
+            let r = match model.geom_type(g) {
+                // MuJoCo's capsule and cylinder: radius, half-length along local z, centred.
+                GeomType::Capsule => rec.log_static(
+                    path.as_str(),
+                    &rerun::Capsules3D::from_lengths_and_radii([2.0 * s1], [s0]).with_translations([[0.0, 0.0, -s1]]).with_colors([color]),
+                ),
+                GeomType::Cylinder => rec.log_static(path.as_str(), &rerun::Cylinders3D::from_lengths_and_radii([2.0 * s1], [s0]).with_colors([color])),
+                GeomType::Sphere => rec.log_static(path.as_str(), &rerun::Ellipsoids3D::from_radii([s0]).with_colors([color])),
+                GeomType::Ellipsoid => rec.log_static(path.as_str(), &rerun::Ellipsoids3D::from_half_sizes([[s0, s1, s2]]).with_colors([color])),
+                GeomType::Box => rec.log_static(path.as_str(), &rerun::Boxes3D::from_half_sizes([[s0, s1, s2]]).with_colors([color])),
+                // An infinite plane (size 0) is drawn 20 m wide.
+                GeomType::Plane => {
+                    let (hx, hy) = (if s0 > 0.0 { s0 } else { 10.0 }, if s1 > 0.0 { s1 } else { 10.0 });
+                    rec.log_static(path.as_str(), &rerun::Boxes3D::from_half_sizes([[hx, hy, 0.001]]).with_colors([color]))
+                }
+                GeomType::Mesh | GeomType::Hfield => rec.log_static(path.as_str(), &rerun::Boxes3D::from_half_sizes([[0.05, 0.05, 0.05]]).with_colors([color])),
+            };
+            let _ = r;
+            self.geoms.push(path);
+        }
+    }
+
+    /// Every geom's world pose at evaluation frame `k`.
+    pub fn frame(&self, k: u64, data: &Data) {
+        let Some(rec) = &self.rec else { return };
+        rec.set_time_sequence("eval_frame", k as i64);
+        let (pos, mat) = (data.geom_xpos(), data.geom_xmat());
+        for (g, path) in self.geoms.iter().enumerate() {
+            let p = [pos[3 * g] as f32, pos[3 * g + 1] as f32, pos[3 * g + 2] as f32];
+            let q = quaternion(&mat[9 * g..9 * g + 9]);
+            let _ = rec.log(path.as_str(), &rerun::Transform3D::from_translation_rotation(p, rerun::Quaternion::from_xyzw(q)));
+        }
+    }
+
+    /// The family view of one method: one 2-D point per point MDP at features
+    /// (`x`, `y`), coloured from red (worst) to green (best) by its normalized score.
+    pub fn family_view(&self, family: &Family, method: &str, x: usize, y: usize, scores: &[(usize, f64)]) {
+        let Some(rec) = &self.rec else { return };
+        let higher = family.score.direction == crate::family::Direction::Higher;
+        let finite: Vec<f64> = scores.iter().map(|s| s.1).filter(|v| v.is_finite()).collect();
+        let (lo, hi) = finite.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        let mut positions = Vec::new();
+        let mut colors = Vec::new();
+        let mut labels = Vec::new();
+        for &(id, s) in scores {
+            let c = &family.points[id].context;
+            positions.push([c[x] as f32, c[y] as f32]);
+            let t = if hi > lo { (s - lo) / (hi - lo) } else { 1.0 };
+            let good = if higher { t } else { 1.0 - t };
+            colors.push(if s.is_finite() { rerun::Color::from_rgb((255.0 * (1.0 - good)) as u8, (200.0 * good) as u8, 60) } else { rerun::Color::from_rgb(128, 128, 128) });
+            labels.push(format!("{id}: {s:.3}"));
+        }
+        let _ = rec.log_static(format!("family/{method}").as_str(), &rerun::Points2D::new(positions).with_colors(colors).with_labels(labels).with_radii([0.05]));
+        let _ = rec.log_static(
+            format!("family/{method}/axes").as_str(),
+            &rerun::TextDocument::new(format!("x = {} ({}), y = {} ({}); colour: {} from red (worst) to green (best)", family.features[x].name, family.features[x].unit, family.features[y].name, family.features[y].unit, family.score.metric)),
+        );
+    }
+
+    /// Flush and, in save mode, move the file into place.
+    pub fn finish(self) -> Result<Option<PathBuf>, RecordingError> {
+        let Some(rec) = self.rec else { return Ok(None) };
+        let flushed = rec.flush_blocking();
+        drop(rec);
+        match self.files {
+            None => Ok(None),
+            Some((tmp, path)) => {
+                let io = |msg: String| RecordingError::Io { path: path.display().to_string(), msg };
+                flushed.map_err(|e| io(e.to_string()))?;
+                std::fs::rename(&tmp, &path).map_err(|e| io(e.to_string()))?;
+                Ok(Some(path))
+            }
+        }
+    }
+}
+
+/// A MuJoCo rotation matrix (row-major `xmat`) as a quaternion [x, y, z, w].
+pub fn quaternion(xmat: &[f64]) -> [f32; 4] {
+    let m = Matrix3::from_row_slice(xmat);
+    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m));
+    [q.i as f32, q.j as f32, q.k as f32, q.w as f32]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quaternion_of_a_quarter_turn_about_z() {
+        // Rows of R_z(90°): x ↦ y.
+        let q = quaternion(&[0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+        let h = std::f32::consts::FRAC_1_SQRT_2;
+        assert!((q[2] - h).abs() < 1e-6 && (q[3] - h).abs() < 1e-6 && q[0].abs() < 1e-6 && q[1].abs() < 1e-6, "{q:?}");
+    }
+}

@@ -1,0 +1,101 @@
+//! Looking at results again without retraining: `famjoco replay` re-runs a job's saved
+//! policy on its point MDP into a recording; `famjoco family-view` draws the per-point
+//! scores over two context features, one layer per method.
+
+use super::job::{eval_seed, evaluate_recorded};
+use super::record::{job_dir, job_key, record_path, JobRecord};
+use super::RunError;
+use crate::agents::policy::Policy;
+use crate::agents::Method;
+use crate::evaluate::summarize;
+use crate::family::Family;
+use crate::point_model::{compile_base, compile_point};
+use crate::recording::{Mode, Recording};
+use crate::tasks::Env;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+fn results_family(results: &Path) -> Result<Family, RunError> {
+    let f = results.join("family.toml");
+    if !f.exists() {
+        return Err(RunError::Usage(format!("{}: not a famjoco run results directory (no family.toml)", results.display())));
+    }
+    Ok(Family::from_file(&f)?)
+}
+
+/// What a replay did.
+pub struct Replayed {
+    pub key: String,
+    pub returns: Vec<f64>,
+    pub score: f64,
+    pub recorded_score: Option<f64>,
+}
+
+pub fn replay(results: &Path, point: &str, method: &str, seed: u64, episodes: usize, out: &Path) -> Result<Replayed, RunError> {
+    if episodes == 0 {
+        return Err(RunError::Usage("--episodes must be at least 1".into()));
+    }
+    let family = results_family(results)?;
+    let method = Method::parse(method)?;
+    let p = family.point(point)?.clone();
+    let key = job_key(p.id, method.name(), seed);
+    let rp = record_path(results, &key);
+    let text = std::fs::read_to_string(&rp)
+        .map_err(|_| RunError::Usage(format!("{}: no such job in {} (was it run? `famjoco run` writes one record per finished job)", rp.display(), results.display())))?;
+    let r: JobRecord = serde_json::from_str(&text).map_err(|e| RunError::Usage(format!("{}: not a job record: {e}", rp.display())))?;
+    let policy_path = job_dir(results, &key).join("policy.safetensors");
+    if r.policy.is_none() || !policy_path.exists() {
+        return Err(RunError::Usage(format!("job {key} has no saved model ({} is missing; the job's status is `{}`)", policy_path.display(), r.status)));
+    }
+    let policy = Policy::load(&policy_path)?;
+    let base = compile_base(&family)?;
+    let pm = compile_point(&family, &base, &p)?;
+    let mut env = Env::new(family.task, pm.model.clone(), family.frame_skip, family.episode_steps, eval_seed(seed))?;
+    if policy.obs_dim() != env.obs_dim() || policy.act_dim() != env.act_dim() {
+        return Err(RunError::Usage(format!("{}: the policy takes {} observations and gives {} actions, the task has {} and {}", policy_path.display(), policy.obs_dim(), policy.act_dim(), env.obs_dim(), env.act_dim())));
+    }
+    let mut rec = Recording::open(Mode::Save, out, &format!("{} {key} replay", family.name))?;
+    rec.context(&family, &p, Some(method.name()), Some(seed));
+    let eps = evaluate_recorded(&mut env, episodes, &policy, &mut rec, &pm.model);
+    let ev = summarize(&family, &eps);
+    rec.finish()?;
+    Ok(Replayed { key, returns: eps.iter().map(|e| e.ret).collect(), score: ev.score, recorded_score: r.score })
+}
+
+/// Per method, the mean normalized score of each point over its `ok` seeds.
+pub fn family_view(results: &Path, x: &str, y: &str, out: &Path) -> Result<BTreeMap<String, Vec<(usize, f64)>>, RunError> {
+    let family = results_family(results)?;
+    let feat = |name: &str| {
+        family.features.iter().position(|f| f.name == name).ok_or_else(|| {
+            RunError::Usage(format!("unknown feature `{name}` (family `{}` has: {})", family.name, family.features.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", ")))
+        })
+    };
+    let (xi, yi) = (feat(x)?, feat(y)?);
+    let dir = results.join("records");
+    let mut sums: BTreeMap<String, BTreeMap<usize, (f64, usize)>> = BTreeMap::new();
+    for e in std::fs::read_dir(&dir).map_err(|e| RunError::io(&dir, e))?.flatten() {
+        let path = e.path();
+        if path.extension().is_none_or(|x| x != "json") || e.file_name().to_string_lossy().starts_with('.') {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).map_err(|e| RunError::io(&path, e))?;
+        let r: JobRecord = serde_json::from_str(&text).map_err(|e| RunError::Usage(format!("{}: not a job record: {e}", path.display())))?;
+        if let (Some(s), "ok") = (r.score, r.status.as_str()) {
+            let c = sums.entry(r.method.clone()).or_default().entry(r.point).or_insert((0.0, 0));
+            c.0 += s;
+            c.1 += 1;
+        }
+    }
+    if sums.is_empty() {
+        return Err(RunError::Usage(format!("{}: no finished (status ok) records", results.display())));
+    }
+    let rec = Recording::open(Mode::Save, out, &format!("{} family view", family.name))?;
+    let mut by_method = BTreeMap::new();
+    for (m, pts) in sums {
+        let scores: Vec<(usize, f64)> = pts.into_iter().map(|(p, (s, n))| (p, s / n as f64)).collect();
+        rec.family_view(&family, &m, xi, yi, &scores);
+        by_method.insert(m, scores);
+    }
+    rec.finish()?;
+    Ok(by_method)
+}

@@ -1,0 +1,178 @@
+//! Recordings read back with rerun's own decoder: entity paths, scalar counts, the
+//! static context, and geom poses against what `mjData` gives when the saved policy is
+//! re-run; `replay` and `family-view`, and their errors.
+use assert_cmd::Command;
+use famjoco::agents::policy::Policy;
+use famjoco::evaluate::run_episodes;
+use famjoco::family::Family;
+use famjoco::point_model::{compile_base, compile_point};
+use famjoco::run::job::eval_seed;
+use famjoco::tasks::Env;
+use predicates::prelude::*;
+use re_chunk::Chunk;
+use re_log_encoding::rrd::DecoderApp;
+use re_log_types::{LogMsg, TimelineName};
+use std::collections::BTreeSet;
+use std::path::Path;
+
+fn famjoco() -> Command {
+    Command::cargo_bin("famjoco").unwrap()
+}
+
+struct Rrd(Vec<Chunk>);
+
+impl Rrd {
+    fn read(path: &Path) -> Rrd {
+        let f = std::io::BufReader::new(std::fs::File::open(path).unwrap());
+        let mut chunks = Vec::new();
+        for msg in DecoderApp::decode_lazy(f) {
+            if let LogMsg::ArrowMsg(_, m) = msg.unwrap() {
+                chunks.push(Chunk::from_arrow_msg(&m).unwrap());
+            }
+        }
+        Rrd(chunks)
+    }
+    fn entities(&self) -> BTreeSet<String> {
+        self.0.iter().map(|c| c.entity_path().to_string().trim_start_matches('/').to_string()).collect()
+    }
+    fn of<'a>(&'a self, entity: &'a str) -> impl Iterator<Item = &'a Chunk> + 'a {
+        self.0.iter().filter(move |c| c.entity_path().to_string().trim_start_matches('/') == entity)
+    }
+    fn scalars(&self, entity: &str, timeline: &'static str) -> Vec<(i64, f64)> {
+        let mut out = Vec::new();
+        for c in self.of(entity) {
+            let Some(desc) = c.component_descriptors().find(|d| d.component.as_str().ends_with("scalars")) else { continue };
+            let times: Vec<i64> = c.iter_indices(&TimelineName::from(timeline)).map(|(t, _)| t.as_i64()).collect();
+            for (t, v) in times.iter().zip(c.iter_slices::<f64>(desc.component)) {
+                out.extend(v.iter().map(|x| (*t, *x)));
+            }
+        }
+        out.sort_by_key(|(t, _)| *t);
+        out
+    }
+    fn text(&self, entity: &str) -> String {
+        for c in self.of(entity) {
+            if let Some(desc) = c.component_descriptors().find(|d| d.component.as_str().ends_with("text")) {
+                if let Some(s) = c.iter_slices::<String>(desc.component).next() {
+                    return s.first().map(|x| x.to_string()).unwrap_or_default();
+                }
+            }
+        }
+        panic!("no text at {entity}");
+    }
+    fn translations(&self, entity: &str, timeline: &'static str) -> Vec<(i64, [f32; 3])> {
+        let mut out = Vec::new();
+        for c in self.of(entity) {
+            let Some(desc) = c.component_descriptors().find(|d| d.component.as_str().ends_with("translation")) else { continue };
+            let times: Vec<i64> = c.iter_indices(&TimelineName::from(timeline)).map(|(t, _)| t.as_i64()).collect();
+            for (t, v) in times.iter().zip(c.iter_slices::<[f32; 3]>(desc.component)) {
+                out.extend(v.iter().map(|x| (*t, *x)));
+            }
+        }
+        out.sort_by_key(|(t, _)| *t);
+        out
+    }
+}
+
+const STEPS: u64 = 4096;
+const ROLLOUT: u64 = 1024;
+
+/// One PPO job on pendulum5's point 0, recorded (the default), 2 evaluation episodes.
+fn run_one(out: &Path) -> serde_json::Value {
+    famjoco()
+        .args(["run", "pendulum5", "--points", "0", "--methods", "ppo", "--steps", &STEPS.to_string(), "--set", &format!("ppo.n_steps={ROLLOUT}"), "--eval-episodes", "2", "--out"])
+        .arg(out)
+        .assert()
+        .success();
+    serde_json::from_slice(&std::fs::read(out.join("records/p0000-ppo-s0.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn a_job_recording_holds_curves_context_and_the_moving_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("res");
+    let r = run_one(&out);
+    assert_eq!(r["recording"], "jobs/p0000-ppo-s0/recording.rrd");
+    let rrd = Rrd::read(&out.join("jobs/p0000-ppo-s0/recording.rrd"));
+    let ents = rrd.entities();
+    for e in ["info/summary", "info/context", "train/episode_return", "train/loss/policy", "train/loss/value", "train/approx_kl", "train/steps_per_second", "eval/return", "eval/score", "eval/score_raw", "eval/reward", "world/geoms/0_pivot", "world/geoms/1_pole"] {
+        assert!(ents.contains(e), "{e} missing from {ents:?}");
+    }
+    // One sample per training episode, per rollout, per 1 000 steps, per evaluation step.
+    assert_eq!(rrd.scalars("train/episode_return", "env_step").len() as u64, r["train_episodes"].as_u64().unwrap());
+    assert_eq!(rrd.scalars("train/loss/policy", "env_step").len() as u64, STEPS / ROLLOUT);
+    assert_eq!(rrd.scalars("train/steps_per_second", "env_step").len() as u64, STEPS / 1000);
+    assert_eq!(rrd.scalars("eval/reward", "eval_frame").len(), 200);
+    let score = rrd.scalars("eval/score", "env_step");
+    assert_eq!(score.len(), 1);
+    assert_eq!(score[0], (STEPS as i64, r["score"].as_f64().unwrap()));
+    // The static context is the point's.
+    let ctx: serde_json::Value = serde_json::from_str(&rrd.text("info/context")).unwrap();
+    let f = Family::shipped("pendulum5").unwrap();
+    assert_eq!(ctx["family"], "pendulum5");
+    assert_eq!(ctx["point"], 0);
+    assert_eq!(ctx["method"], "ppo");
+    for (feat, v) in f.features.iter().zip(&f.points[0].context) {
+        assert_eq!(ctx["context"][&feat.name].as_f64().unwrap(), *v, "{}", feat.name);
+    }
+    // Frame k of the recorded (last) evaluation episode is where mjData puts the pole
+    // when the saved policy is run again from the evaluation seed.
+    let policy = Policy::load(&out.join("jobs/p0000-ppo-s0/policy.safetensors")).unwrap();
+    let base = compile_base(&f).unwrap();
+    let pm = compile_point(&f, &base, &f.points[0]).unwrap();
+    let mut env = Env::new(f.task, pm.model.clone(), f.frame_skip, f.episode_steps, eval_seed(0)).unwrap();
+    run_episodes(&mut env, 1, |o, a| policy.act(o, a));
+    let (mut obs, mut act) = (vec![0f32; 3], vec![0f32; 1]);
+    env.reset(&mut obs);
+    let poses = rrd.translations("world/geoms/1_pole", "eval_frame");
+    assert_eq!(poses.len(), 201, "frames 0..=200");
+    for k in 0..=60usize {
+        if k > 0 {
+            policy.act(&obs, &mut act);
+            env.step(&act, &mut obs);
+        }
+        if k % 20 == 0 {
+            let want = &env.data().geom_xpos()[3..6];
+            let (t, got) = poses[k];
+            assert_eq!(t, k as i64);
+            for d in 0..3 {
+                assert!((got[d] as f64 - want[d]).abs() < 1e-5, "frame {k}: {got:?} vs {want:?}");
+            }
+        }
+    }
+    // The pole swings: its pose is not constant.
+    assert_ne!(poses[0].1, poses[100].1);
+}
+
+#[test]
+fn replay_and_family_view_record_without_retraining() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("res");
+    let r = run_one(&out);
+    let o = out.to_str().unwrap();
+    let file = dir.path().join("replay.rrd");
+    famjoco()
+        .args(["replay", o, "--point", "0", "--method", "ppo", "--episodes", "2", "--out", file.to_str().unwrap()])
+        .assert()
+        .success()
+        .stdout(predicate::str::contains(format!("p0000-ppo-s0: returns [")).and(predicate::str::contains(format!("{:.4}", r["score"].as_f64().unwrap()))));
+    let rrd = Rrd::read(&file);
+    assert_eq!(rrd.translations("world/geoms/1_pole", "eval_frame").len(), 201);
+    // The same policy from the same seed: the replay's score is the recorded one.
+    let view = dir.path().join("family.rrd");
+    famjoco().args(["family-view", o, "--x", "mass", "--y", "length", "--out", view.to_str().unwrap()]).assert().success().stdout(predicate::str::contains("ppo: 1 points"));
+    let rrd = Rrd::read(&view);
+    assert!(rrd.entities().contains("family/ppo"), "{:?}", rrd.entities());
+
+    let fails = |args: &[&str], msg: &str| {
+        famjoco().args(args).assert().code(2).stdout("").stderr(predicate::str::contains(msg));
+    };
+    let f = file.to_str().unwrap();
+    fails(&["replay", o, "--point", "0", "--method", "dqn", "--out", f], "unknown method `dqn` (known: sac, td3, ppo, trpo)");
+    fails(&["replay", o, "--point", "3", "--method", "ppo", "--out", f], "p0003-ppo-s0.json: no such job in");
+    std::fs::remove_file(out.join("jobs/p0000-ppo-s0/policy.safetensors")).unwrap();
+    fails(&["replay", o, "--point", "0", "--method", "ppo", "--out", f], "job p0000-ppo-s0 has no saved model");
+    fails(&["family-view", o, "--x", "mass", "--y", "gravity", "--out", f], "unknown feature `gravity` (family `pendulum5` has: mass, length)");
+    fails(&["replay", dir.path().to_str().unwrap(), "--point", "0", "--method", "ppo", "--out", f], "not a famjoco run results directory");
+    fails(&["run", "pendulum5", "--rerun", "always"], "--rerun always: expected save, spawn or off");
+}
