@@ -136,6 +136,6 @@ fn main() {
             Err(e) => println!("{name:<34} {ours:>10.1} {:>10} ({e})", "n/a"),
         }
     }
-    println!("\nrecording cost, one PPO job × {wsteps} steps (best of 3): --rerun off {off:.0} env-steps/s, --rerun save {on:.0}: {:.1} % slower (target ≤ 5 %)", 100.0 * (1.0 - on / off));
+    println!("\nrecording cost, one PPO job × {wsteps} steps (best of 3): --rerun off {off:.0} env-steps/s, --rerun save {on:.0}: ratio {:.3} (target ≥ 0.95)", on / off);
     println!("\nfamily throughput, 4 PPO jobs × {wsteps} steps (best of 3): --workers 1 {w1:.1} s, --workers 2 {w2:.1} s: {:.2}x (target 1.8x)", w1 / w2);
 }

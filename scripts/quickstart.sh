@@ -12,3 +12,4 @@ BIN="$CARGO_TARGET_DIR/release/famjoco"
 "$BIN" check pendulum5
 "$BIN" run pendulum5 --methods sac --steps 10000 --set sac.learning_starts=1000 --eval-episodes 10 --out results/pendulum5
 echo "famjoco binary: $BIN"
+echo "recordings: results/pendulum5/jobs/*/recording.rrd (open with the rerun 0.36.3 viewer: rerun FILE.rrd)"

@@ -87,6 +87,11 @@ impl Recording {
         }
     }
 
+    /// Whether a `rerun` viewer executable is on PATH (what `--rerun spawn` starts).
+    pub fn viewer_on_path() -> bool {
+        std::env::var_os("PATH").is_some_and(|paths| std::env::split_paths(&paths).any(|d| d.join("rerun").is_file()))
+    }
+
     pub fn is_on(&self) -> bool {
         self.rec.is_some()
     }

@@ -175,4 +175,5 @@ fn replay_and_family_view_record_without_retraining() {
     fails(&["family-view", o, "--x", "mass", "--y", "gravity", "--out", f], "unknown feature `gravity` (family `pendulum5` has: mass, length)");
     fails(&["replay", dir.path().to_str().unwrap(), "--point", "0", "--method", "ppo", "--out", f], "not a famjoco run results directory");
     fails(&["run", "pendulum5", "--rerun", "always"], "--rerun always: expected save, spawn or off");
+    famjoco().args(["run", "pendulum5", "--rerun", "spawn"]).env("PATH", "/nonexistent").assert().code(2).stderr(predicate::str::contains("--rerun spawn: no `rerun` viewer on PATH"));
 }
