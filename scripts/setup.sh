@@ -32,7 +32,11 @@ if ! "$VENV/bin/python" -c "import torch" >/dev/null 2>&1; then
   "$VENV/bin/pip" install -q --disable-pip-version-check "torch==2.13.0"
 fi
 export FAMJOCO_PYTHON="$VENV/bin/python"
-# tch's build finds libtorch through the active Python's torch package.
+# tch's build finds libtorch through the active Python's torch package
+# (LIBTORCH_USE_PYTORCH). torch-sys only checks that the variable is set, and it reruns
+# its build script only when the variable's value changes: the value is this venv, so a
+# clone at another path sharing the same CARGO_TARGET_DIR rebuilds torch-sys against its
+# own venv instead of linking against (and writing a RUNPATH to) another clone's.
 export VIRTUAL_ENV="$VENV"
 export PATH="$VENV/bin:$PATH"
-export LIBTORCH_USE_PYTORCH=1
+export LIBTORCH_USE_PYTORCH="$VENV"
