@@ -135,7 +135,7 @@ impl Recording {
             let (s0, s1, s2) = (size[3 * g] as f32, size[3 * g + 1] as f32, size[3 * g + 2] as f32);
             let c = &rgba[4 * g..4 * g + 4];
             let color = rerun::Color::from_unmultiplied_rgba((c[0] * 255.0) as u8, (c[1] * 255.0) as u8, (c[2] * 255.0) as u8, (c[3] * 255.0) as u8);
-            let r = match model.geom_type(g) {
+            let _ = match model.geom_type(g) {
                 // MuJoCo's capsule and cylinder: radius, half-length along local z, centred.
                 GeomType::Capsule => rec.log_static(
                     path.as_str(),
@@ -152,7 +152,6 @@ impl Recording {
                 }
                 GeomType::Mesh | GeomType::Hfield => rec.log_static(path.as_str(), &rerun::Boxes3D::from_half_sizes([[0.05, 0.05, 0.05]]).with_colors([color])),
             };
-            let _ = r;
             self.geoms.push(path);
         }
     }

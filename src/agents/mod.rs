@@ -159,7 +159,8 @@ impl Hyper {
         }
     }
 
-    fn as_serializable(&self) -> serde_json::Value {
+    /// The hyper-parameters as written into every result.
+    pub fn to_json(&self) -> serde_json::Value {
         match self {
             Hyper::Sac(c) => serde_json::to_value(c),
             Hyper::Td3(c) => serde_json::to_value(c),
@@ -167,11 +168,6 @@ impl Hyper {
             Hyper::Trpo(c) => serde_json::to_value(c),
         }
         .expect("hyper-parameters serialize")
-    }
-
-    /// The hyper-parameters as written into every result.
-    pub fn to_json(&self) -> serde_json::Value {
-        self.as_serializable()
     }
 }
 

@@ -100,11 +100,15 @@ struct Job {
     point: usize,
     method: Method,
     seed: u64,
+    settings: Settings,
     key: String,
 }
 
 /// Resolve the point list.
-fn resolve_points(f: &Family, p: &Points) -> Result<(Vec<usize>, Option<String>), RunError> {
+/// The points to run, and for a selection its text (copied into the results) and weights.
+type Resolved = (Vec<usize>, Option<(String, Vec<(usize, f64)>)>);
+
+fn resolve_points(f: &Family, p: &Points) -> Result<Resolved, RunError> {
     match p {
         Points::Ids(s) if s.trim() == "all" => Ok(((0..f.points.len()).collect(), None)),
         Points::Ids(s) => {
@@ -121,12 +125,12 @@ fn resolve_points(f: &Family, p: &Points) -> Result<(Vec<usize>, Option<String>)
             Ok((ids, None))
         }
         Points::Selection(path) => {
-            let sel = SelectionFile::load(path, f)?;
-            let mut ids: Vec<usize> = sel.chosen().into_iter().map(|c| c.id).collect();
+            let weights: Vec<(usize, f64)> = SelectionFile::load(path, f)?.chosen().into_iter().map(|c| (c.id, c.weight)).collect();
+            let mut ids: Vec<usize> = weights.iter().map(|w| w.0).collect();
             ids.sort_unstable();
             ids.dedup();
             let text = std::fs::read_to_string(path).map_err(|e| RunError::io(path, e))?;
-            Ok((ids, Some(text)))
+            Ok((ids, Some((text, weights))))
         }
     }
 }
@@ -261,10 +265,10 @@ pub fn run(a: &RunArgs) -> Result<Summary, RunError> {
     }
     job::device(&a.device)?;
     let hyper = resolve_hyper(&methods, a.hyper_file.as_deref(), &a.sets)?;
-    let (points, selection_text) = resolve_points(f, &a.points)?;
-    let weights = match &a.points {
-        Points::Selection(p) => Some(SelectionFile::load(p, f)?.chosen().into_iter().map(|c| (c.id, c.weight)).collect()),
-        Points::Ids(_) => None,
+    let (points, selection) = resolve_points(f, &a.points)?;
+    let (selection_text, weights) = match selection {
+        Some((text, w)) => (Some(text), Some(w)),
+        None => (None, None),
     };
 
     // A context MuJoCo rejects fails here, before any training.
@@ -309,7 +313,7 @@ pub fn run(a: &RunArgs) -> Result<Summary, RunError> {
                     point: p,
                     method: m.name().into(),
                     seed,
-                    settings,
+                    settings: settings.clone(),
                     device: a.device.clone(),
                     threads: a.threads,
                     rerun: a.rerun.clone(),
@@ -319,7 +323,7 @@ pub fn run(a: &RunArgs) -> Result<Summary, RunError> {
                 let mut bytes = serde_json::to_vec_pretty(&spec).expect("spec serializes");
                 bytes.push(b'\n');
                 write_atomic(&dir.join("spec.json"), &bytes).map_err(|e| RunError::io(&dir, e))?;
-                todo.push_back(Job { point: p, method: m, seed, key });
+                todo.push_back(Job { point: p, method: m, seed, settings, key });
             }
         }
     }
@@ -479,12 +483,7 @@ fn run_one(a: &RunArgs, exe: &Path, job: &Job, bar: &indicatif::ProgressBar) -> 
 /// say what happened; `--retry-failed` redoes it.
 fn failed_record(a: &RunArgs, job: &Job, reason: String) -> JobRecord {
     let f = &a.family;
-    let spec_text = std::fs::read_to_string(job_dir(&a.out, &job.key).join("spec.json")).ok();
-    let settings = spec_text
-        .and_then(|t| serde_json::from_str::<JobSpec>(&t).ok())
-        .map(|s| s.settings)
-        .unwrap_or(Settings { steps: a.steps, eval_episodes: a.eval_episodes, hyper: serde_json::Value::Null });
-    let mut r = JobRecord::blank(f, job.point, job.method.name(), job.seed, settings, &a.device, a.threads);
+    let mut r = JobRecord::blank(f, job.point, job.method.name(), job.seed, job.settings.clone(), &a.device, a.threads);
     r.status = "failed".into();
     r.reason = Some(reason);
     r.finished_at = record::now();
