@@ -3,7 +3,8 @@
 use crate::aggregate::profile::{dominance_pairs, grid, histogram, profile, Histogram, Profile};
 use crate::aggregate::select::{select, SelMethod, SelectionFile};
 use crate::aggregate::sensitivity::{analyse, default_budgets, Params, SensRow};
-use crate::aggregate::{self, charts, report, write_atomic, ScoreTable};
+use crate::aggregate::{self, charts, report, ScoreTable};
+use crate::atomic::write as write_atomic;
 use crate::evaluate::{run_episodes, summarize};
 use crate::family::{Family, Normalization, Target, SHIPPED_FAMILIES};
 use crate::point_model::{compile_base, compile_point};
@@ -102,7 +103,7 @@ enum Cmd {
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// k-means restarts (M3).
-        #[arg(long, default_value_t = 10)]
+        #[arg(long, default_value_t = 10, value_parser = at_least_one)]
         restarts: usize,
         #[arg(long, value_name = "FILE")]
         out: PathBuf,
@@ -114,10 +115,10 @@ enum Cmd {
         #[arg(long, value_enum, default_value = "md")]
         format: Format,
         /// Bootstrap repetitions.
-        #[arg(long, default_value_t = 2000)]
+        #[arg(long, default_value_t = 2000, value_parser = at_least_one)]
         reps: usize,
-        /// Interval level.
-        #[arg(long, default_value_t = 0.95)]
+        /// Interval level, strictly between 0 and 1.
+        #[arg(long, default_value_t = 0.95, value_parser = level)]
         level: f64,
     },
     /// How well M1/M2/M3 selections estimate E_R across budgets (SPEC §4).
@@ -128,10 +129,10 @@ enum Cmd {
         #[arg(long, value_delimiter = ',')]
         budgets: Option<Vec<usize>>,
         /// Repetitions per budget and method.
-        #[arg(long, default_value_t = 100)]
+        #[arg(long, default_value_t = 100, value_parser = at_least_one)]
         reps: usize,
         /// k-means restarts (M3).
-        #[arg(long, default_value_t = 3)]
+        #[arg(long, default_value_t = 3, value_parser = at_least_one)]
         restarts: usize,
         #[arg(long, value_enum, default_value = "md")]
         format: Format,
@@ -144,7 +145,7 @@ enum Cmd {
         #[command(flatten)]
         table: TableArgs,
         /// Bootstrap repetitions for the bands.
-        #[arg(long, default_value_t = 500)]
+        #[arg(long, default_value_t = 500, value_parser = at_least_one)]
         reps: usize,
         /// Write profile.{svg,png} and histogram.{svg,png} here.
         #[arg(long, value_name = "DIR")]
@@ -192,10 +193,11 @@ enum Cmd {
         table: TableArgs,
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
-        #[arg(long, default_value_t = 2000)]
+        /// Bootstrap repetitions.
+        #[arg(long, default_value_t = 2000, value_parser = at_least_one)]
         reps: usize,
         /// Repetitions of the sensitivity analysis in the report.
-        #[arg(long, default_value_t = 50)]
+        #[arg(long, default_value_t = 50, value_parser = at_least_one)]
         sensitivity_reps: usize,
     },
 }
@@ -312,6 +314,24 @@ impl TableArgs {
             );
         }
         Ok(Loaded { table, estimate })
+    }
+}
+
+/// A count option that must be at least 1 (checked when the arguments are parsed).
+fn at_least_one(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        Ok(_) => Err("must be at least 1".into()),
+        Err(_) => Err(format!("`{s}` is not a whole number")),
+    }
+}
+
+/// An interval level: a finite number strictly between 0 and 1 (0.95 = 95 %).
+fn level(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(l) if l.is_finite() && l > 0.0 && l < 1.0 => Ok(l),
+        Ok(l) => Err(format!("{l} is not an interval level: give a number strictly between 0 and 1, e.g. 0.95")),
+        Err(_) => Err(format!("`{s}` is not a number")),
     }
 }
 
@@ -499,6 +519,13 @@ pub fn run() -> Result<()> {
                     if ev.failure { ", a failure" } else { "" },
                     ev.warnings
                 )?;
+                if ev.engine_resets > 0 {
+                    writeln!(
+                        out,
+                        "INVALID: MuJoCo reset the simulation {} time(s) (bad qpos/qvel/qacc): this context's physics is unstable and the score above describes nothing (a job on it is recorded as `unstable`)",
+                        ev.engine_resets
+                    )?;
+                }
             }
         }
         Cmd::Select { family, budget, seeds_per_point, method, seed, restarts, out: path } => {
@@ -538,7 +565,7 @@ pub fn run() -> Result<()> {
             let l = table.load()?;
             let rows = sensitivity(&l.table, budgets, reps, restarts, table.seed)?;
             match format {
-                Format::Md => write!(out, "{}", sensitivity_markdown(&rows))?,
+                Format::Md => write!(out, "{}", sensitivity_markdown(&rows, &l.table.importance))?,
                 Format::Csv => write!(out, "{}", sensitivity_csv(&rows)?)?,
                 Format::Json => {
                     serde_json::to_writer_pretty(&mut out, &rows)?;
@@ -546,13 +573,13 @@ pub fn run() -> Result<()> {
                 }
             }
             if let Some(stem) = chart {
-                let files = charts::sensitivity_chart(&stem, &l.table.family.name, l.table.family.points.len(), l.table.family.score.direction, &l.table.methods, &rows)?;
+                let files = charts::sensitivity_chart(&stem, &l.table.family.name, l.table.complete()?.ids.len(), l.table.family.score.direction, &l.table.methods, &rows)?;
                 writeln!(out, "chart: {}", files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "))?;
             }
         }
         Cmd::Profile { table, reps, out: dir } => {
             let l = table.load()?;
-            let (profiles, hists, means) = profiles_and_histograms(&l.table, reps, table.seed)?;
+            let (profiles, hists, means, pw) = profiles_and_histograms(&l.table, reps, table.seed)?;
             let f = &l.table.family;
             writeln!(out, "weighted performance profile of `{}` ({}):", f.score.metric, f.score.direction.word())?;
             write!(out, "{:>10}", "tau")?;
@@ -568,7 +595,7 @@ pub fn run() -> Result<()> {
                 }
                 writeln!(out)?;
             }
-            let pairs = dominance_pairs(&l.table.methods, &l.table.importance, &means, f.score.direction);
+            let pairs = dominance_pairs(&l.table.methods, &pw, &means, f.score.direction);
             if pairs.is_empty() {
                 writeln!(out, "no method stochastically dominates another")?;
             }
@@ -577,7 +604,7 @@ pub fn run() -> Result<()> {
             }
             if let Some(dir) = dir {
                 let mut files = charts::profile_chart(&dir.join("profile"), &f.name, &f.score.metric, f.score.direction, &profiles)?;
-                files.extend(charts::histogram_chart(&dir.join("histogram"), &f.name, &f.score.metric, f.score.direction, &l.table.methods, &hists)?);
+                files.extend(charts::histogram_chart(&dir.join("histogram"), &f.name, &f.score.metric, f.score.direction, f.score.failure, &l.table.methods, &hists)?);
                 writeln!(out, "charts: {}", files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "))?;
             }
         }
@@ -585,13 +612,13 @@ pub fn run() -> Result<()> {
             let l = table.load()?;
             let f = &l.table.family;
             let h = report::headline(&l.table, &l.estimate, reps, 0.95, table.seed)?;
-            let (profiles, hists, _) = profiles_and_histograms(&l.table, 500, table.seed)?;
+            let (profiles, hists, _, _) = profiles_and_histograms(&l.table, 500, table.seed)?;
             charts::profile_chart(&dir.join("profile"), &f.name, &f.score.metric, f.score.direction, &profiles)?;
-            charts::histogram_chart(&dir.join("histogram"), &f.name, &f.score.metric, f.score.direction, &l.table.methods, &hists)?;
+            charts::histogram_chart(&dir.join("histogram"), &f.name, &f.score.metric, f.score.direction, f.score.failure, &l.table.methods, &hists)?;
             // Sensitivity needs full-family scores; skip it for a selection.
             let sens = if table.selection.is_none() {
                 let rows = sensitivity(&l.table, None, sensitivity_reps, 3, table.seed)?;
-                charts::sensitivity_chart(&dir.join("sensitivity"), &f.name, f.points.len(), f.score.direction, &l.table.methods, &rows)?;
+                charts::sensitivity_chart(&dir.join("sensitivity"), &f.name, l.table.complete()?.ids.len(), f.score.direction, &l.table.methods, &rows)?;
                 write_atomic(&dir.join("sensitivity.csv"), sensitivity_csv(&rows)?.as_bytes())?;
                 Some(rows)
             } else {
@@ -607,26 +634,34 @@ pub fn run() -> Result<()> {
     Ok(())
 }
 
-fn all_means(t: &ScoreTable) -> Result<Vec<Vec<f64>>, Error> {
-    Ok((0..t.methods.len()).map(|m| t.complete_means(m)).collect::<Result<_, _>>()?)
-}
-
 fn sensitivity(t: &ScoreTable, budgets: Option<Vec<usize>>, reps: usize, restarts: usize, seed: u64) -> Result<Vec<SensRow>, Error> {
-    let n = t.family.points.len();
+    // Only scored points take part: a point of p = 0 without scores is in no
+    // re-weighting and no selection (SPEC §3), and p > 0 without scores is an error.
+    let c = t.complete()?;
+    let n = c.ids.len();
     let budgets = budgets.unwrap_or_else(|| default_budgets(n));
     if let Some(b) = budgets.iter().find(|&&b| b == 0) {
         return Err(Error::Usage(format!("--budgets: {b} is not a budget (K >= 1)")));
     }
-    if reps == 0 {
-        return Err(Error::Usage("--reps must be at least 1".into()));
-    }
-    let means = all_means(t)?;
-    let z = t.family.standardized();
-    Ok(analyse(&t.methods, &means, &t.importance, &z, &t.family.score, &Params { budgets, reps, seed, restarts }))
+    let zf = t.family.standardized();
+    let z: Vec<Vec<f64>> = c.ids.iter().map(|&i| zf[i].clone()).collect();
+    Ok(analyse(&t.methods, &c.means, &c.p, &z, &t.family.score, &Params { budgets, reps, seed, restarts }))
 }
 
-fn sensitivity_markdown(rows: &[SensRow]) -> String {
-    let mut s = String::from("| weighting | selection | K | method | E_R | mean | std | abs error |\n|---|---|---|---|---|---|---|---|\n");
+/// SPEC §3: M2's ratio estimator is biased when p is not uniform; say so where it is.
+fn m2_note(p: &[f64]) -> String {
+    let pos: Vec<f64> = p.iter().copied().filter(|&x| x > 0.0).collect();
+    let uniform = pos.iter().all(|&x| (x - pos[0]).abs() <= 1e-12 * pos[0]);
+    if uniform {
+        String::new()
+    } else {
+        "Note: the importance is not uniform, so M2's ratio estimator (Σ p_i s_i / Σ p_i over the drawn points) is biased; M2U estimates from the same draws without bias.\n\n".into()
+    }
+}
+
+fn sensitivity_markdown(rows: &[SensRow], p: &[f64]) -> String {
+    let mut s = m2_note(p);
+    s.push_str("| weighting | selection | K | method | E_R | mean | std | abs error |\n|---|---|---|---|---|---|---|---|\n");
     for r in rows {
         s.push_str(&format!(
             "| {} | {} | {} | {} | {:.4} | {:.4} | {:.4} | {:.4} |\n",
@@ -664,19 +699,20 @@ fn sensitivity_csv(rows: &[SensRow]) -> Result<String, Error> {
     Ok(String::from_utf8(w.into_inner().map_err(|e| Error::Usage(e.to_string()))?).expect("utf-8"))
 }
 
-/// Profiles and histograms of every method, with the per-point means they used.
-fn profiles_and_histograms(t: &ScoreTable, reps: usize, seed: u64) -> Result<(Vec<Profile>, Vec<Histogram>, Vec<Vec<f64>>), Error> {
-    let means = all_means(t)?;
-    let all = means.iter().flatten().copied();
+/// Profiles and histograms of every method over the scored points that carry
+/// importance (SPEC §5), with the per-point means and importance they used.
+fn profiles_and_histograms(t: &ScoreTable, reps: usize, seed: u64) -> Result<(Vec<Profile>, Vec<Histogram>, Vec<Vec<f64>>, Vec<f64>), Error> {
+    let c = t.complete()?.weighted();
+    let all = c.means.iter().flatten().copied();
     let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
     let pad = ((hi - lo) * 0.02).max(1e-6);
     let taus = grid(lo - pad, hi + pad, 201);
     let d = t.family.score.direction;
     let profiles = (0..t.methods.len())
-        .map(|m| profile(&t.methods[m], &t.importance, &t.scores[m], &means[m], d, &taus, reps, 0.95, seed.wrapping_add(m as u64)))
+        .map(|m| profile(&t.methods[m], &c.p, &c.seeds[m], &c.means[m], d, &taus, reps, 0.95, seed.wrapping_add(m as u64)))
         .collect();
-    let hists = means.iter().map(|s| histogram(&t.importance, s, lo, hi, 20)).collect();
-    Ok((profiles, hists, means))
+    let hists = c.means.iter().map(|s| histogram(&c.p, s, lo, hi, 20)).collect();
+    Ok((profiles, hists, c.means, c.p))
 }
 
 fn report_markdown(t: &ScoreTable, h: &report::Headline, sens: Option<&[SensRow]>, sens_reps: usize) -> String {
@@ -694,10 +730,11 @@ fn report_markdown(t: &ScoreTable, h: &report::Headline, sens: Option<&[SensRow]
     s.push_str("## Overall performance and the point-MDP view\n\n");
     s.push_str(&report::markdown(h));
     s.push_str("\n## Performance profiles\n\nThe importance mass of point MDPs on which each method does at least as well as τ (higher curve = better), with bootstrap bands over seeds.\n\n![performance profile](profile.svg)\n\n([PNG](profile.png))\n\n");
-    s.push_str("## Scores over the family\n\nHow many point MDPs reach each score.\n\n![histogram](histogram.svg)\n\n([PNG](histogram.png))\n\n");
+    s.push_str("## Scores over the family\n\nThe importance mass of the point MDPs at each score (the number on a bar counts its points; the red line is the failure threshold).\n\n![histogram](histogram.svg)\n\n([PNG](histogram.png))\n\n");
     if let Some(rows) = sens {
         s.push_str(&format!(
-            "## Budgeted approximation\n\nEstimates of E_R from K point MDPs chosen by M1 (random with replacement), M2 (without replacement) and M3 (k-means), {sens_reps} repetitions per budget, original importance: mean ± std against the ground truth.\n\n![sensitivity](sensitivity.svg)\n\n([PNG](sensitivity.png); all weightings in `sensitivity.csv`)\n\n"
+            "## Budgeted approximation\n\nEstimates of E_R from K point MDPs chosen by M1 (random with replacement), M2 (without replacement, ratio estimator), M2U (M2's draws, Des Raj's unbiased estimator) and M3 (k-means), {sens_reps} repetitions per budget, original importance: mean ± std against the ground truth, and the mean absolute error.\n\n![sensitivity](sensitivity.svg)\n\n([PNG](sensitivity.png); all weightings in `sensitivity.csv`)\n\n{}",
+            m2_note(&t.importance)
         ));
         s.push_str("| selection | K | method | mean abs error | std |\n|---|---|---|---|---|\n");
         for r in rows.iter().filter(|r| r.weighting == crate::aggregate::sensitivity::Weighting::Original) {

@@ -23,6 +23,14 @@ pub fn run_episodes(env: &mut Env, episodes: usize, mut policy: impl FnMut(&[f32
     out
 }
 
+/// How often MuJoCo reset the simulation in these episodes because its state or
+/// acceleration became non-finite or huge (`bad_qpos`, `bad_qvel`, `bad_qacc`): after
+/// such a reset the state is the model's initial one, which on the pendulum is upright,
+/// so a score computed over it could be "perfect" while describing nothing.
+pub fn engine_resets(eps: &[EpisodeStats]) -> u64 {
+    eps.iter().flat_map(|e| &e.warnings).filter(|(k, _)| matches!(k.as_str(), "bad_qpos" | "bad_qvel" | "bad_qacc")).map(|(_, n)| *n as u64).sum()
+}
+
 /// Means over episodes, and the family's score.
 #[derive(Debug, Clone, Serialize)]
 pub struct Evaluation {
@@ -36,6 +44,8 @@ pub struct Evaluation {
     pub metrics: Vec<(String, f64)>,
     pub terms: Vec<(String, f64)>,
     pub warnings: u64,
+    /// Simulation resets by MuJoCo ([`engine_resets`]): when > 0 the score is invalid.
+    pub engine_resets: u64,
 }
 
 fn mean_by_name(rows: impl Iterator<Item = Vec<(String, f64)>>, n: usize) -> Vec<(String, f64)> {
@@ -70,5 +80,6 @@ pub fn summarize(family: &Family, eps: &[EpisodeStats]) -> Evaluation {
         metrics,
         terms,
         warnings: eps.iter().map(|e| e.warning_total() as u64).sum(),
+        engine_resets: engine_resets(eps),
     }
 }

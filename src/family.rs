@@ -33,6 +33,16 @@ pub enum FamilyError {
     UnknownPoint { file: String, family: String, id: String, max: usize },
 }
 
+/// The most points a family may have. Every command enumerates the points (ids,
+/// importance, standardized features), so a family is refused above this before
+/// anything is allocated: three ranges of 1 000 values would otherwise ask for 10⁹.
+pub const MAX_POINTS: usize = 100_000;
+
+/// The largest gravity magnitude a family may declare, in m/s² (about 100 g): beyond it
+/// MuJoCo's integrator explodes and resets the simulation, which would score as a
+/// state the policy never reached.
+pub const MAX_GRAVITY: f64 = 1000.0;
+
 /// The shipped family files, embedded so the binary works from any directory.
 pub const SHIPPED_FAMILIES: &[(&str, &str)] = &[
     ("pendulum", include_str!("../families/pendulum.toml")),
@@ -195,6 +205,10 @@ pub struct Score {
     pub description: String,
 }
 
+/// Relative tolerance for comparing normalized scores (failure threshold, ties in
+/// rankings): differences below it are floating-point noise of averaging, not results.
+pub const SCORE_TOLERANCE: f64 = 1e-9;
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Direction {
@@ -234,11 +248,14 @@ impl Normalization {
 }
 
 impl Score {
-    /// Is a normalized score a failure (at least as bad as the threshold)?
+    /// Is a normalized score a failure (at least as bad as the threshold)? A score
+    /// within [`SCORE_TOLERANCE`] of the threshold counts as at it: the mean of three
+    /// seeds at 0.2 is 0.20000000000000004, and it fails like two seeds at 0.2 do.
     pub fn is_failure(&self, s: f64) -> bool {
+        let tol = SCORE_TOLERANCE * (1.0 + self.failure.abs());
         match self.direction {
-            Direction::Higher => s <= self.failure,
-            Direction::Lower => s >= self.failure,
+            Direction::Higher => s <= self.failure + tol,
+            Direction::Lower => s >= self.failure - tol,
         }
     }
 }
@@ -381,9 +398,7 @@ impl Family {
             bad(format!("{}{}", at.unwrap_or_default(), e.message().trim().replace('\n', "; ")))
         })?;
 
-        if raw.name.trim().is_empty() {
-            return Err(bad("field `name` is empty".into()));
-        }
+        check_name(&raw.name).map_err(|m| bad(format!("field `name` = {:?}: {m}", raw.name)))?;
         if raw.features.is_empty() {
             return Err(bad("field `features` is empty: a family needs at least one context feature".into()));
         }
@@ -393,17 +408,7 @@ impl Family {
         if raw.frame_skip == 0 {
             return Err(bad("field `frame_skip` = 0: must be at least 1".into()));
         }
-        let model_xml = if raw.task == TaskKind::External {
-            String::new()
-        } else {
-            resolve_model(&raw.model, dir).ok_or_else(|| {
-            bad(format!(
-                "field `model` = \"{}\": no such file next to the family file and no shipped model of that name (shipped: {})",
-                raw.model,
-                SHIPPED_MODELS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
-            ))
-            })?
-        };
+        let model_xml = if raw.task == TaskKind::External { String::new() } else { resolve_model(&raw.model, dir).map_err(bad)? };
         if raw.task != TaskKind::External && !raw.task.metrics().contains(&raw.score.metric.as_str()) {
             return Err(bad(format!(
                 "field `score.metric` = \"{}\": task `{}` reports {}",
@@ -425,6 +430,15 @@ impl Family {
             return Err(bad(format!("field `score.failure` = {}: must be finite", raw.score.failure)));
         }
 
+        if matches!(raw.points, PointsSpec::Grid) {
+            grid_size(&raw.features).map_err(&bad)?;
+        }
+        if let PointsSpec::List { contexts } = &raw.points {
+            if contexts.len() > MAX_POINTS {
+                return Err(bad(format!("points.contexts has {} rows, more than {MAX_POINTS} (the most a family may have)", contexts.len())));
+            }
+        }
+
         // Features.
         let mut features = Vec::with_capacity(raw.features.len());
         for (k, f) in raw.features.iter().enumerate() {
@@ -438,6 +452,7 @@ impl Family {
             let values = match (&f.values, &f.range, &raw.points) {
                 (Some(_), Some(_), _) => return Err(bad(format!("{at}: give `values` or `range`, not both"))),
                 (Some(v), None, _) => v.clone(),
+                (None, Some(r), _) if r.num > MAX_POINTS => return Err(bad(format!("{at}.range.num = {}: more than {MAX_POINTS} values", r.num))),
                 (None, Some(r), _) => range_values(r).map_err(|m| bad(format!("{at}.range: {m}")))?,
                 (None, None, PointsSpec::Grid) => {
                     return Err(bad(format!("{at}: a grid family needs `values` or `range` for every feature")))
@@ -446,6 +461,9 @@ impl Family {
             };
             if let Some(v) = values.iter().find(|v| !v.is_finite()) {
                 return Err(bad(format!("{at}.values: {v} is not a finite number")));
+            }
+            for &v in &values {
+                check_physical(&f.target, f.mode, v).map_err(|m| bad(format!("{at}.values: {m}")))?;
             }
             if matches!(raw.points, PointsSpec::Grid) && values.is_empty() {
                 return Err(bad(format!("{at}.values is empty")));
@@ -470,6 +488,7 @@ impl Family {
         let contexts: Vec<Vec<f64>> = match &raw.points {
             PointsSpec::Grid => grid(&features),
             PointsSpec::List { contexts } => {
+                let mut seen: std::collections::HashMap<Vec<u64>, usize> = std::collections::HashMap::with_capacity(contexts.len());
                 for (i, c) in contexts.iter().enumerate() {
                     if c.len() != features.len() {
                         return Err(bad(format!(
@@ -481,8 +500,13 @@ impl Family {
                     if let Some(v) = c.iter().find(|v| !v.is_finite()) {
                         return Err(bad(format!("points.contexts[{i}]: {v} is not a finite number")));
                     }
-                    if contexts[..i].contains(c) {
-                        return Err(bad(format!("points.contexts[{i}] repeats an earlier context {c:?}")));
+                    // -0.0 and 0.0 are one context.
+                    let key: Vec<u64> = c.iter().map(|v| (v + 0.0).to_bits()).collect();
+                    if let Some(j) = seen.insert(key, i) {
+                        return Err(bad(format!("points.contexts[{i}] repeats points.contexts[{j}] {c:?}")));
+                    }
+                    for (k, (&v, fs)) in c.iter().zip(&raw.features).enumerate() {
+                        check_physical(&fs.target, fs.mode, v).map_err(|m| bad(format!("points.contexts[{i}][{k}] (`{}`): {m}", fs.name)))?;
                     }
                 }
                 for (k, f) in features.iter_mut().enumerate() {
@@ -597,15 +621,96 @@ fn line_of(text: &str, byte: usize) -> usize {
     text[..byte.min(text.len())].matches('\n').count() + 1
 }
 
-fn resolve_model(name: &str, dir: Option<&Path>) -> Option<String> {
-    if let Some(d) = dir {
-        let p: PathBuf = d.join(name);
-        if let Ok(t) = std::fs::read_to_string(&p) {
-            return Some(t);
-        }
+/// A family name is a path component of the default results directory
+/// (`results/NAME`) and of file names: a safe identifier, never a path.
+fn check_name(name: &str) -> Result<(), String> {
+    let ok_char = |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.');
+    if name.is_empty() {
+        return Err("is empty".into());
     }
-    let base = Path::new(name).file_name()?.to_str()?;
-    SHIPPED_MODELS.iter().find(|(n, _)| *n == base).map(|(_, t)| t.to_string())
+    if name.len() > 64 || !name.chars().all(ok_char) || !name.starts_with(|c: char| c.is_ascii_alphanumeric()) {
+        return Err("must be 1-64 characters of letters, digits, `_`, `-` and `.`, starting with a letter or digit (it names the results directory)".into());
+    }
+    Ok(())
+}
+
+/// The base model's MJCF text. A file next to the family file wins; a bare file name
+/// with no such file is a shipped model; a path with directories must exist (never a
+/// silent fall-back to a shipped model that happens to share its base name).
+fn resolve_model(name: &str, dir: Option<&Path>) -> Result<String, String> {
+    let field = format!("field `model` = {name:?}");
+    if name.trim().is_empty() {
+        return Err(format!("{field}: name the base MJCF model (a file next to the family file, or a shipped model)"));
+    }
+    let shipped = || SHIPPED_MODELS.iter().find(|(n, _)| *n == name).map(|(_, t)| t.to_string());
+    let list = || SHIPPED_MODELS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ");
+    let bare = Path::new(name).components().count() == 1 && !Path::new(name).is_absolute();
+    let Some(d) = dir else {
+        return shipped().ok_or_else(|| format!("{field}: no shipped model of that name (shipped: {})", list()));
+    };
+    let p: PathBuf = d.join(name);
+    match std::fs::read(&p) {
+        Ok(bytes) if bytes.iter().all(|b| b.is_ascii_whitespace()) => Err(format!("{field}: {} is empty", p.display())),
+        Ok(bytes) => String::from_utf8(bytes).map_err(|_| format!("{field}: {} is not UTF-8 text (an MJCF file is XML)", p.display())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => match (bare, shipped()) {
+            (true, Some(t)) => Ok(t),
+            (true, None) => Err(format!("{field}: no such file next to the family file ({}) and no shipped model of that name (shipped: {})", p.display(), list())),
+            (false, _) => Err(format!("{field}: {} does not exist", p.display())),
+        },
+        Err(e) => Err(format!("{field}: cannot read {}: {e}", p.display())),
+    }
+}
+
+/// Values MuJoCo would accept but that make no physical sense (a negative mass, a
+/// negative friction, a gravity that blows up the integrator) are refused per target.
+fn check_physical(target: &Target, mode: Mode, v: f64) -> Result<(), String> {
+    let scale = mode == Mode::Scale;
+    let (ok, rule) = match target {
+        Target::BodyMass { .. } => (v > 0.0, "a mass must be > 0"),
+        Target::Friction { .. } => (v >= 0.0, "a friction coefficient must be >= 0"),
+        Target::GeomRadius { .. } => (v > 0.0, "a radius must be > 0"),
+        Target::GeomLength { .. } => (v > 0.0, "a length must be > 0"),
+        Target::ActuatorGear { .. } => (v != 0.0, "a gear must be non-zero"),
+        Target::Gravity { .. } if scale => (v.abs() <= 100.0, "a gravity scale must be within [-100, 100]"),
+        Target::Gravity { signed: true } => (v.abs() <= MAX_GRAVITY, "gravity z must be within [-1000, 1000] m/s²"),
+        Target::Gravity { signed: false } => ((0.0..=MAX_GRAVITY).contains(&v), "a gravity magnitude must be within [0, 1000] m/s²"),
+    };
+    if ok {
+        Ok(())
+    } else {
+        Err(format!("{} is not physical: {rule}{}", num(v), if scale && !matches!(target, Target::Gravity { .. }) { " (as a scale of the base value)" } else { "" }))
+    }
+}
+
+/// A number as a reader would write it: 1e300, not three hundred digits.
+fn num(v: f64) -> String {
+    if v != 0.0 && (v.abs() >= 1e6 || v.abs() < 1e-4) {
+        format!("{v:e}")
+    } else {
+        v.to_string()
+    }
+}
+
+/// The number of grid points, refused above [`MAX_POINTS`] before anything is built.
+fn grid_size(features: &[FeatureSpec]) -> Result<usize, String> {
+    let mut n: usize = 1;
+    for f in features {
+        let k = match (&f.values, &f.range) {
+            (Some(v), _) => v.len(),
+            (None, Some(r)) => r.num,
+            (None, None) => 1,
+        };
+        n = n.checked_mul(k).filter(|&n| n <= MAX_POINTS).ok_or_else(|| too_many(features))?;
+    }
+    Ok(n)
+}
+
+fn too_many(features: &[FeatureSpec]) -> String {
+    let sizes: Vec<String> = features
+        .iter()
+        .map(|f| format!("{} ({})", f.name, f.values.as_ref().map(|v| v.len()).or(f.range.as_ref().map(|r| r.num)).unwrap_or(1)))
+        .collect();
+    format!("the grid of {} has more than {MAX_POINTS} points (the most a family may have): use fewer values, or a list family", sizes.join(" × "))
 }
 
 fn range_values(r: &RangeSpec) -> Result<Vec<f64>, String> {
@@ -712,18 +817,47 @@ fn importance(
 
 /// z-score each feature over the rows (log first where declared).
 pub fn standardize(features: &[Feature], rows: &[Vec<f64>]) -> Vec<Vec<f64>> {
-    let d = features.len();
-    let tf = |k: usize, v: f64| if features[k].log_scale { v.ln() } else { v };
-    let n = rows.len() as f64;
-    let mut mean = vec![0.0; d];
-    let mut sd = vec![0.0; d];
-    for k in 0..d {
-        mean[k] = rows.iter().map(|r| tf(k, r[k])).sum::<f64>() / n;
-        sd[k] = (rows.iter().map(|r| (tf(k, r[k]) - mean[k]).powi(2)).sum::<f64>() / n).sqrt();
+    let st = Standardizer::fit(features, rows);
+    rows.iter().map(|r| st.apply(r)).collect()
+}
+
+/// z-scoring fitted on the family's members (log first where declared), applicable to
+/// any context: SPEC §1 places a declared special point in the *family's* standardized
+/// space, so the declared point must not shift the mean and spread it is measured in.
+pub struct Standardizer {
+    log: Vec<bool>,
+    mean: Vec<f64>,
+    sd: Vec<f64>,
+}
+
+impl Standardizer {
+    pub fn fit(features: &[Feature], rows: &[Vec<f64>]) -> Standardizer {
+        let d = features.len();
+        let log: Vec<bool> = features.iter().map(|f| f.log_scale).collect();
+        let tf = |k: usize, v: f64| if log[k] { v.ln() } else { v };
+        let n = rows.len() as f64;
+        let mut mean = vec![0.0; d];
+        let mut sd = vec![0.0; d];
+        for k in 0..d {
+            mean[k] = rows.iter().map(|r| tf(k, r[k])).sum::<f64>() / n;
+            sd[k] = (rows.iter().map(|r| (tf(k, r[k]) - mean[k]).powi(2)).sum::<f64>() / n).sqrt();
+        }
+        Standardizer { log, mean, sd }
     }
-    rows.iter()
-        .map(|r| (0..d).map(|k| if sd[k] > 0.0 { (tf(k, r[k]) - mean[k]) / sd[k] } else { 0.0 }).collect())
-        .collect()
+
+    /// Constant features become 0.
+    pub fn apply(&self, r: &[f64]) -> Vec<f64> {
+        (0..self.mean.len())
+            .map(|k| {
+                let v = if self.log[k] { r[k].ln() } else { r[k] };
+                if self.sd[k] > 0.0 {
+                    (v - self.mean[k]) / self.sd[k]
+                } else {
+                    0.0
+                }
+            })
+            .collect()
+    }
 }
 
 fn resolve_special(
@@ -755,20 +889,23 @@ fn resolve_special(
                 .collect::<Result<_, _>>()?
         }
     };
-    // Nearest member in standardized space; ties: lowest id.
-    let mut rows: Vec<Vec<f64>> = points.iter().map(|p| p.context.clone()).collect();
-    rows.push(declared.clone());
+    if let Some((f, v)) = features.iter().zip(&declared).find(|(_, v)| !v.is_finite()) {
+        return Err(format!("special.{key}.{} = {v}: must be a finite number", f.name));
+    }
+    // Nearest member in the family's standardized space (fitted on the members only);
+    // ties, within a relative tolerance, go to the lowest id.
     for (k, f) in features.iter().enumerate() {
         if f.log_scale && declared[k] <= 0.0 {
             return Err(format!("special.{key}.{}: log-scaled feature needs a positive value", f.name));
         }
     }
-    let z = standardize(features, &rows);
-    let target = z.last().unwrap();
+    let rows: Vec<Vec<f64>> = points.iter().map(|p| p.context.clone()).collect();
+    let st = Standardizer::fit(features, &rows);
+    let target = st.apply(&declared);
     let mut best = (f64::INFINITY, 0usize);
-    for (i, zi) in z[..points.len()].iter().enumerate() {
-        let d2: f64 = zi.iter().zip(target).map(|(a, b)| (a - b).powi(2)).sum();
-        if d2 < best.0 - 1e-12 {
+    for (i, r) in rows.iter().enumerate() {
+        let d2: f64 = st.apply(r).iter().zip(&target).map(|(a, b)| (a - b).powi(2)).sum();
+        if d2 < best.0 - 1e-9 * (1.0 + best.0.min(d2)) {
             best = (d2, i);
         }
     }
@@ -864,5 +1001,18 @@ target = { kind = "geom_length", geom = "pole" }
         let imp = "[importance]\nkind = \"points\"\nweights = [0.5, 0.5, 0.5, 0, 0, 0]\n";
         let e = Family::parse(&minimal(imp, TWO), "x.toml", None).unwrap_err();
         assert_eq!(e.to_string(), "x.toml: importance.weights sum to 1.5, must sum to 1");
+    }
+
+    #[test]
+    fn a_special_point_is_placed_in_the_members_own_standardized_space() {
+        // A declared nominal far out in length. Standardized over the members plus the
+        // declared point (the old rule), length's spread is inflated and mass decides:
+        // id 1. Over the members alone (SPEC §1), length decides: id 3.
+        let list = "[[features]]\nname = \"mass\"\nunit = \"kg\"\ntarget = { kind = \"body_mass\", body = \"pole\" }\n[[features]]\nname = \"length\"\nunit = \"m\"\ntarget = { kind = \"geom_length\", geom = \"pole\" }\n[points]\nkind = \"list\"\ncontexts = [[1, 1], [2, 1.5], [3, 1], [11, 5]]\n";
+        let f = Family::parse(&minimal("[special]\nnominal = { mass = 2.5, length = 40 }\n", list), "t.toml", None).unwrap();
+        assert_eq!(f.special.nominal.as_ref().unwrap().id, 3);
+        let z = standardize(&f.features, &f.points.iter().map(|p| p.context.clone()).collect::<Vec<_>>());
+        let st = Standardizer::fit(&f.features, &f.points.iter().map(|p| p.context.clone()).collect::<Vec<_>>());
+        assert_eq!(st.apply(&f.points[2].context), z[2]);
     }
 }

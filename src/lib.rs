@@ -9,6 +9,7 @@
 
 pub mod agents;
 pub mod aggregate;
+pub mod atomic;
 pub mod cli;
 pub mod evaluate;
 pub mod family;
@@ -54,4 +55,13 @@ pub fn exit_code(e: &anyhow::Error) -> i32 {
     } else {
         1
     }
+}
+
+/// Whether an error is a write to a closed stdout (the reader went away).
+pub fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+            || c.downcast_ref::<csv::Error>().is_some_and(|c| matches!(c.kind(), csv::ErrorKind::Io(io) if io.kind() == std::io::ErrorKind::BrokenPipe))
+            || c.downcast_ref::<serde_json::Error>().is_some_and(|j| j.io_error_kind() == Some(std::io::ErrorKind::BrokenPipe))
+    })
 }

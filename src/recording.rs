@@ -79,8 +79,7 @@ impl Recording {
                 let io = |msg: String| RecordingError::Io { path: path.display().to_string(), msg };
                 let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
                 std::fs::create_dir_all(dir).map_err(|e| io(e.to_string()))?;
-                let file = path.file_name().and_then(|n| n.to_str()).unwrap_or("recording.rrd");
-                let tmp = dir.join(format!(".{file}.tmp{}", std::process::id()));
+                let tmp = crate::atomic::temp_path(path);
                 let rec = builder.save(&tmp).map_err(|e| io(e.to_string()))?;
                 Ok(Recording { rec: Some(rec), files: Some((tmp, path.to_path_buf())), geoms: Vec::new() })
             }
@@ -203,7 +202,7 @@ impl Recording {
             Some((tmp, path)) => {
                 let io = |msg: String| RecordingError::Io { path: path.display().to_string(), msg };
                 flushed.map_err(|e| io(e.to_string()))?;
-                std::fs::rename(&tmp, &path).map_err(|e| io(e.to_string()))?;
+                crate::atomic::commit(&tmp, &path).map_err(|e| io(e.to_string()))?;
                 Ok(Some(path))
             }
         }

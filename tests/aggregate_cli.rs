@@ -141,7 +141,7 @@ fn sensitivity_full_budget_is_exact() {
     let t = write(d.path(), "p5.csv", P5);
     let v = json(&["sensitivity", &t, "--family", "pendulum5", "--budgets", "2,5", "--reps", "30", "--format", "json"]);
     let rows = v.as_array().unwrap();
-    assert_eq!(rows.len(), 2 * 4 * 3 * 3);
+    assert_eq!(rows.len(), 2 * 4 * 4 * 3, "budgets × weightings × selections (M1, M2, M3, M2U) × methods");
     for r in rows.iter().filter(|r| r["budget"] == 5) {
         assert!(r["abs_error"].as_f64().unwrap() < 1e-12, "{r}");
     }
@@ -208,7 +208,7 @@ fn results_directory_records_are_read_and_checked() {
             let r = serde_json::json!({"point": i, "method": "sac", "seed": seed, "status": status,
                 "score_raw": if status == "ok" { serde_json::json!(20.0 * (i + 1) as f64 + seed as f64) } else { serde_json::Value::Null },
                 "context": c});
-            std::fs::write(rec.join(format!("{i}-sac-{seed}.json")), r.to_string()).unwrap();
+            std::fs::write(rec.join(format!("p{i:04}-sac-s{seed}.json")), r.to_string()).unwrap();
         }
     }
     let dir = d.path().to_str().unwrap();
@@ -218,6 +218,6 @@ fn results_directory_records_are_read_and_checked() {
     let want = (20.5 + 40.5 + 60.5 + 80.5 + 100.0) / 5.0 / 200.0;
     assert!((v["methods"][0]["overall"].as_f64().unwrap() - want).abs() < 1e-12);
     // A record whose context disagrees with the family is refused.
-    std::fs::write(rec.join("0-sac-0.json"), r#"{"point":0,"method":"sac","seed":0,"status":"ok","score_raw":1,"context":[9,9]}"#).unwrap();
-    fails(&["aggregate", dir], "0-sac-0.json: point 0 has context [9.0, 9.0] in the record but [1.0, 1.0] in the family: the family file changed");
+    std::fs::write(rec.join("p0000-sac-s0.json"), r#"{"point":0,"method":"sac","seed":0,"status":"ok","score_raw":1,"context":[9,9]}"#).unwrap();
+    fails(&["aggregate", dir], "p0000-sac-s0.json: point 0 has context [9.0, 9.0] in the record but [1.0, 1.0] in the family: the family file changed");
 }

@@ -182,23 +182,25 @@ fn unknown_body_in_target() {
 }
 
 #[test]
-fn negative_mass_is_rejected_by_mujoco() {
+fn negative_mass_is_rejected_before_mujoco() {
     let d = tempfile::tempdir().unwrap();
     let p = edited(&d, "pendulum", "values = [0.4, 1, 1.5, 2, 3, 4]", "values = [-1, 1]");
-    fails_with(
-        &["mjcf", "--family-file", &p, "--point", "0"],
-        "pendulum.toml: point 0 (mass=-1, length=0.5, gravity=2): MuJoCo rejected the model: Error: mass, inertia or density are negative in geom 'pole'",
-    );
+    fails_with(&["mjcf", "--family-file", &p, "--point", "0"], "pendulum.toml: features[0] (`mass`).values: -1 is not physical: a mass must be > 0");
 }
 
 #[test]
-fn zero_radius_is_rejected_by_mujoco() {
+fn zero_radius_is_rejected_before_mujoco() {
     let d = tempfile::tempdir().unwrap();
     let p = edited(&d, "swimmer5", "[0.05, 0.05, 0.05],", "[0.0, 0.05, 0.05],");
-    fails_with(
-        &["check", "--family-file", &p],
-        "swimmer5.toml: point 3 (radius1=0, radius2=0.05, radius3=0.05): MuJoCo rejected the model: Error: sizes must be positive in object 'seg1'",
-    );
+    fails_with(&["check", "--family-file", &p], "swimmer5.toml: points.contexts[3][0] (`radius1`): 0 is not physical: a radius must be > 0");
+}
+
+#[test]
+fn a_context_mujoco_rejects_names_the_point_and_value() {
+    // Positive, so the family accepts it, but below MuJoCo's mjMINVAL.
+    let d = tempfile::tempdir().unwrap();
+    let p = edited(&d, "pendulum", "values = [0.4, 1, 1.5, 2, 3, 4]", "values = [1e-30, 1]");
+    fails_with(&["mjcf", "--family-file", &p, "--point", "0"], "pendulum.toml: point 0 (mass=0.000000000000000000000000000001, length=0.5, gravity=2): MuJoCo rejected the model: Error: mass and inertia of moving bodies must be larger than mjMINVAL");
 }
 
 #[test]

@@ -60,7 +60,7 @@ fn a_run_writes_one_complete_record_per_job_and_a_rerun_skips_them() {
     // Other settings into the same directory are refused, naming the difference.
     let mut other = args.clone();
     other[5] = "2048";
-    famjoco().args(&other).assert().code(2).stderr(predicate::str::contains("this job finished with other settings (steps 1024").and(predicate::str::contains("steps 2048")));
+    famjoco().args(&other).assert().code(2).stderr(predicate::str::contains("this job finished with other settings than this run asks for (recorded → asked: steps 1024 → 2048)"));
 }
 
 #[test]

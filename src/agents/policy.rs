@@ -126,8 +126,8 @@ impl Policy {
             clip = *c;
         }
         named.push(("meta".into(), Tensor::from_slice(&[self.hidden.code() as f32, out_code, clip])));
-        crate::aggregate::write_atomic_with(path, |tmp| Tensor::write_safetensors(&named, tmp).map_err(|e| e.to_string()))
-            .map_err(|msg| AgentError::Policy { file: path.display().to_string(), msg })
+        crate::atomic::write_with(path, |tmp| Tensor::write_safetensors(&named, tmp).map_err(|e| std::io::Error::other(e.to_string())))
+            .map_err(|e| AgentError::Policy { file: path.display().to_string(), msg: e.to_string() })
     }
 
     pub fn load(path: &Path) -> Result<Policy, AgentError> {

@@ -9,6 +9,7 @@ use super::sensitivity::{SensRow, Weighting};
 use crate::family::Direction;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -57,8 +58,9 @@ fn render(stem: &Path, size: (u32, u32), f: &dyn Fn(Area) -> Result<(), DynErr>)
     let name = stem.file_name().and_then(|n| n.to_str()).unwrap_or("chart");
     let mut out = Vec::new();
     for ext in ["svg", "png"] {
-        let tmp = dir.join(format!(".{name}.tmp.{ext}"));
-        let dst = stem.with_extension(ext);
+        let dst = dir.join(format!("{name}.{ext}"));
+        // The encoder picks the format from the extension, so the temporary keeps it.
+        let tmp = dir.join(format!(".{name}.famjoco-tmp.{}.{ext}", std::process::id()));
         {
             let res = if ext == "svg" {
                 let root = SVGBackend::new(&tmp, size).into_drawing_area();
@@ -69,7 +71,10 @@ fn render(stem: &Path, size: (u32, u32), f: &dyn Fn(Area) -> Result<(), DynErr>)
             };
             res.map_err(|e| err(e.to_string()))?;
         }
-        std::fs::rename(&tmp, &dst).map_err(|e| err(e.to_string()))?;
+        crate::atomic::commit(&tmp, &dst).map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            err(e.to_string())
+        })?;
         out.push(dst);
     }
     Ok(out)
@@ -149,38 +154,60 @@ where
     Ok(())
 }
 
-/// Score histograms, one panel per method: number of point MDPs per score bin.
-pub fn histogram_chart(stem: &Path, family: &str, metric: &str, direction: Direction, methods: &[String], hists: &[Histogram]) -> Result<Vec<PathBuf>, ChartError> {
+/// Score histograms, one panel per method: the importance mass of the point MDPs per
+/// score bin (SPEC §5: each point weighs p_i), the number of points on each bar, and
+/// the family's failure threshold.
+#[allow(clippy::too_many_arguments)]
+pub fn histogram_chart(stem: &Path, family: &str, metric: &str, direction: Direction, failure: f64, methods: &[String], hists: &[Histogram]) -> Result<Vec<PathBuf>, ChartError> {
     let h = 120 + 220 * methods.len() as u32;
-    render(stem, (900, h), &|area| on_area!(area, |root| draw_histograms(&root, family, metric, direction, methods, hists)))
+    render(stem, (900, h), &|area| on_area!(area, |root| draw_histograms(&root, family, metric, direction, failure, methods, hists)))
 }
 
-fn draw_histograms<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, family: &str, metric: &str, direction: Direction, methods: &[String], hists: &[Histogram]) -> Result<(), DynErr>
+fn draw_histograms<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, family: &str, metric: &str, direction: Direction, failure: f64, methods: &[String], hists: &[Histogram]) -> Result<(), DynErr>
 where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE)?;
     let root = root.titled(&format!("Scores over the family — {family}"), ("sans-serif", 22))?;
     let panels = root.split_evenly((methods.len(), 1));
-    let ymax = hists.iter().flat_map(|h| h.count.iter()).copied().max().unwrap_or(1).max(1) as f64 * 1.1;
+    let ymax = (hists.iter().flat_map(|h| h.mass.iter()).copied().fold(0.0, f64::max) * 1.18).max(0.05);
     for (i, (panel, (m, h))) in panels.iter().zip(methods.iter().zip(hists)).enumerate() {
         let (lo, hi) = (h.edges[0], *h.edges.last().unwrap());
+        // Keep the failure threshold in view when it lies just outside the scores.
+        let (xlo, xhi) = (lo.min(failure), hi.max(failure));
+        let pad = (xhi - xlo) * 0.03;
         let mut chart = ChartBuilder::on(panel)
             .margin(12)
+            .margin_right(28)
             .caption(m.clone(), ("sans-serif", 17))
             .x_label_area_size(44)
             .y_label_area_size(64)
-            .build_cartesian_2d(lo..hi, 0.0..ymax)?;
+            .build_cartesian_2d((xlo - pad)..(xhi + pad), 0.0..ymax)?;
         chart
             .configure_mesh()
             .x_desc(format!("normalized {metric} ({})", direction.word()))
-            .y_desc("point MDPs")
-            .y_label_formatter(&|y| format!("{y:.0}"))
+            .y_desc("importance mass")
+            .y_label_formatter(&|y| format!("{y:.2}"))
             .label_style(("sans-serif", 13))
             .axis_desc_style(("sans-serif", 15))
             .draw()?;
         let c = colour(i);
-        chart.draw_series(h.count.iter().enumerate().map(|(b, n)| Rectangle::new([(h.edges[b], 0.0), (h.edges[b + 1], *n as f64)], c.mix(0.75).filled())))?;
+        chart.draw_series(h.mass.iter().enumerate().map(|(b, w)| Rectangle::new([(h.edges[b], 0.0), (h.edges[b + 1], *w)], c.mix(0.75).filled())))?;
+        chart.draw_series(h.count.iter().enumerate().filter(|(_, n)| **n > 0).map(|(b, n)| {
+            let x = (h.edges[b] + h.edges[b + 1]) / 2.0;
+            Text::new(format!("{n}"), (x, h.mass[b] + ymax * 0.02), TextStyle::from(("sans-serif", 12).into_font()).pos(Pos::new(HPos::Center, VPos::Bottom)))
+        }))?;
+        chart
+            .draw_series(LineSeries::new(vec![(failure, 0.0), (failure, ymax)], RED.stroke_width(2)))?
+            .label(format!("failure threshold {failure}"))
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], RED.stroke_width(2)));
+        chart
+            .configure_series_labels()
+            .label_font(("sans-serif", 13))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()?;
     }
     Ok(())
 }
@@ -197,9 +224,10 @@ where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE)?;
-    let root = root.titled(&format!("Budgeted estimates of E_R vs budget — {family} ({n_points} points)"), ("sans-serif", 22))?;
-    let panels = root.split_evenly((methods.len(), 1));
-    for (panel, m) in panels.iter().zip(methods) {
+    let root = root.titled(&format!("Budgeted estimates of E_R — {family} ({n_points} scored points, original importance)"), ("sans-serif", 20))?;
+    let rows_of = root.split_evenly((methods.len(), 1));
+    for (row, m) in rows_of.iter().zip(methods) {
+        let (left, right) = row.split_horizontally(row.dim_in_pixel().0 as i32 * 58 / 100);
         let mine: Vec<&SensRow> = rows.iter().filter(|r| &r.method == m && r.weighting == Weighting::Original).collect();
         let truth = mine.first().map(|r| r.truth).unwrap_or(0.0);
         let ylo = mine.iter().map(|r| r.mean - r.std).fold(truth, f64::min);
@@ -207,43 +235,67 @@ where
         let pad = ((yhi - ylo) * 0.08).max(1e-3);
         let kmax = mine.iter().map(|r| r.budget).max().unwrap_or(1).max(2) as f64;
         let kmin = mine.iter().map(|r| r.budget).min().unwrap_or(1).max(1) as f64;
-        let mut chart = ChartBuilder::on(panel)
-            .margin(12)
-            .caption(format!("{m}: E_R = {truth:.4}"), ("sans-serif", 17))
+        let mut budgets: Vec<usize> = mine.iter().map(|r| r.budget).collect();
+        budgets.sort_unstable();
+        budgets.dedup();
+        let xr = || (kmin * 0.85..kmax * 1.15).log_scale();
+        let mut chart = ChartBuilder::on(&left)
+            .margin(10)
+            .caption(format!("{m}: estimate vs E_R = {truth:.4} (black); band ± std"), ("sans-serif", 15))
             .x_label_area_size(44)
             .y_label_area_size(70)
-            .build_cartesian_2d((kmin * 0.9..kmax * 1.1).log_scale(), (ylo - pad)..(yhi + pad))?;
+            .build_cartesian_2d(xr(), (ylo - pad)..(yhi + pad))?;
         chart
             .configure_mesh()
-            .x_desc("budget K (point MDPs trained, log scale)")
+            .x_desc("number of points K (log scale)")
+            .x_labels(12)
             .x_label_formatter(&|x| format!("{x:.0}"))
-            .y_desc(format!("estimate, mean ± std ({})", direction.word()))
-            .label_style(("sans-serif", 13))
-            .axis_desc_style(("sans-serif", 15))
+            .y_desc(format!("estimate of E_R ({})", direction.word()))
+            .label_style(("sans-serif", 12))
+            .axis_desc_style(("sans-serif", 14))
             .draw()?;
-        chart
-            .draw_series(LineSeries::new(vec![(kmin * 0.9, truth), (kmax * 1.1, truth)], BLACK.stroke_width(2)))?
-            .label("ground truth E_R")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], BLACK.stroke_width(2)));
+        chart.draw_series(LineSeries::new(vec![(kmin * 0.85, truth), (kmax * 1.15, truth)], BLACK.stroke_width(2)))?;
         for (si, sel) in SelMethod::ALL.iter().enumerate() {
             let mut pts: Vec<&&SensRow> = mine.iter().filter(|r| r.selection == *sel).collect();
             pts.sort_by_key(|r| r.budget);
             let c = colour(si);
             let mut band: Vec<(f64, f64)> = pts.iter().map(|r| (r.budget as f64, r.mean + r.std)).collect();
             band.extend(pts.iter().rev().map(|r| (r.budget as f64, r.mean - r.std)));
-            chart.draw_series(std::iter::once(Polygon::new(band, c.mix(0.15))))?;
-            chart
-                .draw_series(LineSeries::new(pts.iter().map(|r| (r.budget as f64, r.mean)), c.stroke_width(2)))?
-                .label(sel.name().to_uppercase())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(2)));
+            chart.draw_series(std::iter::once(Polygon::new(band, c.mix(0.12))))?;
+            chart.draw_series(LineSeries::new(pts.iter().map(|r| (r.budget as f64, r.mean)), c.stroke_width(2)))?;
             chart.draw_series(pts.iter().map(|r| Circle::new((r.budget as f64, r.mean), 3, c.filled())))?;
         }
-        chart
-            .configure_series_labels()
-            .label_font(("sans-serif", 14))
-            .background_style(WHITE.mix(0.85))
+        // The reported metric, in its own panel, with the legend (errors fall with K,
+        // so the upper right is free).
+        let emax = mine.iter().map(|r| r.abs_error).fold(0.0, f64::max).max(1e-6) * 1.1;
+        let mut err = ChartBuilder::on(&right)
+            .margin(10)
+            .caption("mean absolute error |estimate − E_R|", ("sans-serif", 15))
+            .x_label_area_size(44)
+            .y_label_area_size(64)
+            .build_cartesian_2d(xr(), 0.0..emax)?;
+        err.configure_mesh()
+            .x_desc("number of points K (log scale)")
+            .x_labels(12)
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_desc("mean abs error")
+            .label_style(("sans-serif", 12))
+            .axis_desc_style(("sans-serif", 14))
+            .draw()?;
+        for (si, sel) in SelMethod::ALL.iter().enumerate() {
+            let mut pts: Vec<&&SensRow> = mine.iter().filter(|r| r.selection == *sel).collect();
+            pts.sort_by_key(|r| r.budget);
+            let c = colour(si);
+            err.draw_series(LineSeries::new(pts.iter().map(|r| (r.budget as f64, r.abs_error)), c.stroke_width(2)))?
+                .label(sel.name().to_uppercase())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(2)));
+            err.draw_series(pts.iter().map(|r| Circle::new((r.budget as f64, r.abs_error), 3, c.filled())))?;
+        }
+        err.configure_series_labels()
+            .label_font(("sans-serif", 13))
+            .background_style(WHITE.mix(0.9))
             .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperMiddle)
+            .position(SeriesLabelPosition::UpperRight)
             .draw()?;
     }
     Ok(())

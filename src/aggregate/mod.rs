@@ -45,6 +45,32 @@ pub struct ScoreRecord {
     pub context: Vec<f64>,
 }
 
+/// The scored points of a table ([`ScoreTable::complete`]), as parallel arrays.
+#[derive(Debug, Clone)]
+pub struct Complete {
+    /// Family point ids kept.
+    pub ids: Vec<usize>,
+    /// Their importance (not renormalized: the points left out all have p = 0).
+    pub p: Vec<f64>,
+    /// `means[m][j]`: method m's mean score on point `ids[j]`.
+    pub means: Vec<Vec<f64>>,
+    /// `seeds[m][j]`: its per-seed scores.
+    pub seeds: Vec<Vec<Vec<f64>>>,
+}
+
+impl Complete {
+    /// Only the points with p > 0 (what profiles and histograms are drawn over).
+    pub fn weighted(&self) -> Complete {
+        let keep: Vec<usize> = (0..self.ids.len()).filter(|&j| self.p[j] > 0.0).collect();
+        Complete {
+            ids: keep.iter().map(|&j| self.ids[j]).collect(),
+            p: keep.iter().map(|&j| self.p[j]).collect(),
+            means: self.means.iter().map(|m| keep.iter().map(|&j| m[j]).collect()).collect(),
+            seeds: self.seeds.iter().map(|m| keep.iter().map(|&j| m[j].clone()).collect()).collect(),
+        }
+    }
+}
+
 /// Normalized scores: `scores[m][i]` holds one value per seed of method `m` on point `i`.
 #[derive(Debug, Clone)]
 pub struct ScoreTable {
@@ -53,6 +79,9 @@ pub struct ScoreTable {
     pub importance: Vec<f64>,
     pub methods: Vec<String>,
     pub scores: Vec<Vec<Vec<f64>>>,
+    /// The raw scores behind `scores`, same shape: a point's score is the mean of its
+    /// raw seeds, normalized once (SPEC §1), not a mean of rounded normalized values.
+    pub raw: Vec<Vec<Vec<f64>>>,
     /// Where the table came from, for messages.
     pub source: String,
 }
@@ -61,7 +90,7 @@ impl ScoreTable {
     /// An empty table over a family.
     pub fn new(family: Family, source: &str) -> Self {
         let importance = family.points.iter().map(|p| p.importance).collect();
-        ScoreTable { family, importance, methods: Vec::new(), scores: Vec::new(), source: source.to_string() }
+        ScoreTable { family, importance, methods: Vec::new(), scores: Vec::new(), raw: Vec::new(), source: source.to_string() }
     }
 
     fn method_index(&mut self, m: &str) -> usize {
@@ -70,6 +99,7 @@ impl ScoreTable {
         }
         self.methods.push(m.to_string());
         self.scores.push(vec![Vec::new(); self.family.points.len()]);
+        self.raw.push(vec![Vec::new(); self.family.points.len()]);
         self.methods.len() - 1
     }
 
@@ -78,14 +108,14 @@ impl ScoreTable {
         let s = self.family.score.normalization.apply(raw);
         let m = self.method_index(method);
         self.scores[m][point].push(s);
+        self.raw[m][point].push(raw);
     }
 
-    /// Per-point mean over seeds (None where a point has no score).
+    /// Per-point score: the mean of the raw seeds, normalized (None where a point has
+    /// no score).
     pub fn point_means(&self, m: usize) -> Vec<Option<f64>> {
-        self.scores[m]
-            .iter()
-            .map(|v| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64))
-            .collect()
+        let norm = &self.family.score.normalization;
+        self.raw[m].iter().map(|v| (!v.is_empty()).then(|| norm.apply(v.iter().sum::<f64>() / v.len() as f64))).collect()
     }
 
     /// Per-point means, requiring every point with non-zero importance to have a
@@ -110,18 +140,39 @@ impl ScoreTable {
         Ok(means.into_iter().map(|x| x.unwrap_or(0.0)).collect())
     }
 
+    /// The points every analysis over re-weightings or selections may use (SPEC §3,
+    /// "Missing scores"): a point with p > 0 must have a score for every method (else
+    /// an error naming the points: never a zero in its place), and a point with p = 0
+    /// is kept only where every method has a score.
+    pub fn complete(&self) -> Result<Complete, TableError> {
+        let all: Vec<Vec<Option<f64>>> = (0..self.methods.len()).map(|m| self.point_means(m)).collect();
+        for m in 0..self.methods.len() {
+            self.complete_means(m)?; // the error for missing scores at p > 0
+        }
+        let ids: Vec<usize> = (0..self.importance.len()).filter(|&i| all.iter().all(|mm| mm[i].is_some())).collect();
+        Ok(Complete {
+            p: ids.iter().map(|&i| self.importance[i]).collect(),
+            means: all.iter().map(|mm| ids.iter().map(|&i| mm[i].expect("kept points are scored")).collect()).collect(),
+            seeds: self.scores.iter().map(|sm| ids.iter().map(|&i| sm[i].clone()).collect()).collect(),
+            ids,
+        })
+    }
+
     /// Keep only the named methods, in that order; each must have rows.
     pub fn restrict(&mut self, methods: &[String]) -> Result<(), TableError> {
         let mut scores = Vec::new();
+        let mut raw = Vec::new();
         for m in methods {
             let i = self.methods.iter().position(|x| x == m).ok_or_else(|| TableError::Bad {
                 file: self.source.clone(),
                 msg: format!("method `{m}` has no rows (the table has {})", self.methods.join(", ")),
             })?;
             scores.push(self.scores[i].clone());
+            raw.push(self.raw[i].clone());
         }
         self.methods = methods.to_vec();
         self.scores = scores;
+        self.raw = raw;
         Ok(())
     }
 
@@ -136,6 +187,10 @@ impl ScoreTable {
             .from_path(path)
             .map_err(|e| bad(format!("cannot read: {e}")))?;
         let head: Vec<String> = rdr.headers().map_err(|e| bad(format!("bad header: {e}")))?.iter().map(String::from).collect();
+        if let Some((j, h)) = head.iter().enumerate().find(|(j, h)| head[..*j].contains(h)) {
+            let first = head.iter().position(|x| x == h).unwrap_or(0);
+            return Err(bad(format!("column `{h}` appears twice in the header (columns {} and {})", first + 1, j + 1)));
+        }
         let col = |name: &str| head.iter().position(|h| h == name);
         let expected = "point, method, seed, score[, importance][, one column per feature]";
         let need = |name: &str| col(name).ok_or_else(|| bad(format!("missing column `{name}` (columns: {expected})")));
@@ -178,6 +233,9 @@ impl ScoreTable {
             }
             for &(k, c) in &feature_cols {
                 let v: f64 = get(c).parse().map_err(|_| rowerr(format!("{} `{}` is not a number", head[c], get(c))))?;
+                if !v.is_finite() {
+                    return Err(rowerr(format!("{} `{}` is not a finite number", head[c], get(c))));
+                }
                 let want = table.family.points[point].context[k];
                 if (v - want).abs() > 1e-9 * (1.0 + want.abs()) {
                     return Err(rowerr(format!("{} = {v} but point {point} of family `{}` has {} = {want}", head[c], table.family.name, head[c])));
@@ -231,7 +289,16 @@ impl ScoreTable {
         for p in &paths {
             let pf = p.display().to_string();
             let text = std::fs::read_to_string(p).map_err(|e| TableError::Bad { file: pf.clone(), msg: format!("cannot read: {e}") })?;
-            let r: ScoreRecord = serde_json::from_str(&text).map_err(|e| TableError::Bad { file: pf.clone(), msg: e.to_string() })?;
+            let r: ScoreRecord = serde_json::from_str(&text).map_err(|e| TableError::Bad { file: pf.clone(), msg: damaged_record(&e) })?;
+            // A record lives under its job's key and nowhere else: a copy under another
+            // name would count the same seed twice, or one of the two would silently win.
+            let key = format!("p{:04}-{}-s{}", r.point, r.method, r.seed);
+            if p.file_stem().and_then(|s| s.to_str()) != Some(key.as_str()) {
+                return Err(TableError::Bad {
+                    file: pf.clone(),
+                    msg: format!("holds the record of job {key}, whose file is records/{key}.json: a stray copy? move it out of records/ (one record per job)"),
+                });
+            }
             let n = table.family.points.len();
             let point = table.family.points.get(r.point).ok_or_else(|| TableError::Bad {
                 file: pf.clone(),
@@ -268,32 +335,77 @@ pub fn load(family: Family, path: &Path) -> Result<ScoreTable, TableError> {
     }
 }
 
-/// Write `bytes` to `path` atomically (temp file in the same dir, then rename).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    use std::io::Write;
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir)?;
-    let tmp = dir.join(format!(".{}.tmp{}", path.file_name().and_then(|n| n.to_str()).unwrap_or("out"), std::process::id()));
-    let mut f = std::fs::File::create(&tmp)?;
-    f.write_all(bytes)?;
-    f.sync_all()?;
-    drop(f);
-    std::fs::rename(&tmp, path)
+/// The message for a record file that does not parse. Records are written atomically,
+/// so this is damage from outside (a disk, an editor, a copy): say how to recover.
+pub fn damaged_record(e: &serde_json::Error) -> String {
+    format!(
+        "not a job record ({e}); records are written atomically, so it was damaged after famjoco wrote it: delete it to have the next `famjoco run` redo that job, or rerun with --retry-failed"
+    )
 }
 
-/// Like [`write_atomic`], for writers that need a path: `write(tmp)` fills a temporary
-/// file beside `path`, which is synced and renamed over `path`. On error the temporary
-/// file is removed and `path` is untouched.
-pub fn write_atomic_with(path: &Path, write: impl FnOnce(&Path) -> Result<(), String>) -> Result<(), String> {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-    let tmp = dir.join(format!(".{}.tmp{}", path.file_name().and_then(|n| n.to_str()).unwrap_or("out"), std::process::id()));
-    let done = write(&tmp).and_then(|_| {
-        std::fs::File::open(&tmp).and_then(|f| f.sync_all()).map_err(|e| e.to_string())?;
-        std::fs::rename(&tmp, path).map_err(|e| e.to_string())
-    });
-    if done.is_err() {
-        let _ = std::fs::remove_file(&tmp);
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An external family of `n` points on one feature, with the given importance.
+    fn family(p: &[f64], failure: f64, direction: &str) -> Family {
+        let values: Vec<String> = (0..p.len()).map(|i| i.to_string()).collect();
+        let weights: Vec<String> = p.iter().map(|w| w.to_string()).collect();
+        let text = format!(
+            "name = \"t\"\ntask = \"external\"\nepisode_steps = 1\nframe_skip = 1\n[[features]]\nname = \"x\"\nunit = \"-\"\nvalues = [{}]\ntarget = {{ kind = \"gravity\" }}\n[importance]\nkind = \"points\"\nweights = [{}]\n[score]\nmetric = \"s\"\ndirection = \"{direction}\"\nnormalization = {{ kind = \"none\" }}\nfailure = {failure}\n",
+            values.join(", "),
+            weights.join(", ")
+        );
+        Family::parse(&text, "t.toml", None).unwrap()
     }
-    done
+
+    #[test]
+    fn missing_scores_are_never_zeros() {
+        // Point 2 has p = 0 and no score: left out. Point 3 has p = 0 and a score: kept.
+        let mut t = ScoreTable::new(family(&[0.5, 0.5, 0.0, 0.0], 0.2, "lower"), "t");
+        for (m, pt, v) in [("a", 0, 0.4), ("a", 1, 0.6), ("a", 3, 0.9), ("b", 0, 0.3), ("b", 1, 0.1), ("b", 3, 0.2)] {
+            t.push_raw(m, pt, v);
+        }
+        let c = t.complete().unwrap();
+        assert_eq!(c.ids, vec![0, 1, 3]);
+        assert_eq!(c.means[0], vec![0.4, 0.6, 0.9]);
+        assert_eq!(c.weighted().ids, vec![0, 1], "profiles and histograms only use points that carry importance");
+        // A point with p > 0 and no score for one method is an error naming it.
+        let mut t = ScoreTable::new(family(&[0.5, 0.5, 0.0], 0.2, "lower"), "t");
+        t.push_raw("a", 0, 0.4);
+        t.push_raw("a", 1, 0.4);
+        t.push_raw("b", 0, 0.4);
+        let e = t.complete().unwrap_err().to_string();
+        assert!(e.contains("method `b` has no score for 2 of 3 points (ids 1, 2)") || e.contains("method `b` has no score for 1 of 3 points (ids 1)"), "{e}");
+    }
+
+    #[test]
+    fn seeds_exactly_at_the_failure_threshold_fail_whatever_their_number() {
+        let f = family(&[0.5, 0.5], 0.2, "higher");
+        let mut t = ScoreTable::new(f, "t");
+        for _ in 0..3 {
+            t.push_raw("three", 0, 0.2);
+        }
+        t.push_raw("three", 1, 0.9);
+        for _ in 0..2 {
+            t.push_raw("two", 0, 0.2);
+        }
+        t.push_raw("two", 1, 0.9);
+        for m in 0..2 {
+            let means = t.complete_means(m).unwrap();
+            assert_eq!(stats::failure_mass(&t.importance, &means, &t.family.score), 0.5, "{}", t.methods[m]);
+        }
+        // An empty failure mass is +0, never printed as -0.000.
+        let none = stats::failure_mass(&[0.5, 0.5], &[0.9, 0.9], &t.family.score);
+        assert!(none == 0.0 && none.is_sign_positive());
+    }
+
+    #[test]
+    fn identical_methods_share_their_rank() {
+        // The same score reached through different float paths still ties.
+        let (a, b) = (0.1 + 0.2, 0.3);
+        assert_ne!(a, b, "the two differ in the last bit");
+        assert_eq!(report::ranks(&[a, b], crate::family::Direction::Higher), vec![1.5, 1.5]);
+        assert_eq!(report::ranks(&[a, b, 0.1], crate::family::Direction::Lower), vec![2.5, 2.5, 1.0]);
+    }
 }

@@ -3,7 +3,7 @@
 use super::profile::dominance_pairs;
 use super::stats::{summarize, MethodSummary};
 use super::{ScoreTable, TableError};
-use crate::family::Direction;
+use crate::family::{Direction, SCORE_TOLERANCE};
 use serde::Serialize;
 
 #[derive(Debug, Clone, Serialize)]
@@ -37,17 +37,25 @@ pub struct Headline {
     pub dominance: Vec<(String, String)>,
 }
 
-/// Ranks, 1 = best, ties get their mean rank.
+/// Equal within [`SCORE_TOLERANCE`] (relative): a tie, not a ranking.
+pub fn same(a: f64, b: f64) -> bool {
+    (a - b).abs() <= SCORE_TOLERANCE * (1.0 + a.abs().max(b.abs()))
+}
+
+/// Ranks, 1 = best, ties (within [`SCORE_TOLERANCE`]) get their mean rank.
 pub fn ranks(values: &[f64], direction: Direction) -> Vec<f64> {
-    let better = |a: f64, b: f64| match direction {
-        Direction::Higher => a > b,
-        Direction::Lower => a < b,
+    let better = |a: f64, b: f64| {
+        !same(a, b)
+            && match direction {
+                Direction::Higher => a > b,
+                Direction::Lower => a < b,
+            }
     };
     values
         .iter()
         .map(|&v| {
             let above = values.iter().filter(|&&w| better(w, v)).count() as f64;
-            let ties = values.iter().filter(|&&w| w == v).count() as f64;
+            let ties = values.iter().filter(|&&w| same(w, v)).count() as f64;
             above + (ties + 1.0) / 2.0
         })
         .collect()
@@ -60,7 +68,7 @@ pub fn kendall_tau(a: &[f64], b: &[f64]) -> Option<f64> {
     for i in 0..n {
         for j in i + 1..n {
             let (x, y) = ((a[i] - a[j]).signum(), (b[i] - b[j]).signum());
-            let (xa, ya) = (a[i] == a[j], b[i] == b[j]);
+            let (xa, ya) = (same(a[i], a[j]), same(b[i], b[j]));
             match (xa, ya) {
                 (true, true) => {}
                 (true, false) => ta += 1.0,

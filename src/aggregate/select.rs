@@ -30,16 +30,23 @@ pub enum SelMethod {
     M1,
     M2,
     M3,
+    /// M2's draws with Des Raj's unbiased estimator instead of the ratio estimator.
+    M2u,
 }
 
 impl SelMethod {
-    pub const ALL: [SelMethod; 3] = [SelMethod::M1, SelMethod::M2, SelMethod::M3];
+    pub const ALL: [SelMethod; 4] = [SelMethod::M1, SelMethod::M2, SelMethod::M3, SelMethod::M2u];
     pub fn name(self) -> &'static str {
         match self {
             SelMethod::M1 => "m1",
             SelMethod::M2 => "m2",
             SelMethod::M3 => "m3",
+            SelMethod::M2u => "m2u",
         }
+    }
+    /// Whether the weights of a selection sum to 1 (all but M2u's unbiased weights).
+    pub fn normalized(self) -> bool {
+        self != SelMethod::M2u
     }
 }
 
@@ -57,8 +64,10 @@ pub fn estimate(sel: &[Chosen], s: &[f64]) -> f64 {
     sel.iter().map(|c| c.weight * s[c.id]).sum()
 }
 
+/// The whole family: every point of positive importance, weighted by p (points of
+/// zero importance would cost a training and weigh nothing).
 fn whole(p: &[f64]) -> Vec<Chosen> {
-    p.iter().enumerate().map(|(id, &w)| Chosen { id, weight: w, draws: 1 }).collect()
+    p.iter().enumerate().filter(|(_, &w)| w > 0.0).map(|(id, &w)| Chosen { id, weight: w, draws: 1 }).collect()
 }
 
 /// Index drawn ∝ weights (a cumulative table and a binary search).
@@ -90,58 +99,152 @@ pub fn m1(p: &[f64], k: usize, rng: &mut StdRng) -> Vec<Chosen> {
         .collect()
 }
 
-/// M2: random without replacement, successive draws ∝ p.
+/// M2: random without replacement, successive draws ∝ p among the points of positive
+/// importance (never spending budget on a point that weighs nothing: with K at least
+/// their number, it is the whole family).
 pub fn m2(p: &[f64], k: usize, rng: &mut StdRng) -> Vec<Chosen> {
-    if k >= p.len() {
+    let mut left: Vec<usize> = (0..p.len()).filter(|&i| p[i] > 0.0).collect();
+    if k >= left.len() {
         return whole(p);
     }
-    let mut left: Vec<usize> = (0..p.len()).collect();
     let mut chosen = Vec::with_capacity(k);
     for _ in 0..k {
         let mass: f64 = left.iter().map(|&i| p[i]).sum();
-        let j = if mass > 0.0 {
-            let u = rng.gen::<f64>() * mass;
-            let mut acc = 0.0;
-            let mut pick = left.len() - 1;
-            for (j, &i) in left.iter().enumerate() {
-                acc += p[i];
-                if u < acc {
-                    pick = j;
-                    break;
-                }
+        let u = rng.gen::<f64>() * mass;
+        let mut acc = 0.0;
+        let mut pick = left.len() - 1;
+        for (j, &i) in left.iter().enumerate() {
+            acc += p[i];
+            if u < acc {
+                pick = j;
+                break;
             }
-            pick
-        } else {
-            // Only zero-importance points remain: any of them (they weigh 0).
-            rng.gen_range(0..left.len())
-        };
-        chosen.push(left.swap_remove(j));
+        }
+        chosen.push(left.swap_remove(pick));
     }
     chosen.sort_unstable();
     let total: f64 = chosen.iter().map(|&i| p[i]).sum();
-    chosen
-        .into_iter()
-        .map(|id| Chosen { id, weight: if total > 0.0 { p[id] / total } else { 0.0 }, draws: 1 })
-        .collect()
+    chosen.into_iter().map(|id| Chosen { id, weight: p[id] / total, draws: 1 }).collect()
 }
 
-/// The k-means part of M3, which does not depend on p: representatives and the
-/// cluster each one stands for (labels), so callers can re-weight cheaply.
+/// M2u: M2's successive draws ∝ p without replacement, estimated with Des Raj's
+/// ordered estimator, which is unbiased for E_R under any p (M2's ratio estimator is
+/// biased when p is not uniform). With draws x_1..x_K in order and P_j the importance
+/// drawn before x_j, t_j = Σ_{i<j} p_{x_i} s_{x_i} + (1 − P_j) s_{x_j} is unbiased
+/// given the earlier draws, and the estimate is their mean. As weights on s:
+/// w_{x_j} = ((K − j) p_{x_j} + 1 − P_j) / K (1-based j), which need not sum to 1.
+pub fn m2u(p: &[f64], k: usize, rng: &mut StdRng) -> Vec<Chosen> {
+    let mut left: Vec<usize> = (0..p.len()).filter(|&i| p[i] > 0.0).collect();
+    if k >= left.len() {
+        return whole(p);
+    }
+    let total: f64 = left.iter().map(|&i| p[i]).sum();
+    let mut out = Vec::with_capacity(k);
+    let mut before = 0.0;
+    for j in 1..=k {
+        let mass: f64 = left.iter().map(|&i| p[i]).sum();
+        let u = rng.gen::<f64>() * mass;
+        let mut acc = 0.0;
+        let mut pick = left.len() - 1;
+        for (q, &i) in left.iter().enumerate() {
+            acc += p[i];
+            if u < acc {
+                pick = q;
+                break;
+            }
+        }
+        let id = left.swap_remove(pick);
+        let pi = p[id] / total;
+        out.push(Chosen { id, weight: ((k - j) as f64 * pi + 1.0 - before) / k as f64, draws: 1 });
+        before += pi;
+    }
+    out.sort_by_key(|c| c.id);
+    out
+}
+
+/// The k-means part of M3, which does not depend on p: the partition and each
+/// cluster's exact centroid, so callers can re-weight cheaply ([`Clustering::weights`]
+/// chooses the representatives for a given p).
 #[derive(Debug, Clone)]
 pub struct Clustering {
-    /// Representative point id per cluster.
-    pub reps: Vec<usize>,
     /// Cluster of each point.
     pub labels: Vec<usize>,
+    /// The exact mean of each cluster's members in standardized space (SPEC §3: not
+    /// an iterate of the solver, which stops about 1e-7 away and would break ties by
+    /// accident).
+    pub centroids: Vec<Vec<f64>>,
+}
+
+/// Relative tolerance for comparing squared distances (SPEC §3): equidistant members
+/// tie, and the lowest id wins.
+pub const TIE_TOLERANCE: f64 = 1e-9;
+
+/// Is `a` smaller than `b` beyond the relative tolerance?
+fn clearly_less(a: f64, b: f64) -> bool {
+    a < b - TIE_TOLERANCE * (a.abs().max(b.abs()) + f64::MIN_POSITIVE)
+}
+
+fn sq_dist(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
 }
 
 impl Clustering {
-    pub fn weights(&self, p: &[f64]) -> Vec<Chosen> {
-        let mut w = vec![0.0; self.reps.len()];
+    /// Each point its own cluster (K >= |U|).
+    pub fn identity(z: &[Vec<f64>]) -> Clustering {
+        Clustering { labels: (0..z.len()).collect(), centroids: z.to_vec() }
+    }
+
+    /// From a partition: centroids are the exact means of the members.
+    pub fn from_labels(z: &[Vec<f64>], labels: Vec<usize>, k: usize) -> Clustering {
+        let d = z.first().map_or(0, |r| r.len());
+        let mut sum = vec![vec![0.0; d]; k];
+        let mut count = vec![0usize; k];
+        for (row, &c) in z.iter().zip(&labels) {
+            count[c] += 1;
+            for (s, x) in sum[c].iter_mut().zip(row) {
+                *s += x;
+            }
+        }
+        let centroids = sum.into_iter().zip(&count).map(|(s, &n)| s.into_iter().map(|x| if n > 0 { x / n as f64 } else { f64::NAN }).collect()).collect();
+        Clustering { labels, centroids }
+    }
+
+    /// Sum of squared distances of the points to their exact centroids.
+    pub fn inertia(&self, z: &[Vec<f64>]) -> f64 {
+        z.iter().zip(&self.labels).map(|(r, &c)| sq_dist(r, &self.centroids[c])).sum()
+    }
+
+    /// The selection for importance `p` (SPEC §3): each cluster weighs the summed p of
+    /// its members and is represented by the point nearest its centroid among those
+    /// with p > 0 (ties within [`TIE_TOLERANCE`]: lowest id; a point already taken by
+    /// another cluster: the next nearest). A cluster of zero weight gets no
+    /// representative and trains nothing: K shrinks by one (the other clusters' weights
+    /// already sum to 1, so nothing is redistributed). Clusters are served in the order
+    /// of their lowest member id, so the result does not depend on the solver's labels.
+    pub fn weights(&self, z: &[Vec<f64>], p: &[f64]) -> Vec<Chosen> {
+        let k = self.centroids.len();
+        let mut w = vec![0.0; k];
+        let mut first = vec![usize::MAX; k];
         for (i, &c) in self.labels.iter().enumerate() {
             w[c] += p[i];
+            first[c] = first[c].min(i);
         }
-        let mut out: Vec<Chosen> = self.reps.iter().zip(w).map(|(&id, weight)| Chosen { id, weight, draws: 1 }).collect();
+        let mut order: Vec<usize> = (0..k).filter(|&c| w[c] > 0.0).collect();
+        order.sort_by_key(|&c| first[c]);
+        let mut taken = vec![false; z.len()];
+        let mut out = Vec::with_capacity(order.len());
+        for c in order {
+            let mut best: Option<(f64, usize)> = None;
+            for i in (0..z.len()).filter(|&i| p[i] > 0.0 && !taken[i]) {
+                let d2 = sq_dist(&z[i], &self.centroids[c]);
+                if best.is_none_or(|(b, _)| clearly_less(d2, b)) {
+                    best = Some((d2, i));
+                }
+            }
+            let (_, id) = best.expect("no more clusters of positive weight than points of positive importance");
+            taken[id] = true;
+            out.push(Chosen { id, weight: w[c], draws: 1 });
+        }
         out.sort_by_key(|c| c.id);
         out
     }
@@ -177,18 +280,19 @@ fn kmeans_pp(z: &[Vec<f64>], k: usize, rng: &mut StdRng) -> Array2<f64> {
 }
 
 /// k-means with k clusters on standardized rows `z`, seeded, `restarts` runs (the
-/// lowest inertia wins). linfa runs Lloyd's iterations from our own k-means++ seeds:
-/// its built-in k-means++ costs O(n·k²), which dominates for large k.
+/// lowest inertia wins; within the tie tolerance, the earlier run). linfa runs Lloyd's
+/// iterations from our own k-means++ seeds: its built-in k-means++ costs O(n·k²),
+/// which dominates for large k.
 pub fn cluster(z: &[Vec<f64>], k: usize, seed: u64, restarts: usize) -> Clustering {
     let n = z.len();
     if k >= n {
-        return Clustering { reps: (0..n).collect(), labels: (0..n).collect() };
+        return Clustering::identity(z);
     }
     let d = z[0].len();
     let data = Array2::from_shape_vec((n, d), z.iter().flatten().copied().collect()).expect("rectangular rows");
     let ds = DatasetBase::from(data.clone());
     let mut rng = StdRng::seed_from_u64(seed);
-    let mut best: Option<(f64, Vec<usize>, Array2<f64>)> = None;
+    let mut best: Option<(f64, Clustering)> = None;
     for _ in 0..restarts.max(1) {
         let init = kmeans_pp(z, k, &mut rng);
         let model = KMeans::params_with_rng(k, StdRng::seed_from_u64(rng.gen()))
@@ -198,41 +302,21 @@ pub fn cluster(z: &[Vec<f64>], k: usize, seed: u64, restarts: usize) -> Clusteri
             .tolerance(1e-6)
             .fit(&ds)
             .expect("k-means on finite standardized data with k < n");
-        let labels: Vec<usize> = model.predict(&data).to_vec();
-        let c = model.centroids().clone();
-        let inertia: f64 = (0..n).map(|i| z[i].iter().zip(c.row(labels[i]).iter()).map(|(a, b)| (a - b) * (a - b)).sum::<f64>()).sum();
-        if best.as_ref().is_none_or(|b| inertia < b.0) {
-            best = Some((inertia, labels, c));
+        let cl = Clustering::from_labels(z, model.predict(&data).to_vec(), k);
+        let inertia = cl.inertia(z);
+        if best.as_ref().is_none_or(|b| clearly_less(inertia, b.0)) {
+            best = Some((inertia, cl));
         }
     }
-    let (_, labels, centroids) = best.expect("at least one run");
-    let mut taken = vec![false; n];
-    let mut reps = Vec::with_capacity(k);
-    for c in 0..k {
-        // The nearest member not yet taken ("the next nearest" when the nearest is
-        // taken); strict < keeps the lowest id on ties.
-        let cen = centroids.row(c);
-        let mut id = usize::MAX;
-        let mut best_d = f64::INFINITY;
-        for i in (0..n).filter(|&i| !taken[i]) {
-            let d2: f64 = z[i].iter().zip(cen.iter()).map(|(a, b)| (a - b) * (a - b)).sum();
-            if d2 < best_d {
-                best_d = d2;
-                id = i;
-            }
-        }
-        taken[id] = true;
-        reps.push(id);
-    }
-    Clustering { reps, labels }
+    best.expect("at least one run").1
 }
 
-/// M3 for a family (its standardized features).
+/// M3 for standardized rows `z` and importance `p`.
 pub fn m3(z: &[Vec<f64>], p: &[f64], k: usize, seed: u64, restarts: usize) -> Vec<Chosen> {
     if k >= p.len() {
         return whole(p);
     }
-    cluster(z, k, seed, restarts).weights(p)
+    cluster(z, k, seed, restarts).weights(z, p)
 }
 
 /// Run one selection method with K points.
@@ -242,6 +326,7 @@ pub fn select(method: SelMethod, family: &Family, p: &[f64], k: usize, seed: u64
         SelMethod::M1 => m1(p, k, &mut rng),
         SelMethod::M2 => m2(p, k, &mut rng),
         SelMethod::M3 => m3(&family.standardized(), p, k, seed, restarts),
+        SelMethod::M2u => m2u(p, k, &mut rng),
     }
 }
 
@@ -322,7 +407,7 @@ impl SelectionFile {
             }
         }
         let total: f64 = s.points.iter().map(|p| p.weight).sum();
-        if (total - 1.0).abs() > 1e-6 {
+        if s.method.normalized() && (total - 1.0).abs() > 1e-6 {
             return Err(bad(format!("weights sum to {total}, must sum to 1")));
         }
         Ok(s)
@@ -420,13 +505,14 @@ mod tests {
                     assert_eq!(cl.labels[i] == cl.labels[j], truth[i] == truth[j]);
                 }
             }
-            let mut w: Vec<f64> = cl.weights(&p).iter().map(|c| c.weight * 15.0).collect();
+            let mut w: Vec<f64> = cl.weights(&z, &p).iter().map(|c| c.weight * 15.0).collect();
             w.sort_by(f64::total_cmp);
             assert!(w.iter().zip([4.0, 5.0, 6.0]).all(|(a, b)| (a - b).abs() < 1e-9), "{w:?}");
             // Each representative is a member of its own blob.
-            for (c, &r) in cl.reps.iter().enumerate() {
-                assert_eq!(cl.labels[r], c);
-            }
+            let sel = cl.weights(&z, &p);
+            let mut blobs: Vec<usize> = sel.iter().map(|c| truth[c.id]).collect();
+            blobs.sort_unstable();
+            assert_eq!(blobs, vec![0, 1, 2]);
         }
     }
 
@@ -434,9 +520,67 @@ mod tests {
     fn m3_representatives_are_distinct_members() {
         let z: Vec<Vec<f64>> = (0..30).map(|i| vec![(i / 3) as f64, 0.0]).collect(); // triplicated values
         let cl = cluster(&z, 12, 1, 3);
-        let mut reps = cl.reps.clone();
+        let mut reps: Vec<usize> = cl.weights(&z, &uniform(30)).iter().map(|c| c.id).collect();
+        let n = reps.len();
         reps.sort_unstable();
         reps.dedup();
-        assert_eq!(reps.len(), 12);
+        assert_eq!(reps.len(), n, "two clusters share a representative");
+        // One per non-empty cluster: 12 centroids over 10 distinct locations leave some
+        // clusters empty, and an empty cluster weighs nothing and trains nothing.
+        let mut nonempty = cl.labels.clone();
+        nonempty.sort_unstable();
+        nonempty.dedup();
+        assert_eq!(n, nonempty.len());
+    }
+
+    #[test]
+    fn m3_ties_go_to_the_lowest_id_whatever_the_seed() {
+        // Four pairs on a line, each pair symmetric about its mean: both members of a
+        // pair are equidistant from the exact centroid, so SPEC picks the lower id.
+        let xs = [0.0, 1.0, 10.0, 11.0, 20.0, 21.0, 30.0, 31.0];
+        let z: Vec<Vec<f64>> = xs.iter().map(|&x| vec![x / 10.0, 0.0]).collect();
+        let p = uniform(8);
+        for seed in 0..12 {
+            let sel = m3(&z, &p, 4, seed, 3);
+            assert_eq!(sel.iter().map(|c| c.id).collect::<Vec<_>>(), vec![0, 2, 4, 6], "seed {seed}");
+            assert!(sel.iter().all(|c| (c.weight - 0.25).abs() < 1e-12));
+        }
+    }
+
+    #[test]
+    fn m3_never_spends_budget_on_zero_importance_points() {
+        // Pair (0, 1): the lower id has p = 0, so 1 represents. Pair (6, 7) weighs
+        // nothing: it gets no representative and K shrinks to 3.
+        let xs = [0.0, 1.0, 10.0, 11.0, 20.0, 21.0, 30.0, 31.0];
+        let z: Vec<Vec<f64>> = xs.iter().map(|&x| vec![x / 10.0]).collect();
+        let p = [0.0, 0.2, 0.2, 0.2, 0.2, 0.2, 0.0, 0.0];
+        for seed in 0..6 {
+            let sel = m3(&z, &p, 4, seed, 3);
+            assert_eq!(sel.iter().map(|c| c.id).collect::<Vec<_>>(), vec![1, 2, 4], "seed {seed}");
+            let w: Vec<f64> = sel.iter().map(|c| c.weight).collect();
+            assert!((w[0] - 0.2).abs() < 1e-12 && (w[1] - 0.4).abs() < 1e-12 && (w[2] - 0.4).abs() < 1e-12, "{w:?}");
+        }
+        // M1 and M2 never draw them either, and the whole family leaves them out.
+        let mut rng = StdRng::seed_from_u64(0);
+        for _ in 0..200 {
+            for sel in [m1(&p, 3, &mut rng), m2(&p, 3, &mut rng), m2u(&p, 3, &mut rng), m2(&p, 7, &mut rng)] {
+                assert!(sel.iter().all(|c| p[c.id] > 0.0), "{sel:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn m2u_is_unbiased_under_non_uniform_importance_where_m2_is_not() {
+        let n = 30;
+        let raw: Vec<f64> = (0..n).map(|i| 1.0 + (i % 5) as f64 * 3.0).collect();
+        let total: f64 = raw.iter().sum();
+        let p: Vec<f64> = raw.iter().map(|x| x / total).collect();
+        // Scores correlated with p: the ratio estimator's bias is visible.
+        let s: Vec<f64> = (0..n).map(|i| (i % 5) as f64 + ((i * 7) % 3) as f64 * 0.1).collect();
+        let truth: f64 = p.iter().zip(&s).map(|(a, b)| a * b).sum();
+        assert_unbiased(|r| estimate(&m2u(&p, 6, &mut StdRng::seed_from_u64(r)), &s), truth, 40_000);
+        let reps = 40_000;
+        let m2_mean = (0..reps).map(|r| estimate(&m2(&p, 6, &mut StdRng::seed_from_u64(r)), &s)).sum::<f64>() / reps as f64;
+        assert!((m2_mean - truth).abs() > 0.01, "M2's ratio estimator is biased here: {m2_mean} vs {truth}");
     }
 }

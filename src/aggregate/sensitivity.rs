@@ -11,7 +11,7 @@
 //! M3's clustering does not depend on p, so one k-means per (budget, repetition) is
 //! shared by every weighting and every method; the work runs on all cores.
 
-use super::select::{m1, m2, Chosen, Clustering, SelMethod};
+use super::select::{m1, m2, m2u, Chosen, Clustering, SelMethod};
 use super::stats::overall;
 use crate::family::Score;
 use rand::rngs::StdRng;
@@ -19,6 +19,8 @@ use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
 pub const FAILURE_FACTOR_LOW: f64 = 0.1;
+/// Selection methods compared (SelMethod::ALL).
+const NS: usize = SelMethod::ALL.len();
 pub const FAILURE_FACTOR_HIGH: f64 = 10.0;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -111,22 +113,24 @@ pub fn analyse(methods: &[String], means: &[Vec<f64>], p: &[f64], z: &[Vec<f64>]
 
     // acc[(w, sel, m)] = (Σ dev, Σ dev², Σ |dev|), dev = estimate − E_R, for one budget.
     let run_chunk = |k: usize, reps: std::ops::Range<usize>| -> Vec<[f64; 3]> {
-        let mut acc = vec![[0.0; 3]; nw * 3 * nm];
+        let mut acc = vec![[0.0; 3]; nw * NS * nm];
         for r in reps {
             let s = rep_seed(params.seed, k, r);
-            let clustering = if k < n { super::select::cluster(z, k, s, params.restarts) } else { Clustering { reps: (0..n).collect(), labels: (0..n).collect() } };
+            let clustering = if k < n { super::select::cluster(z, k, s, params.restarts) } else { Clustering::identity(z) };
             for (wi, pw) in weights.iter().enumerate() {
-                let sels: [Vec<Chosen>; 3] = [
+                // In SelMethod::ALL order; M2u uses M2's draws (same seed).
+                let sels: [Vec<Chosen>; NS] = [
                     m1(pw, k, &mut StdRng::seed_from_u64(s ^ 1 ^ ((wi as u64) << 8))),
                     m2(pw, k, &mut StdRng::seed_from_u64(s ^ 2 ^ ((wi as u64) << 8))),
-                    clustering.weights(pw),
+                    clustering.weights(z, pw),
+                    m2u(pw, k, &mut StdRng::seed_from_u64(s ^ 2 ^ ((wi as u64) << 8))),
                 ];
                 for (si, sel) in sels.iter().enumerate() {
                     for (mi, sm) in means.iter().enumerate() {
                         // Accumulate deviations from the truth: no cancellation when
                         // the estimate is (nearly) exact.
                         let dev = super::select::estimate(sel, sm) - truths[wi][mi];
-                        let a = &mut acc[(wi * 3 + si) * nm + mi];
+                        let a = &mut acc[(wi * NS + si) * nm + mi];
                         a[0] += dev;
                         a[1] += dev * dev;
                         a[2] += dev.abs();
@@ -149,7 +153,7 @@ pub fn analyse(methods: &[String], means: &[Vec<f64>], p: &[f64], z: &[Vec<f64>]
     tasks.sort_by_key(|(b, _)| std::cmp::Reverse(params.budgets[*b].min(n)));
     let threads = std::thread::available_parallelism().map(|x| x.get()).unwrap_or(1).min(tasks.len()).max(1);
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let results = std::sync::Mutex::new(vec![vec![[0.0; 3]; nw * 3 * nm]; params.budgets.len()]);
+    let results = std::sync::Mutex::new(vec![vec![[0.0; 3]; nw * NS * nm]; params.budgets.len()]);
     std::thread::scope(|sc| {
         for _ in 0..threads {
             sc.spawn(|| loop {
@@ -173,7 +177,7 @@ pub fn analyse(methods: &[String], means: &[Vec<f64>], p: &[f64], z: &[Vec<f64>]
         for (wi, w) in Weighting::ALL.iter().enumerate() {
             for (si, sel) in SelMethod::ALL.iter().enumerate() {
                 for (mi, m) in methods.iter().enumerate() {
-                    let [sum, sq, abs] = results[bi][(wi * 3 + si) * nm + mi];
+                    let [sum, sq, abs] = results[bi][(wi * NS + si) * nm + mi];
                     let dev = sum / r;
                     let mean = truths[wi][mi] + dev;
                     let var = if params.reps > 1 { ((sq - r * dev * dev) / (r - 1.0)).max(0.0) } else { 0.0 };
@@ -209,7 +213,7 @@ mod tests {
         let means = vec![(0..n).map(|i| i as f64 / 10.0).collect::<Vec<_>>(), (0..n).map(|i| 1.0 - i as f64 / 20.0).collect()];
         let methods = vec!["a".to_string(), "b".to_string()];
         let rows = analyse(&methods, &means, &p, &z, &score, &Params { budgets: vec![3, n], reps: 20, seed: 1, restarts: 2 });
-        assert_eq!(rows.len(), 2 * 4 * 3 * 2);
+        assert_eq!(rows.len(), 2 * 4 * NS * 2);
         for row in rows.iter().filter(|r| r.budget == n) {
             assert!(row.abs_error < 1e-12 && row.std < 1e-9, "{row:?}");
         }

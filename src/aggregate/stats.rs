@@ -70,7 +70,8 @@ pub fn worst_decile(p: &[f64], s: &[f64], direction: Direction) -> f64 {
 
 /// Probability mass of points whose score is a failure.
 pub fn failure_mass(p: &[f64], s: &[f64], score: &Score) -> f64 {
-    p.iter().zip(s).filter(|(_, x)| score.is_failure(**x)).map(|(w, _)| w).sum()
+    // `+ 0.0`: the sum of no terms is -0.0 in Rust, printed "-0.000".
+    p.iter().zip(s).filter(|(_, x)| score.is_failure(**x)).map(|(w, _)| w).sum::<f64>() + 0.0
 }
 
 fn runs(p: &[f64], seeds: &[Vec<f64>]) -> (Vec<f64>, Vec<f64>) {

@@ -6,7 +6,7 @@
 //! error exits the process (C cannot unwind), and a job killed with SIGKILL loses only
 //! its own partial training.
 
-use super::record::{now, JobRecord, JobSpec};
+use super::record::{now, JobRecord, JobSpec, JobStatus};
 use super::RunError;
 use crate::agents::{self, AgentError, Hyper, Method, Observer, TrainSpec};
 use crate::evaluate::{run_episodes, summarize};
@@ -119,11 +119,24 @@ pub fn eval_seed(seed: u64) -> u64 {
     seed ^ 0x00e7_a100_0000_0000
 }
 
-pub fn run_job(spec_path: &Path) -> Result<(), RunError> {
-    let text = std::fs::read_to_string(spec_path).map_err(|e| RunError::io(spec_path, e))?;
-    let spec: JobSpec = serde_json::from_str(&text).map_err(|e| RunError::Usage(format!("{}: {e}", spec_path.display())))?;
-    // The run holds our stdin open; if it dies (even by SIGKILL) the pipe closes and this
-    // job stops too, instead of training on as an orphan.
+/// The environment variable through which a run tells its job processes its pid.
+pub const RUN_PID_ENV: &str = "FAMJOCO_RUN_PID";
+
+/// Tie this job process's life to the run that started it, so no job outlives its run
+/// and writes into a directory a resumed run already owns:
+/// - the kernel sends SIGKILL when the run's spawning thread dies (`PR_SET_PDEATHSIG`;
+///   the run's worker threads wait on their job, so that is when the run dies), and a
+///   run that died before the signal was armed is caught by comparing the parent pid;
+/// - belt and braces, EOF on stdin (the run holds the pipe open) ends the process with
+///   SIGKILL too: no destructors run, so libtorch is never torn down under the training
+///   thread, and the message to a possibly closed stderr cannot panic.
+fn die_with_the_run() {
+    let _ = rustix::process::set_parent_process_death_signal(Some(rustix::process::Signal::KILL));
+    if let Some(run) = std::env::var(RUN_PID_ENV).ok().and_then(|v| v.parse::<i32>().ok()) {
+        if rustix::process::getppid().map(|p| p.as_raw_nonzero().get()) != Some(run) {
+            kill_self("the run that started this job is gone before it began");
+        }
+    }
     std::thread::spawn(|| {
         let mut sink = [0u8; 64];
         let mut stdin = std::io::stdin();
@@ -132,9 +145,31 @@ pub fn run_job(spec_path: &Path) -> Result<(), RunError> {
                 break;
             }
         }
-        eprintln!("error: the run that started this job went away; stopping");
-        std::process::exit(4);
+        kill_self("the run that started this job went away");
     });
+}
+
+fn kill_self(why: &str) -> ! {
+    let _ = writeln!(std::io::stderr(), "error: {why}; stopping");
+    let _ = rustix::process::kill_process(rustix::process::getpid(), rustix::process::Signal::KILL);
+    std::process::abort() // not reached: SIGKILL cannot be caught
+}
+
+/// Hold a shared lock on the results directory's [`super::JOBS_LOCK`] for the life of
+/// the process: a later run refuses to start while any job of this directory is alive.
+fn hold_jobs_lock(out: &Path) -> Result<std::fs::File, RunError> {
+    let p = out.join(super::JOBS_LOCK);
+    let f = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&p).map_err(|e| RunError::io(&p, e))?;
+    f.lock_shared().map_err(|e| RunError::io(&p, e))?;
+    Ok(f)
+}
+
+pub fn run_job(spec_path: &Path) -> Result<(), RunError> {
+    die_with_the_run();
+    let text = std::fs::read_to_string(spec_path).map_err(|e| RunError::io(spec_path, e))?;
+    let spec: JobSpec = serde_json::from_str(&text).map_err(|e| RunError::Usage(format!("{}: {e}", spec_path.display())))?;
+    let out_dir = spec.record.parent().and_then(|p| p.parent()).unwrap_or(Path::new(".")).to_path_buf();
+    let _jobs_lock = hold_jobs_lock(&out_dir)?;
     tch::set_num_threads(spec.threads as i32);
     tch::set_num_interop_threads(1);
     let device = device(&spec.device)?;
@@ -165,8 +200,7 @@ pub fn run_job(spec_path: &Path) -> Result<(), RunError> {
     let mut rec = JobRecord::blank(&family, point.id, method.name(), spec.seed, spec.settings.clone(), &spec.device, spec.threads);
     rec.train_seconds = train_seconds;
     rec.warnings_train = warnings_train;
-    let out_dir = spec.record.parent().and_then(|p| p.parent()).unwrap_or(Path::new("."));
-    let rel = |p: &Path| p.strip_prefix(out_dir).unwrap_or(p).display().to_string();
+    let rel = |p: &Path| p.strip_prefix(&out_dir).unwrap_or(p).display().to_string();
     match trained {
         Ok(t) => {
             rec.train_steps = t.env_steps;
@@ -176,9 +210,10 @@ pub fn run_job(spec_path: &Path) -> Result<(), RunError> {
             let policy_path = spec.dir.join("policy.safetensors");
             let state_path = spec.dir.join("state.safetensors");
             t.policy.save(&policy_path)?;
-            crate::aggregate::write_atomic_with(&state_path, |tmp| tch::Tensor::write_safetensors(&t.state, tmp).map_err(|e| e.to_string()))
-                .map_err(|msg| RunError::Usage(format!("{}: {msg}", state_path.display())))?;
+            crate::atomic::write_with(&state_path, |tmp| tch::Tensor::write_safetensors(&t.state, tmp).map_err(|e| std::io::Error::other(e.to_string())))
+                .map_err(|e| RunError::io(&state_path, e))?;
             rec.policy = Some(rel(&policy_path));
+            rec.policy_digest = Some(super::record::file_digest(&policy_path).map_err(|e| RunError::io(&policy_path, e))?);
             rec.state = Some(rel(&state_path));
 
             let t1 = Instant::now();
@@ -193,18 +228,24 @@ pub fn run_job(spec_path: &Path) -> Result<(), RunError> {
             recording.scalar("env_step", steps, "eval/return", ev.mean_return);
             recording.scalar("env_step", steps, "eval/score", ev.score);
             recording.scalar("env_step", steps, "eval/score_raw", ev.score_raw);
-            if ev.score_raw.is_finite() && ev.mean_return.is_finite() {
+            let resets = crate::evaluate::engine_resets(&eps);
+            if resets > 0 {
+                rec.status = JobStatus::Unstable;
+                rec.reason = Some(format!(
+                    "MuJoCo reset the simulation {resets} time(s) in the evaluation (bad qpos/qvel/qacc): this context's physics is unstable, so no score is recorded"
+                ));
+            } else if ev.score_raw.is_finite() && ev.mean_return.is_finite() {
                 rec.score_raw = Some(ev.score_raw);
                 rec.score = Some(ev.score);
                 rec.failure = Some(ev.failure);
                 rec.mean_return = Some(ev.mean_return);
             } else {
-                rec.status = "diverged".into();
+                rec.status = JobStatus::Diverged;
                 rec.reason = Some(format!("the evaluation gave score {} and return {}", ev.score_raw, ev.mean_return));
             }
         }
         Err(AgentError::Diverged(reason)) => {
-            rec.status = "diverged".into();
+            rec.status = JobStatus::Diverged;
             rec.reason = Some(reason);
         }
         Err(e) => return Err(e.into()),
@@ -220,5 +261,5 @@ pub fn run_job(spec_path: &Path) -> Result<(), RunError> {
 pub fn write_record(path: &Path, rec: &JobRecord) -> Result<(), RunError> {
     let mut bytes = serde_json::to_vec_pretty(rec).expect("records serialize");
     bytes.push(b'\n');
-    crate::aggregate::write_atomic(path, &bytes).map_err(|e| RunError::io(path, e))
+    crate::atomic::write(path, &bytes).map_err(|e| RunError::io(path, e))
 }

@@ -17,10 +17,10 @@ pub mod replay;
 
 use crate::agents::{AgentError, Hyper, Method};
 use crate::aggregate::select::SelectionFile;
-use crate::aggregate::write_atomic;
+use crate::atomic::write as write_atomic;
 use crate::family::{Family, TaskKind};
 use crate::point_model::{compile_base, compile_point};
-use record::{job_dir, job_key, record_path, JobRecord, JobSpec, Settings};
+use record::{job_dir, job_key, record_path, JobRecord, JobSpec, JobStatus, Settings};
 use std::collections::{BTreeMap, VecDeque};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
@@ -140,7 +140,7 @@ fn resolve_hyper(methods: &[Method], file: Option<&Path>, sets: &[String]) -> Re
     let table: Option<(String, toml::Table)> = match file {
         None => None,
         Some(p) => {
-            let text = std::fs::read_to_string(p).map_err(|e| RunError::io(p, e))?;
+            let text = std::fs::read_to_string(p).map_err(|e| RunError::Usage(format!("--hyper {}: cannot read the hyper-parameter file: {e}", p.display())))?;
             let t: toml::Table = toml::from_str(&text).map_err(|e| RunError::Usage(format!("{}: {}", p.display(), e.message())))?;
             for k in t.keys() {
                 if Method::parse(k).is_err() {
@@ -176,10 +176,32 @@ fn resolve_hyper(methods: &[Method], file: Option<&Path>, sets: &[String]) -> Re
     Ok(out)
 }
 
+/// Names famjoco writes at the top of a results directory; a model copy may not take one.
+const RESERVED: &[&str] = &["family.toml", "selection.toml", "records", "jobs", MARKER, ".lock", JOBS_LOCK, "run.rrd", "slurm"];
+
+/// The file that marks a directory as famjoco's: `--out` adopts only such a directory
+/// (or an empty or new one), never a directory of someone else's files.
+const MARKER: &str = ".famjoco-results";
+
+/// Every job process of a results directory holds a shared lock on this file while it
+/// lives, so a run can tell that jobs of an earlier run are still alive.
+pub const JOBS_LOCK: &str = ".jobs.lock";
+
+/// The name of the model copy in a results directory: the model's base name when it is
+/// an `.xml` name famjoco does not use itself, else `model.xml`.
+fn model_copy_name(model: &str) -> String {
+    let base = Path::new(model).file_name().and_then(|n| n.to_str()).unwrap_or("");
+    if base.to_ascii_lowercase().ends_with(".xml") && !base.starts_with('.') && !RESERVED.contains(&base) {
+        base.to_string()
+    } else {
+        "model.xml".to_string()
+    }
+}
+
 /// The family file as recorded in a results directory: its text, with `model` pointing
 /// at the copy of the model next to it.
 fn recorded_family(f: &Family) -> Result<(String, String), RunError> {
-    let base = Path::new(&f.model).file_name().and_then(|n| n.to_str()).unwrap_or("model.xml").to_string();
+    let base = model_copy_name(&f.model);
     if base == f.model {
         return Ok((f.text.clone(), base));
     }
@@ -188,16 +210,87 @@ fn recorded_family(f: &Family) -> Result<(String, String), RunError> {
     Ok((toml::to_string(&t).map_err(|e| RunError::Usage(e.to_string()))?, base))
 }
 
+/// Is `out` a results directory famjoco made? Its marker, or (directories made before
+/// the marker existed) a family copy, a records directory and the run lock together.
+fn is_results_dir(out: &Path) -> bool {
+    out.join(MARKER).is_file() || (out.join("family.toml").is_file() && out.join("records").is_dir() && out.join(".lock").is_file())
+}
+
+/// A directory famjoco writes into must be a real directory inside `out`, not a link
+/// that would take the writes (or the sweep) elsewhere.
+fn real_dir(dir: &Path) -> Result<(), RunError> {
+    match std::fs::symlink_metadata(dir) {
+        Ok(m) if m.file_type().is_symlink() => Err(RunError::Usage(format!(
+            "{}: is a symbolic link; famjoco writes only inside its results directory: remove the link",
+            dir.display()
+        ))),
+        Ok(m) if !m.is_dir() => Err(RunError::Usage(format!("{}: exists and is not a directory", dir.display()))),
+        Ok(_) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => std::fs::create_dir(dir).map_err(|e| RunError::io(dir, e)),
+        Err(e) => Err(RunError::io(dir, e)),
+    }
+}
+
+/// Remove the temporary files of writes a kill interrupted: only names famjoco makes
+/// ([`crate::atomic::is_temp_name`]), only regular files, in `records/` and in each real
+/// job directory; symbolic links are never followed or removed.
+fn sweep(out: &Path) {
+    let mut dirs = vec![out.join("records")];
+    for e in std::fs::read_dir(out.join("jobs")).into_iter().flatten().flatten() {
+        if e.file_type().is_ok_and(|t| t.is_dir()) {
+            dirs.push(e.path());
+        }
+    }
+    for dir in dirs {
+        for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+            let temp = e.file_name().to_str().is_some_and(crate::atomic::is_temp_name);
+            if temp && e.file_type().is_ok_and(|t| t.is_file()) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+}
+
+/// Refuse to start while job processes of an earlier run of `out` are alive (they hold
+/// [`JOBS_LOCK`] shared): a resume must not race an orphan for the same record.
+fn no_live_jobs(out: &Path) -> Result<(), RunError> {
+    let p = out.join(JOBS_LOCK);
+    let f = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&p).map_err(|e| RunError::io(&p, e))?;
+    match f.try_lock() {
+        Ok(()) => Ok(()), // released when `f` drops, before any job starts
+        Err(_) => Err(RunError::Usage(format!(
+            "{}: job processes of an earlier run are still alive (they hold {}); wait for them to stop, or stop them, then resume",
+            out.display(),
+            p.display()
+        ))),
+    }
+}
+
 /// Make or reopen the results directory; returns the lock that keeps a second run out.
 fn prepare_out(a: &RunArgs, selection: Option<&str>) -> Result<std::fs::File, RunError> {
     let out = &a.out;
-    std::fs::create_dir_all(out.join("records")).map_err(|e| RunError::io(out, e))?;
-    std::fs::create_dir_all(out.join("jobs")).map_err(|e| RunError::io(out, e))?;
+    match std::fs::read_dir(out) {
+        Ok(mut entries) => {
+            if entries.next().is_some() && !is_results_dir(out) {
+                return Err(RunError::Usage(format!(
+                    "{}: exists, is not empty and is not a famjoco results directory; choose a new or empty --out (famjoco never writes among files it did not make)",
+                    out.display()
+                )));
+            }
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => std::fs::create_dir_all(out).map_err(|e| RunError::io(out, e))?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotADirectory => return Err(RunError::Usage(format!("{}: --out exists and is not a directory", out.display()))),
+        Err(e) => return Err(RunError::io(out, e)),
+    }
+    real_dir(&out.join("records"))?;
+    real_dir(&out.join("jobs"))?;
     let lock_path = out.join(".lock");
     let lock = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&lock_path).map_err(|e| RunError::io(&lock_path, e))?;
     if lock.try_lock().is_err() {
         return Err(RunError::Usage(format!("{}: another famjoco run is using this results directory", out.display())));
     }
+    no_live_jobs(out)?;
+    write_atomic(&out.join(MARKER), format!("famjoco results directory (famjoco {})\n", env!("CARGO_PKG_VERSION")).as_bytes()).map_err(|e| RunError::io(out, e))?;
     let (text, model_name) = recorded_family(&a.family)?;
     let fam_path = out.join("family.toml");
     if fam_path.exists() {
@@ -216,15 +309,7 @@ fn prepare_out(a: &RunArgs, selection: Option<&str>) -> Result<std::fs::File, Ru
     if let Some(sel) = selection {
         write_atomic(&out.join("selection.toml"), sel.as_bytes()).map_err(|e| RunError::io(out, e))?;
     }
-    // Temporary files of writes that a kill interrupted.
-    for dir in [out.join("records")].into_iter().chain(std::fs::read_dir(out.join("jobs")).into_iter().flatten().flatten().map(|e| e.path())) {
-        for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
-            let name = e.file_name().to_string_lossy().to_string();
-            if name.starts_with('.') && name.contains(".tmp") {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
-    }
+    sweep(out);
     Ok(lock)
 }
 
@@ -293,21 +378,28 @@ pub fn run(a: &RunArgs) -> Result<Summary, RunError> {
                 let settings = Settings { steps: a.steps, eval_episodes: a.eval_episodes, hyper: hyper[&m].to_json() };
                 if rp.exists() {
                     let text = std::fs::read_to_string(&rp).map_err(|e| RunError::io(&rp, e))?;
-                    let r: JobRecord = serde_json::from_str(&text).map_err(|e| RunError::Usage(format!("{}: not a job record: {e}", rp.display())))?;
-                    if r.settings != settings {
-                        return Err(RunError::Usage(format!(
-                            "{}: this job finished with other settings ({}) than this run asks for ({}): resume with the same flags, or choose another --out",
-                            rp.display(),
-                            describe_settings(&r.settings),
-                            describe_settings(&settings)
-                        )));
-                    }
-                    if !(a.retry_failed && r.status != "ok") {
-                        records.push(r);
-                        continue;
+                    match serde_json::from_str::<JobRecord>(&text) {
+                        Ok(r) => {
+                            if r.settings != settings {
+                                return Err(RunError::Usage(format!(
+                                    "{}: this job finished with other settings than this run asks for ({}): resume with the same flags, or choose another --out",
+                                    rp.display(),
+                                    settings_diff(&r.settings, &settings)
+                                )));
+                            }
+                            if !(a.retry_failed && r.status != JobStatus::Ok) {
+                                records.push(r);
+                                continue;
+                            }
+                        }
+                        // A damaged record is redone only when asked: it may be the
+                        // only trace of a long job.
+                        Err(_) if a.retry_failed => {}
+                        Err(e) => return Err(RunError::Usage(format!("{}: {}", rp.display(), crate::aggregate::damaged_record(&e)))),
                     }
                 }
                 let dir = job_dir(&a.out, &key);
+                real_dir(&dir)?;
                 let spec = JobSpec {
                     family_file: fam_file.clone(),
                     point: p,
@@ -328,6 +420,10 @@ pub fn run(a: &RunArgs) -> Result<Summary, RunError> {
         }
     }
 
+    // Jobs that failed in an earlier run (and are not redone now) still make the run
+    // incomplete: the exit status says so every time, not only the first.
+    let earlier_failed: Vec<String> =
+        records.iter().filter(|r| r.status.needs_attention()).map(|r| format!("{}: {} (an earlier run)", job_key(r.point, &r.method, r.seed), r.reason.clone().unwrap_or_default())).collect();
     let already = records.len();
     let n_todo = todo.len();
     if n_todo > 0 {
@@ -348,11 +444,11 @@ pub fn run(a: &RunArgs) -> Result<Summary, RunError> {
     }
     let finished = run_jobs(a, todo, total, already)?;
     let mut unfinished = Vec::new();
-    let mut failed = Vec::new();
+    let mut failed = earlier_failed;
     for (key, r) in finished {
         match r {
             Some(r) => {
-                if r.status == "failed" {
+                if r.status.needs_attention() {
                     failed.push(format!("{key}: {}", r.reason.clone().unwrap_or_default()));
                 }
                 records.push(r);
@@ -365,7 +461,7 @@ pub fn run(a: &RunArgs) -> Result<Summary, RunError> {
     if !unfinished.is_empty() || !failed.is_empty() {
         let mut msg = String::new();
         if !failed.is_empty() {
-            msg += &format!("{} job(s) failed (records kept; `--retry-failed` redoes them):\n  {}\n", failed.len(), failed.join("\n  "));
+            msg += &format!("{} job(s) failed or ran on unstable physics (records kept; `--retry-failed` redoes them):\n  {}\n", failed.len(), failed.join("\n  "));
         }
         if !unfinished.is_empty() {
             msg += &format!("{} job(s) did not finish ({}): rerun the same command to redo them\n", unfinished.len(), unfinished.join(", "));
@@ -376,8 +472,31 @@ pub fn run(a: &RunArgs) -> Result<Summary, RunError> {
     Ok(summary)
 }
 
-fn describe_settings(s: &Settings) -> String {
-    format!("steps {}, eval episodes {}, hyper-parameters {}", s.steps, s.eval_episodes, s.hyper)
+/// What differs between a recorded job's settings and the asked ones, key by key:
+/// `steps 1024 → 2048; hyper.lr 0.0003 → 0.001`.
+fn settings_diff(old: &Settings, new: &Settings) -> String {
+    let mut d = Vec::new();
+    if old.steps != new.steps {
+        d.push(format!("steps {} → {}", old.steps, new.steps));
+    }
+    if old.eval_episodes != new.eval_episodes {
+        d.push(format!("eval episodes {} → {}", old.eval_episodes, new.eval_episodes));
+    }
+    let none = serde_json::Value::String("(absent)".into());
+    match (old.hyper.as_object(), new.hyper.as_object()) {
+        (Some(o), Some(n)) => {
+            let keys: std::collections::BTreeSet<&String> = o.keys().chain(n.keys()).collect();
+            for k in keys {
+                let (a, b) = (o.get(k).unwrap_or(&none), n.get(k).unwrap_or(&none));
+                if a != b {
+                    d.push(format!("hyper.{k} {a} → {b}"));
+                }
+            }
+        }
+        _ if old.hyper != new.hyper => d.push(format!("hyper {} → {}", old.hyper, new.hyper)),
+        _ => {}
+    }
+    format!("recorded → asked: {}", d.join("; "))
 }
 
 /// Run the jobs on `a.workers` worker threads, each driving one job process at a time.
@@ -420,8 +539,8 @@ fn run_jobs(a: &RunArgs, todo: VecDeque<Job>, total: usize, already: usize) -> R
 }
 
 fn describe_record(r: &JobRecord) -> String {
-    match r.status.as_str() {
-        "ok" => format!(
+    match r.status {
+        JobStatus::Ok => format!(
             "ok, score {:.4} (return {:.1}) in {:.0} s, {:.0} env-steps/s",
             r.score.unwrap_or(f64::NAN),
             r.mean_return.unwrap_or(f64::NAN),
@@ -437,7 +556,14 @@ fn run_one(a: &RunArgs, exe: &Path, job: &Job, bar: &indicatif::ProgressBar) -> 
     let dir = job_dir(&a.out, &job.key);
     let rp = record_path(&a.out, &job.key);
     let _ = std::fs::remove_file(&rp); // only reached for unfinished or retried jobs
-    let spawned = Command::new(exe).arg("job").arg(dir.join("spec.json")).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn();
+    let spawned = Command::new(exe)
+        .arg("job")
+        .arg(dir.join("spec.json"))
+        .env(job::RUN_PID_ENV, std::process::id().to_string())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn();
     let mut child = match spawned {
         Ok(c) => c,
         Err(e) => return Some(failed_record(a, job, format!("cannot start the job process: {e}"))),
@@ -484,7 +610,7 @@ fn run_one(a: &RunArgs, exe: &Path, job: &Job, bar: &indicatif::ProgressBar) -> 
 fn failed_record(a: &RunArgs, job: &Job, reason: String) -> JobRecord {
     let f = &a.family;
     let mut r = JobRecord::blank(f, job.point, job.method.name(), job.seed, job.settings.clone(), &a.device, a.threads);
-    r.status = "failed".into();
+    r.status = JobStatus::Failed;
     r.reason = Some(reason);
     r.finished_at = record::now();
     let _ = job::write_record(&record_path(&a.out, &job.key), &r);
@@ -507,10 +633,10 @@ pub fn print_table(f: &Family, s: &Summary, out: &mut impl Write) -> std::io::Re
         write!(out, "{:>6}  {:<28}", p, ctx.join(", "))?;
         for (mi, m) in s.methods.iter().enumerate() {
             let rs: Vec<&JobRecord> = s.records.iter().filter(|r| r.point == p && r.method == m.name()).collect();
-            let ok: Vec<&JobRecord> = rs.iter().copied().filter(|r| r.status == "ok").collect();
+            let ok: Vec<&JobRecord> = rs.iter().copied().filter(|r| r.status == JobStatus::Ok).collect();
             let cell = if ok.is_empty() {
                 match rs.first() {
-                    Some(r) => r.status.clone(),
+                    Some(r) => r.status.to_string(),
                     None => "-".into(),
                 }
             } else {

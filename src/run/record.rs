@@ -34,14 +34,50 @@ pub struct JobSpec {
     pub dir: PathBuf,
 }
 
+/// How a job ended. Only `ok` records carry a score.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JobStatus {
+    /// Trained and evaluated: the score is the method's.
+    Ok,
+    /// The method's numbers became NaN or inf (a result about the method).
+    Diverged,
+    /// The job process failed (an engine error, a crash): nothing about the method.
+    Failed,
+    /// MuJoCo reset the simulation during the evaluation (bad qpos/qvel/qacc): the
+    /// context's physics is unstable and any score would describe states the policy
+    /// never reached, so there is none.
+    Unstable,
+}
+
+impl JobStatus {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            JobStatus::Ok => "ok",
+            JobStatus::Diverged => "diverged",
+            JobStatus::Failed => "failed",
+            JobStatus::Unstable => "unstable",
+        }
+    }
+    /// Statuses that make a run incomplete (exit status 1) until the user acts.
+    pub fn needs_attention(self) -> bool {
+        matches!(self, JobStatus::Failed | JobStatus::Unstable)
+    }
+}
+
+impl std::fmt::Display for JobStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// A finished job.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct JobRecord {
     pub point: usize,
     pub method: String,
     pub seed: u64,
-    /// `ok`, `diverged` or `failed`.
-    pub status: String,
+    pub status: JobStatus,
     /// Why a job diverged or failed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
@@ -77,6 +113,10 @@ pub struct JobRecord {
     /// Saved artifacts, relative to the results directory.
     #[serde(default)]
     pub policy: Option<String>,
+    /// FNV-1a 64 digest (hex) of the saved policy file: `replay` refuses a policy file
+    /// that is not the one this job wrote.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub policy_digest: Option<String>,
     #[serde(default)]
     pub state: Option<String>,
     #[serde(default)]
@@ -94,7 +134,7 @@ impl JobRecord {
             point,
             method: method.to_string(),
             seed,
-            status: "ok".into(),
+            status: JobStatus::Ok,
             reason: None,
             score_raw: None,
             score: None,
@@ -118,6 +158,7 @@ impl JobRecord {
             device: device.to_string(),
             threads,
             policy: None,
+            policy_digest: None,
             state: None,
             recording: None,
             famjoco_version: env!("CARGO_PKG_VERSION").into(),
@@ -141,4 +182,16 @@ pub fn job_dir(out: &Path, key: &str) -> PathBuf {
 
 pub fn now() -> u64 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0)
+}
+
+/// FNV-1a, 64 bits, of a file's bytes, as 16 hex digits: a cheap identity check for a
+/// saved policy (not a security hash; it detects a swapped or damaged file).
+pub fn file_digest(path: &Path) -> std::io::Result<String> {
+    let bytes = std::fs::read(path)?;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    Ok(format!("{h:016x}"))
 }

@@ -47,6 +47,19 @@ pub fn replay(results: &Path, point: &str, method: &str, seed: u64, episodes: us
     if r.policy.is_none() || !policy_path.exists() {
         return Err(RunError::Usage(format!("job {key} has no saved model ({} is missing; the job's status is `{}`)", policy_path.display(), r.status)));
     }
+    // The policy must be the one this job saved: its digest is in the record.
+    if (r.point, r.method.as_str(), r.seed) != (p.id, method.name(), seed) {
+        return Err(RunError::Usage(format!("{}: holds job {} instead of {key}", rp.display(), job_key(r.point, &r.method, r.seed))));
+    }
+    if let Some(want) = &r.policy_digest {
+        let got = super::record::file_digest(&policy_path).map_err(|e| RunError::io(&policy_path, e))?;
+        if &got != want {
+            return Err(RunError::Usage(format!(
+                "{}: is not the policy job {key} saved (digest {got}, the record says {want}): was it copied from another job? restore it, or retrain the job",
+                policy_path.display()
+            )));
+        }
+    }
     let policy = Policy::load(&policy_path)?;
     let base = compile_base(&family)?;
     let pm = compile_point(&family, &base, &p)?;
@@ -80,7 +93,7 @@ pub fn family_view(results: &Path, x: &str, y: &str, out: &Path) -> Result<BTree
         }
         let text = std::fs::read_to_string(&path).map_err(|e| RunError::io(&path, e))?;
         let r: JobRecord = serde_json::from_str(&text).map_err(|e| RunError::Usage(format!("{}: not a job record: {e}", path.display())))?;
-        if let (Some(s), "ok") = (r.score, r.status.as_str()) {
+        if let (Some(s), super::record::JobStatus::Ok) = (r.score, r.status) {
             let c = sums.entry(r.method.clone()).or_default().entry(r.point).or_insert((0.0, 0));
             c.0 += s;
             c.1 += 1;
