@@ -238,7 +238,7 @@ where
         let mut budgets: Vec<usize> = mine.iter().map(|r| r.budget).collect();
         budgets.sort_unstable();
         budgets.dedup();
-        let xr = || (kmin * 0.85..kmax * 1.15).log_scale();
+        let xr = || (kmin / 1.5..kmax * 1.5).log_scale();
         let mut chart = ChartBuilder::on(&left)
             .margin(10)
             .caption(format!("{m}: estimate vs E_R = {truth:.4} (black); band ± std"), ("sans-serif", 15))
@@ -254,7 +254,7 @@ where
             .label_style(("sans-serif", 12))
             .axis_desc_style(("sans-serif", 14))
             .draw()?;
-        chart.draw_series(LineSeries::new(vec![(kmin * 0.85, truth), (kmax * 1.15, truth)], BLACK.stroke_width(2)))?;
+        chart.draw_series(LineSeries::new(vec![(kmin / 1.5, truth), (kmax * 1.5, truth)], BLACK.stroke_width(2)))?;
         for (si, sel) in SelMethod::ALL.iter().enumerate() {
             let mut pts: Vec<&&SensRow> = mine.iter().filter(|r| r.selection == *sel).collect();
             pts.sort_by_key(|r| r.budget);
@@ -279,6 +279,7 @@ where
             .x_labels(12)
             .x_label_formatter(&|x| format!("{x:.0}"))
             .y_desc("mean abs error")
+            .y_label_formatter(&|y| if emax < 0.01 { format!("{y:.1e}") } else { format!("{y:.3}") })
             .label_style(("sans-serif", 12))
             .axis_desc_style(("sans-serif", 14))
             .draw()?;
