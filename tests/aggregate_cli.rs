@@ -135,6 +135,43 @@ fn report_writes_markdown_and_valid_charts() {
     assert!(std::fs::read_dir(&out).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().starts_with('.')), "no temp files left");
 }
 
+/// pendulum5 (lower is better) with an importance column: point 4 weighs nothing and
+/// has no score, point 3 weighs nothing and has one, seeds are missing here and there.
+const ZERO_P: &str = "point,method,seed,score,importance
+0,sac,0,20,0.4\n0,sac,1,30,0.4\n0,sac,2,25,0.4\n1,sac,0,200,0.3\n1,sac,1,180,0.3\n2,sac,0,90,0.3\n2,sac,1,200,0.3
+0,td3,0,40,0.4\n0,td3,1,35,0.4\n1,td3,0,200,0.3\n1,td3,1,200,0.3\n1,td3,2,200,0.3\n2,td3,0,60,0.3
+3,sac,0,5000,0\n3,td3,0,-1000,0
+";
+
+#[test]
+fn report_charts_cover_only_scored_points_that_carry_importance() {
+    let d = tempfile::tempdir().unwrap();
+    let t = write(d.path(), "z.csv", ZERO_P);
+    let out = d.path().join("report");
+    famjoco()
+        .args(["report", &t, "--family", "pendulum5", "--out", out.to_str().unwrap(), "--reps", "100", "--sensitivity-reps", "10"])
+        .assert()
+        .success();
+    let hist = std::fs::read_to_string(out.join("histogram.svg")).unwrap();
+    assert!(hist.contains("importance mass") && hist.contains("failure threshold 1"), "bars by mass, threshold marked");
+    // Point 3's scores (25 and -5 normalized) carry no importance: the τ axis and the
+    // histograms span the weighted points only (normalized scores within [0.1, 1]).
+    let prof = std::fs::read_to_string(out.join("profile.svg")).unwrap();
+    for far in [">25<", ">-5<", ">20<", ">10<"] {
+        assert!(!prof.contains(far) && !hist.contains(far), "an axis reaches {far}");
+    }
+    let sens = std::fs::read_to_string(out.join("sensitivity.svg")).unwrap();
+    assert!(sens.contains("estimate vs E_R") && sens.contains("mean absolute error") && sens.contains("number of points K"));
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("M2's ratio estimator") && md.contains("is biased"), "non-uniform importance: the report says M2 is biased");
+    // Sensitivity uses the scored points only: point 4 (p = 0, no score) is in no
+    // selection, so the full budget is the 4 scored points and is exact.
+    let v = json(&["sensitivity", &t, "--family", "pendulum5", "--budgets", "4", "--reps", "5", "--format", "json"]);
+    for r in v.as_array().unwrap() {
+        assert!(r["abs_error"].as_f64().unwrap() < 1e-12, "{r}");
+    }
+}
+
 #[test]
 fn sensitivity_full_budget_is_exact() {
     let d = tempfile::tempdir().unwrap();
