@@ -563,7 +563,7 @@ pub fn run() -> Result<()> {
         }
         Cmd::Sensitivity { table, budgets, reps, restarts, format, chart } => {
             let l = table.load()?;
-            let rows = sensitivity(&l.table, budgets, reps, restarts, table.seed)?;
+            let (rows, n_scored) = sensitivity(&l.table, budgets, reps, restarts, table.seed)?;
             match format {
                 Format::Md => write!(out, "{}", sensitivity_markdown(&rows, &l.table.importance))?,
                 Format::Csv => write!(out, "{}", sensitivity_csv(&rows)?)?,
@@ -573,7 +573,7 @@ pub fn run() -> Result<()> {
                 }
             }
             if let Some(stem) = chart {
-                let files = charts::sensitivity_chart(&stem, &l.table.family.name, l.table.complete()?.ids.len(), l.table.family.score.direction, &l.table.methods, &rows)?;
+                let files = charts::sensitivity_chart(&stem, &l.table.family.name, n_scored, l.table.family.score.direction, &l.table.methods, &rows)?;
                 writeln!(out, "chart: {}", files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "))?;
             }
         }
@@ -617,8 +617,8 @@ pub fn run() -> Result<()> {
             charts::histogram_chart(&dir.join("histogram"), &f.name, &f.score.metric, f.score.direction, f.score.failure, &l.table.methods, &hists)?;
             // Sensitivity needs full-family scores; skip it for a selection.
             let sens = if table.selection.is_none() {
-                let rows = sensitivity(&l.table, None, sensitivity_reps, 3, table.seed)?;
-                charts::sensitivity_chart(&dir.join("sensitivity"), &f.name, l.table.complete()?.ids.len(), f.score.direction, &l.table.methods, &rows)?;
+                let (rows, n_scored) = sensitivity(&l.table, None, sensitivity_reps, 3, table.seed)?;
+                charts::sensitivity_chart(&dir.join("sensitivity"), &f.name, n_scored, f.score.direction, &l.table.methods, &rows)?;
                 write_atomic(&dir.join("sensitivity.csv"), sensitivity_csv(&rows)?.as_bytes())?;
                 Some(rows)
             } else {
@@ -634,7 +634,8 @@ pub fn run() -> Result<()> {
     Ok(())
 }
 
-fn sensitivity(t: &ScoreTable, budgets: Option<Vec<usize>>, reps: usize, restarts: usize, seed: u64) -> Result<Vec<SensRow>, Error> {
+/// The sensitivity rows, and the number of scored points they were computed over.
+fn sensitivity(t: &ScoreTable, budgets: Option<Vec<usize>>, reps: usize, restarts: usize, seed: u64) -> Result<(Vec<SensRow>, usize), Error> {
     // Only scored points take part: a point of p = 0 without scores is in no
     // re-weighting and no selection (SPEC §3), and p > 0 without scores is an error.
     let c = t.complete()?;
@@ -645,7 +646,7 @@ fn sensitivity(t: &ScoreTable, budgets: Option<Vec<usize>>, reps: usize, restart
     }
     let zf = t.family.standardized();
     let z: Vec<Vec<f64>> = c.ids.iter().map(|&i| zf[i].clone()).collect();
-    Ok(analyse(&t.methods, &c.means, &c.p, &z, &t.family.score, &Params { budgets, reps, seed, restarts }))
+    Ok((analyse(&t.methods, &c.means, &c.p, &z, &t.family.score, &Params { budgets, reps, seed, restarts }), n))
 }
 
 /// SPEC §3: M2's ratio estimator is biased when p is not uniform; say so where it is.

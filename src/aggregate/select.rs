@@ -99,6 +99,23 @@ pub fn m1(p: &[f64], k: usize, rng: &mut StdRng) -> Vec<Chosen> {
         .collect()
 }
 
+/// One successive draw ∝ p among the points `left`, which loses the drawn point (M2
+/// and M2u share it, so with one seed they draw the same points).
+fn draw_from(left: &mut Vec<usize>, p: &[f64], rng: &mut StdRng) -> usize {
+    let mass: f64 = left.iter().map(|&i| p[i]).sum();
+    let u = rng.gen::<f64>() * mass;
+    let mut acc = 0.0;
+    let mut pick = left.len() - 1;
+    for (j, &i) in left.iter().enumerate() {
+        acc += p[i];
+        if u < acc {
+            pick = j;
+            break;
+        }
+    }
+    left.swap_remove(pick)
+}
+
 /// M2: random without replacement, successive draws ∝ p among the points of positive
 /// importance (never spending budget on a point that weighs nothing: with K at least
 /// their number, it is the whole family).
@@ -109,18 +126,7 @@ pub fn m2(p: &[f64], k: usize, rng: &mut StdRng) -> Vec<Chosen> {
     }
     let mut chosen = Vec::with_capacity(k);
     for _ in 0..k {
-        let mass: f64 = left.iter().map(|&i| p[i]).sum();
-        let u = rng.gen::<f64>() * mass;
-        let mut acc = 0.0;
-        let mut pick = left.len() - 1;
-        for (j, &i) in left.iter().enumerate() {
-            acc += p[i];
-            if u < acc {
-                pick = j;
-                break;
-            }
-        }
-        chosen.push(left.swap_remove(pick));
+        chosen.push(draw_from(&mut left, p, rng));
     }
     chosen.sort_unstable();
     let total: f64 = chosen.iter().map(|&i| p[i]).sum();
@@ -142,18 +148,7 @@ pub fn m2u(p: &[f64], k: usize, rng: &mut StdRng) -> Vec<Chosen> {
     let mut out = Vec::with_capacity(k);
     let mut before = 0.0;
     for j in 1..=k {
-        let mass: f64 = left.iter().map(|&i| p[i]).sum();
-        let u = rng.gen::<f64>() * mass;
-        let mut acc = 0.0;
-        let mut pick = left.len() - 1;
-        for (q, &i) in left.iter().enumerate() {
-            acc += p[i];
-            if u < acc {
-                pick = q;
-                break;
-            }
-        }
-        let id = left.swap_remove(pick);
+        let id = draw_from(&mut left, p, rng);
         let pi = p[id] / total;
         out.push(Chosen { id, weight: ((k - j) as f64 * pi + 1.0 - before) / k as f64, draws: 1 });
         before += pi;

@@ -158,8 +158,7 @@ fn kill_self(why: &str) -> ! {
 /// Hold a shared lock on the results directory's [`super::JOBS_LOCK`] for the life of
 /// the process: a later run refuses to start while any job of this directory is alive.
 fn hold_jobs_lock(out: &Path) -> Result<std::fs::File, RunError> {
-    let p = out.join(super::JOBS_LOCK);
-    let f = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&p).map_err(|e| RunError::io(&p, e))?;
+    let (f, p) = super::jobs_lock_file(out)?;
     f.lock_shared().map_err(|e| RunError::io(&p, e))?;
     Ok(f)
 }

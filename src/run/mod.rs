@@ -251,11 +251,17 @@ fn sweep(out: &Path) {
     }
 }
 
+/// `OUT/.jobs.lock`, opened (created if needed) for locking, with its path.
+pub(crate) fn jobs_lock_file(out: &Path) -> Result<(std::fs::File, PathBuf), RunError> {
+    let p = out.join(JOBS_LOCK);
+    let f = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&p).map_err(|e| RunError::io(&p, e))?;
+    Ok((f, p))
+}
+
 /// Refuse to start while job processes of an earlier run of `out` are alive (they hold
 /// [`JOBS_LOCK`] shared): a resume must not race an orphan for the same record.
 fn no_live_jobs(out: &Path) -> Result<(), RunError> {
-    let p = out.join(JOBS_LOCK);
-    let f = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(&p).map_err(|e| RunError::io(&p, e))?;
+    let (f, p) = jobs_lock_file(out)?;
     match f.try_lock() {
         Ok(()) => Ok(()), // released when `f` drops, before any job starts
         Err(_) => Err(RunError::Usage(format!(
