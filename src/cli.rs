@@ -98,7 +98,7 @@ enum Cmd {
         /// Seeds per point (n); K = floor(N / n) points are chosen.
         #[arg(long, default_value_t = 1)]
         seeds_per_point: usize,
-        #[arg(long, value_enum)]
+        #[arg(long, value_parser = sel_method())]
         method: SelMethod,
         #[arg(long, default_value_t = 0)]
         seed: u64,
@@ -315,6 +315,12 @@ impl TableArgs {
         }
         Ok(Loaded { table, estimate })
     }
+}
+
+/// `--method` of `select`: one of the selection methods, by name.
+fn sel_method() -> impl clap::builder::TypedValueParser<Value = SelMethod> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(SelMethod::ALL.map(SelMethod::name)).map(|s| SelMethod::from_name(&s).expect("a possible value"))
 }
 
 /// A count option that must be at least 1 (checked when the arguments are parsed).

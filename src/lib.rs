@@ -1,24 +1,23 @@
 //! famjoco: evaluate deep-RL methods over families of MuJoCo MDPs.
 //!
-//! - [`family`]: family files (features, points, importance, score) — pure data.
-//! - [`mjcf`]: MJCF templating per context — pure XML.
-//! - [`mujoco`]: the MuJoCo FFI (all `unsafe` lives there).
-//! - [`point_model`]: one verified compiled model per point MDP.
-//! - [`tasks`]: observation, action, reward and task metrics per task.
-//! - [`evaluate`]: episodes and scores.
+//! This crate is the command line and the run orchestration; the work lives in the
+//! workspace's crates, re-exported here under their short names:
+//! - [`family`] (`famjoco-family`): family files and, in [`mjcf`], the MJCF templating;
+//! - [`aggregate`] (`famjoco-aggregate`): statistics over score tables, no torch or MuJoCo;
+//! - [`mujoco`], [`point_model`], [`tasks`], [`evaluate`] (`famjoco-sim`): simulation;
+//! - [`agents`] (`famjoco-agents`): the deep-RL methods on libtorch;
+//! - [`atomic`] (`famjoco-atomic`): the atomic writes every writer uses.
 
-pub mod agents;
-pub mod aggregate;
-pub mod atomic;
+pub use famjoco_agents as agents;
+pub use famjoco_aggregate as aggregate;
+pub use famjoco_atomic as atomic;
+pub use famjoco_family as family;
+pub use famjoco_family::mjcf;
+pub use famjoco_sim::{evaluate, mujoco, point_model, tasks};
+
 pub mod cli;
-pub mod evaluate;
-pub mod family;
-pub mod mjcf;
-pub mod mujoco;
-pub mod point_model;
 pub mod recording;
 pub mod run;
-pub mod tasks;
 
 /// Errors the command line reports. User-input errors exit with status 2.
 #[derive(Debug, thiserror::Error)]

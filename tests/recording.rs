@@ -1,3 +1,4 @@
+#![cfg(feature = "rerun")]
 //! Recordings read back with rerun's own decoder: entity paths, scalar counts, the
 //! static context, and geom poses against what `mjData` gives when the saved policy is
 //! re-run; `replay` and `family-view`, and their errors.

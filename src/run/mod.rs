@@ -338,7 +338,7 @@ pub fn run(a: &RunArgs) -> Result<Summary, RunError> {
     if crate::recording::Mode::parse(&a.rerun).is_none() {
         return Err(RunError::Usage(format!("--rerun {}: expected save, spawn or off", a.rerun)));
     }
-    if a.rerun == "spawn" && !crate::recording::Recording::viewer_on_path() {
+    if a.rerun == "spawn" && !crate::recording::viewer_on_path() {
         return Err(RunError::Usage(format!(
             "--rerun spawn: no `rerun` viewer on PATH; install the one matching these recordings (`pip install rerun-sdk=={}`) or use --rerun save",
             crate::recording::RERUN_VERSION

@@ -97,9 +97,9 @@ mod tests {
         r.push(&[3.0], &[0.3], 3.0, &[4.0], false); // overwrites the first row
         assert_eq!(r.len(), 2);
         let b = r.sample(64, &mut StdRng::seed_from_u64(0), Device::Cpu);
-        let obs = crate::agents::nets::to_vec(&b.obs);
-        let term = crate::agents::nets::to_vec(&b.term);
-        let next = crate::agents::nets::to_vec(&b.next);
+        let obs = crate::nets::to_vec(&b.obs);
+        let term = crate::nets::to_vec(&b.term);
+        let next = crate::nets::to_vec(&b.next);
         assert!(obs.iter().all(|&o| o == 2.0 || o == 3.0));
         for k in 0..64 {
             assert_eq!(term[k] == 1.0, obs[k] == 2.0);

@@ -10,7 +10,7 @@ pub mod half_cheetah;
 pub mod pendulum;
 pub mod swimmer;
 
-use crate::family::TaskKind;
+use famjoco_family::TaskKind;
 use crate::mujoco::{Data, Model, NWARNING, WARNING_NAMES};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
@@ -271,7 +271,7 @@ pub(crate) fn expect_actuators(model: &Model, task: &'static str, n: usize) -> R
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::family::Family;
+    use famjoco_family::Family;
     use crate::point_model::{compile_base, compile_point};
 
     fn env(family: &str, point: &str, seed: u64) -> Env {

@@ -13,7 +13,7 @@
 
 use super::select::{m1, m2, m2u, Chosen, Clustering, SelMethod};
 use super::stats::overall;
-use crate::family::Score;
+use famjoco_family::Score;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
@@ -202,7 +202,7 @@ pub fn analyse(methods: &[String], means: &[Vec<f64>], p: &[f64], z: &[Vec<f64>]
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::family::{Direction, Normalization};
+    use famjoco_family::{Direction, Normalization};
 
     #[test]
     fn full_budget_has_zero_error_and_reweightings_renormalize() {

@@ -7,7 +7,7 @@
 //! score value of either method is exact.
 
 use super::stats::{percentile, resample_means};
-use crate::family::Direction;
+use famjoco_family::Direction;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use serde::Serialize;

@@ -126,7 +126,7 @@ impl Policy {
             clip = *c;
         }
         named.push(("meta".into(), Tensor::from_slice(&[self.hidden.code() as f32, out_code, clip])));
-        crate::atomic::write_with(path, |tmp| Tensor::write_safetensors(&named, tmp).map_err(|e| std::io::Error::other(e.to_string())))
+        famjoco_atomic::write_with(path, |tmp| Tensor::write_safetensors(&named, tmp).map_err(|e| std::io::Error::other(e.to_string())))
             .map_err(|e| AgentError::Policy { file: path.display().to_string(), msg: e.to_string() })
     }
 
@@ -191,7 +191,7 @@ pub fn scale_unit(u: f32, low: f32, high: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::agents::nets::{Mlp, MlpInit};
+    use crate::nets::{Mlp, MlpInit};
     use tch::{nn, Device};
 
     #[test]
@@ -201,7 +201,7 @@ mod tests {
         let mut p = Policy::from_export(m.export(), Act::Tanh, Output::Clipped, &[-1.0, -2.0], &[1.0, 2.0]);
         p.obs_norm = Some((vec![0.1, 0.2, 0.3], vec![4.0, 1.0, 0.25], 5.0));
         let x = [0.3f32, -0.7, 1.1];
-        let want = crate::agents::nets::to_vec(&m.forward(&Tensor::from_slice(&x).view([1, 3])));
+        let want = crate::nets::to_vec(&m.forward(&Tensor::from_slice(&x).view([1, 3])));
         let got = p.forward(&x);
         for k in 0..2 {
             assert!((got[k] - want[k]).abs() < 1e-5);

@@ -17,7 +17,7 @@ pub mod sac;
 pub mod td3;
 pub mod trpo;
 
-use crate::tasks::Env;
+use famjoco_sim::tasks::Env;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 

@@ -11,7 +11,7 @@ use super::buffer::{Batch, Replay};
 use super::nets::{self, finite, linear_params, polyak_flat, Act, Adam, FlatParams, Mlp, MlpInit};
 use super::policy::{scale_unit, Output, Policy};
 use super::{check_obs, AgentError, Observer, TrainSpec, Trained};
-use crate::tasks::Env;
+use famjoco_sim::tasks::Env;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};

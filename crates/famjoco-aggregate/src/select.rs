@@ -13,7 +13,7 @@
 //! With K ≥ |U| every method returns the whole family with weights p, so the
 //! estimate is E_R exactly.
 
-use crate::family::Family;
+use famjoco_family::Family;
 use linfa::traits::{Fit, Predict};
 use linfa::DatasetBase;
 use linfa_clustering::{KMeans, KMeansInit};
@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum SelMethod {
     M1,
@@ -36,6 +36,10 @@ pub enum SelMethod {
 
 impl SelMethod {
     pub const ALL: [SelMethod; 4] = [SelMethod::M1, SelMethod::M2, SelMethod::M3, SelMethod::M2u];
+    /// The method of a name (`m1`, `m2`, `m3`, `m2u`).
+    pub fn from_name(name: &str) -> Option<SelMethod> {
+        SelMethod::ALL.into_iter().find(|m| m.name() == name)
+    }
     pub fn name(self) -> &'static str {
         match self {
             SelMethod::M1 => "m1",

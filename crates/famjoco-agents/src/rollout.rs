@@ -6,7 +6,7 @@ use super::nets::rows;
 use super::normalize::{ObsNorm, RewardNorm};
 use super::policy::Policy;
 use super::{check_obs, AgentError, Observer};
-use crate::tasks::Env;
+use famjoco_sim::tasks::Env;
 use rand::rngs::StdRng;
 use rand::Rng;
 use rand_distr::StandardNormal;

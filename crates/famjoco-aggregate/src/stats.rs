@@ -3,7 +3,7 @@
 //! All weighted statistics treat the importance p as a probability distribution over
 //! point MDPs. Direction matters only where "worst" or "better" is asked.
 
-use crate::family::{Direction, Score};
+use famjoco_family::{Direction, Score};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
@@ -154,7 +154,7 @@ pub fn summarize(method: &str, p: &[f64], seeds: &[Vec<f64>], means: &[f64], sco
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::family::Normalization;
+    use famjoco_family::Normalization;
 
     fn score(direction: Direction, failure: f64) -> Score {
         Score { metric: "x".into(), direction, normalization: Normalization::None, failure, description: String::new() }

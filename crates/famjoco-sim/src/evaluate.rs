@@ -1,6 +1,6 @@
 //! Running episodes with a policy and turning them into the family's score.
 
-use crate::family::Family;
+use famjoco_family::Family;
 use crate::tasks::{Env, EpisodeStats};
 use serde::Serialize;
 

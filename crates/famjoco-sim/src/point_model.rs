@@ -2,8 +2,8 @@
 //! point's context, compile it, and verify field by field that the compiled model
 //! carries the context (and that nothing else moved).
 
-use crate::family::{Family, Mode, Point, Target};
-use crate::mjcf::{self, Edit, Op};
+use famjoco_family::{Family, Mode, Point, Target};
+use famjoco_family::mjcf::{self, Edit, Op};
 use crate::mujoco::{self, GeomType, Model, Obj};
 use std::sync::Arc;
 
@@ -49,7 +49,7 @@ pub fn edits(family: &Family, context: &[f64]) -> Vec<Edit> {
 
 /// Compile the family's unmodified base model.
 pub fn compile_base(family: &Family) -> Result<Model, PointError> {
-    if family.task == crate::family::TaskKind::External {
+    if family.task == famjoco_family::TaskKind::External {
         return Err(PointError::Base {
             file: family.source.clone(),
             model: "(none)".into(),

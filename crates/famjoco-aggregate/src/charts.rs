@@ -6,7 +6,7 @@
 use super::profile::{Histogram, Profile};
 use super::select::SelMethod;
 use super::sensitivity::{SensRow, Weighting};
-use crate::family::Direction;
+use famjoco_family::Direction;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -71,7 +71,7 @@ fn render(stem: &Path, size: (u32, u32), f: &dyn Fn(Area) -> Result<(), DynErr>)
             };
             res.map_err(|e| err(e.to_string()))?;
         }
-        crate::atomic::commit(&tmp, &dst).map_err(|e| {
+        famjoco_atomic::commit(&tmp, &dst).map_err(|e| {
             let _ = std::fs::remove_file(&tmp);
             err(e.to_string())
         })?;

@@ -11,7 +11,7 @@ use super::normalize::{ObsNorm, RewardNorm};
 use super::ppo::{advantages, finish, ActorCritic};
 use super::rollout::Collector;
 use super::{AgentError, Observer, TrainSpec, Trained};
-use crate::tasks::Env;
+use famjoco_sim::tasks::Env;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;

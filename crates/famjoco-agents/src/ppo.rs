@@ -13,7 +13,7 @@ use super::normalize::{ObsNorm, RewardNorm};
 use super::policy::{Output, Policy};
 use super::rollout::{gae, Collector, Rollout};
 use super::{AgentError, Observer, TrainSpec, Trained};
-use crate::tasks::Env;
+use famjoco_sim::tasks::Env;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;

@@ -19,7 +19,7 @@ pub mod select;
 pub mod sensitivity;
 pub mod stats;
 
-use crate::family::Family;
+use famjoco_family::Family;
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
@@ -405,7 +405,7 @@ mod tests {
         // The same score reached through different float paths still ties.
         let (a, b) = (0.1 + 0.2, 0.3);
         assert_ne!(a, b, "the two differ in the last bit");
-        assert_eq!(report::ranks(&[a, b], crate::family::Direction::Higher), vec![1.5, 1.5]);
-        assert_eq!(report::ranks(&[a, b, 0.1], crate::family::Direction::Lower), vec![2.5, 2.5, 1.0]);
+        assert_eq!(report::ranks(&[a, b], famjoco_family::Direction::Higher), vec![1.5, 1.5]);
+        assert_eq!(report::ranks(&[a, b, 0.1], famjoco_family::Direction::Lower), vec![2.5, 2.5, 1.0]);
     }
 }

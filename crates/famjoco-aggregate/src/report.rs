@@ -3,7 +3,7 @@
 use super::profile::dominance_pairs;
 use super::stats::{summarize, MethodSummary};
 use super::{ScoreTable, TableError};
-use crate::family::{Direction, SCORE_TOLERANCE};
+use famjoco_family::{Direction, SCORE_TOLERANCE};
 use serde::Serialize;
 
 #[derive(Debug, Clone, Serialize)]

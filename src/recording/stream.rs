@@ -1,57 +1,10 @@
-//! Rerun recordings, behind one small module: nothing else in famjoco names a rerun
-//! type. A [`Recording`] is either a file being written (`.rrd`, renamed into place
-//! when finished, so a killed job never leaves a half file under the final name), a
-//! live viewer, or nothing.
-//!
-//! What a job's recording holds (timeline `env_step` for training, `eval_frame` for
-//! the evaluation rollout):
-//! - `info/summary` (static, Markdown) and `info/context` (static, JSON: family, point
-//!   id, method, seed, context by feature name);
-//! - scalars `train/episode_return`, `train/<loss or statistic>` (as each algorithm
-//!   reports them), `train/steps_per_second`, `eval/return`, `eval/score`,
-//!   `eval/score_raw`, and per frame `eval/reward`;
-//! - `world/geoms/<id>_<name>`: every geom of the compiled model with its type and
-//!   size (static), and its world pose from `mjData` at every evaluation frame.
-//!
-//! A family view holds, per method, `family/<method>`: one 2-D point per point MDP at
-//! two chosen features, coloured by its score.
+//! The rerun implementation of [`Recording`] (cargo feature `rerun`).
 
+use super::{Mode, RecordingError};
 use crate::family::{Family, Point};
 use crate::mujoco::{Data, GeomType, Model, Obj};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion};
 use std::path::{Path, PathBuf};
-
-#[derive(Debug, thiserror::Error)]
-pub enum RecordingError {
-    #[error("rerun recording {path}: {msg}")]
-    Io { path: String, msg: String },
-    #[error("--rerun spawn: cannot start or reach a rerun viewer ({0}); install the viewer matching rerun {version} (`pip install rerun-sdk=={version}`) or use --rerun save", version = RERUN_VERSION)]
-    Spawn(String),
-}
-
-/// The rerun version recordings are written with (open them with the same viewer).
-pub const RERUN_VERSION: &str = "0.36.3";
-
-/// Where a recording goes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Mode {
-    /// An `.rrd` file.
-    Save,
-    /// A live viewer (started if none is running).
-    Spawn,
-    Off,
-}
-
-impl Mode {
-    pub fn parse(s: &str) -> Option<Mode> {
-        match s {
-            "save" => Some(Mode::Save),
-            "spawn" => Some(Mode::Spawn),
-            "off" => Some(Mode::Off),
-            _ => None,
-        }
-    }
-}
 
 pub struct Recording {
     rec: Option<rerun::RecordingStream>,
@@ -84,11 +37,6 @@ impl Recording {
                 Ok(Recording { rec: Some(rec), files: Some((tmp, path.to_path_buf())), geoms: Vec::new() })
             }
         }
-    }
-
-    /// Whether a `rerun` viewer executable is on PATH (what `--rerun spawn` starts).
-    pub fn viewer_on_path() -> bool {
-        std::env::var_os("PATH").is_some_and(|paths| std::env::split_paths(&paths).any(|d| d.join("rerun").is_file()))
     }
 
     pub fn is_on(&self) -> bool {

@@ -10,6 +10,10 @@
 //! are unchanged; a family can grow without renumbering by appending values to its
 //! first feature (grid) or appending rows (list). Every result record stores the
 //! context next to the id, and readers check it against the family.
+//!
+//! [`mjcf`] rewrites a model's MJCF per context (pure XML).
+
+pub mod mjcf;
 
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -45,19 +49,19 @@ pub const MAX_GRAVITY: f64 = 1000.0;
 
 /// The shipped family files, embedded so the binary works from any directory.
 pub const SHIPPED_FAMILIES: &[(&str, &str)] = &[
-    ("pendulum", include_str!("../families/pendulum.toml")),
-    ("half_cheetah", include_str!("../families/half_cheetah.toml")),
-    ("cartpole", include_str!("../families/cartpole.toml")),
-    ("swimmer5", include_str!("../families/swimmer5.toml")),
-    ("pendulum5", include_str!("../families/pendulum5.toml")),
+    ("pendulum", include_str!("../../../families/pendulum.toml")),
+    ("half_cheetah", include_str!("../../../families/half_cheetah.toml")),
+    ("cartpole", include_str!("../../../families/cartpole.toml")),
+    ("swimmer5", include_str!("../../../families/swimmer5.toml")),
+    ("pendulum5", include_str!("../../../families/pendulum5.toml")),
 ];
 
 /// The shipped base models (`models/`), by file name.
 pub const SHIPPED_MODELS: &[(&str, &str)] = &[
-    ("pendulum.xml", include_str!("../models/pendulum.xml")),
-    ("half_cheetah.xml", include_str!("../models/half_cheetah.xml")),
-    ("swimmer.xml", include_str!("../models/swimmer.xml")),
-    ("cartpole.xml", include_str!("../models/cartpole.xml")),
+    ("pendulum.xml", include_str!("../../../models/pendulum.xml")),
+    ("half_cheetah.xml", include_str!("../../../models/half_cheetah.xml")),
+    ("swimmer.xml", include_str!("../../../models/swimmer.xml")),
+    ("cartpole.xml", include_str!("../../../models/cartpole.xml")),
 ];
 
 // ---------------------------------------------------------------------------------

@@ -1,0 +1,11 @@
+//! Simulation: native MuJoCo stepping the point MDPs of a family.
+//!
+//! - [`mujoco`]: the MuJoCo FFI (all `unsafe` of famjoco lives there).
+//! - [`point_model`]: one verified compiled model per point MDP.
+//! - [`tasks`]: observation, action, reward and task metrics per task.
+//! - [`evaluate`]: evaluation episodes and scores.
+
+pub mod evaluate;
+pub mod mujoco;
+pub mod point_model;
+pub mod tasks;

@@ -1,0 +1,84 @@
+//! Rerun recordings, behind one small module: nothing else in famjoco names a rerun
+//! type. A [`Recording`] is either a file being written (`.rrd`, renamed into place
+//! when finished, so a killed job never leaves a half file under the final name), a
+//! live viewer, or nothing.
+//!
+//! What a job's recording holds (timeline `env_step` for training, `eval_frame` for
+//! the evaluation rollout):
+//! - `info/summary` (static, Markdown) and `info/context` (static, JSON: family, point
+//!   id, method, seed, context by feature name);
+//! - scalars `train/episode_return`, `train/<loss or statistic>` (as each algorithm
+//!   reports them), `train/steps_per_second`, `eval/return`, `eval/score`,
+//!   `eval/score_raw`, and per frame `eval/reward`;
+//! - `world/geoms/<id>_<name>`: every geom of the compiled model with its type and
+//!   size (static), and its world pose from `mjData` at every evaluation frame.
+//!
+//! A family view holds, per method, `family/<method>`: one 2-D point per point MDP at
+//! two chosen features, coloured by its score.
+//!
+//! Built without the `rerun` cargo feature, the only recording is none ([`off`]): jobs
+//! run with `--rerun off`, and asking for a recording is an error saying why.
+
+/// The rerun version recordings are written with (open them with the same viewer).
+pub const RERUN_VERSION: &str = "0.36.3";
+
+#[derive(Debug, thiserror::Error)]
+pub enum RecordingError {
+    #[error("rerun recording {path}: {msg}")]
+    Io { path: String, msg: String },
+    #[error("--rerun spawn: cannot start or reach a rerun viewer ({0}); install the viewer matching rerun {version} (`pip install rerun-sdk=={version}`) or use --rerun save", version = RERUN_VERSION)]
+    Spawn(String),
+    /// This famjoco was built without the `rerun` feature.
+    #[error("{0}: this famjoco was built without rerun recordings (cargo feature `rerun`, on by default); rebuild with it, or use --rerun off")]
+    NotBuilt(String),
+}
+
+/// Where a recording goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// An `.rrd` file.
+    Save,
+    /// A live viewer (started if none is running).
+    Spawn,
+    Off,
+}
+
+impl Mode {
+    pub fn parse(s: &str) -> Option<Mode> {
+        match s {
+            "save" => Some(Mode::Save),
+            "spawn" => Some(Mode::Spawn),
+            "off" => Some(Mode::Off),
+            _ => None,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Save => "save",
+            Mode::Spawn => "spawn",
+            Mode::Off => "off",
+        }
+    }
+}
+
+impl std::fmt::Display for Mode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Whether a `rerun` viewer executable is on PATH (what `--rerun spawn` starts).
+pub fn viewer_on_path() -> bool {
+    std::env::var_os("PATH").is_some_and(|paths| std::env::split_paths(&paths).any(|d| d.join("rerun").is_file()))
+}
+
+#[cfg(feature = "rerun")]
+mod stream;
+#[cfg(feature = "rerun")]
+pub use stream::{quaternion, Recording};
+
+#[cfg(not(feature = "rerun"))]
+mod off;
+#[cfg(not(feature = "rerun"))]
+pub use off::Recording;

@@ -1,0 +1,39 @@
+//! [`Recording`] in a famjoco built without the `rerun` cargo feature: there is no
+//! recording but "none". Jobs run with `--rerun off`; asking for a file or a viewer is
+//! refused with [`RecordingError::NotBuilt`] before anything runs.
+
+use super::{Mode, RecordingError};
+use crate::family::{Family, Point};
+use crate::mujoco::{Data, Model};
+use std::path::{Path, PathBuf};
+
+/// No recording: every method records nothing, as a `--rerun off` recording does in a
+/// build with rerun.
+pub struct Recording;
+
+impl Recording {
+    pub fn disabled() -> Recording {
+        Recording
+    }
+
+    /// `--rerun off` only; a file or a viewer needs the `rerun` feature.
+    pub fn open(mode: Mode, path: &Path, _name: &str) -> Result<Recording, RecordingError> {
+        match mode {
+            Mode::Off => Ok(Recording),
+            Mode::Save => Err(RecordingError::NotBuilt(path.display().to_string())),
+            Mode::Spawn => Err(RecordingError::NotBuilt("--rerun spawn".into())),
+        }
+    }
+
+    pub fn is_on(&self) -> bool {
+        false
+    }
+    pub fn context(&self, _family: &Family, _point: &Point, _method: Option<&str>, _seed: Option<u64>) {}
+    pub fn scalar(&self, _timeline: &'static str, _t: u64, _key: &str, _v: f64) {}
+    pub fn model(&mut self, _model: &Model) {}
+    pub fn frame(&self, _k: u64, _data: &Data) {}
+    pub fn family_view(&self, _family: &Family, _method: &str, _x: usize, _y: usize, _scores: &[(usize, f64)]) {}
+    pub fn finish(self) -> Result<Option<PathBuf>, RecordingError> {
+        Ok(None)
+    }
+}
