@@ -16,7 +16,6 @@
 use famjoco::agents::{self, Hyper, Method, Observer, TrainSpec};
 use famjoco::family::Family;
 use famjoco::point_model::{compile_base, compile_point};
-use famjoco::tasks::Env;
 use std::process::Command;
 use std::time::Instant;
 
@@ -41,11 +40,10 @@ fn famjoco_rate(method: Method, learning_starts: u64, timed: u64) -> f64 {
     let f = Family::shipped("half_cheetah").unwrap();
     let base = compile_base(&f).unwrap();
     let pm = compile_point(&f, &base, f.point("nominal").unwrap()).unwrap();
-    let mut env = Env::new(f.task, pm.model, f.frame_skip, f.episode_steps, 0).unwrap();
+    let mut env = pm.env(&f, 0).unwrap();
     let (hyper, total, start_at) = match method {
         Method::Sac => {
-            let mut c = agents::sac::Config::default();
-            c.learning_starts = learning_starts;
+            let c = agents::sac::Config { learning_starts, ..Default::default() };
             (Hyper::Sac(c), learning_starts + 1 + timed, learning_starts + 1)
         }
         Method::Ppo => (Hyper::Ppo(Default::default()), timed, 0),
@@ -91,7 +89,23 @@ fn workers_wall(workers: usize, steps: u64) -> f64 {
 fn recorded_rate(mode: &str, steps: u64) -> f64 {
     let dir = tempfile::tempdir().unwrap();
     let st = Command::new(env!("CARGO_BIN_EXE_famjoco"))
-        .args(["run", "half_cheetah", "--methods", "ppo", "--points", "0", "--steps", &steps.to_string(), "--eval-episodes", "1", "--workers", "1", "--rerun", mode, "--out"])
+        .args([
+            "run",
+            "half_cheetah",
+            "--methods",
+            "ppo",
+            "--points",
+            "0",
+            "--steps",
+            &steps.to_string(),
+            "--eval-episodes",
+            "1",
+            "--workers",
+            "1",
+            "--rerun",
+            mode,
+            "--out",
+        ])
         .arg(dir.path())
         .output()
         .unwrap();
@@ -130,12 +144,17 @@ fn main() {
 
     println!("\ntraining throughput on half_cheetah (nominal), one torch thread, env-steps/s");
     println!("{:<34} {:>10} {:>10} {:>8} {:>8}", "", "famjoco", "SB3", "ratio", "target");
-    for (name, ours, theirs, target) in [("SAC (learning phase)", ours_sac, &sb3_sac, 1.4), ("PPO (rollouts + updates)", ours_ppo, &sb3_ppo, 4.0)] {
+    for (name, ours, theirs, target) in
+        [("SAC (learning phase)", ours_sac, &sb3_sac, 1.4), ("PPO (rollouts + updates)", ours_ppo, &sb3_ppo, 4.0)]
+    {
         match theirs {
             Ok(t) => println!("{name:<34} {ours:>10.1} {t:>10.1} {:>7.2}x {:>7.1}x", ours / t, target),
             Err(e) => println!("{name:<34} {ours:>10.1} {:>10} ({e})", "n/a"),
         }
     }
     println!("\nrecording cost, one PPO job × {wsteps} steps (best of 3): --rerun off {off:.0} env-steps/s, --rerun save {on:.0}: ratio {:.3} (target ≥ 0.95)", on / off);
-    println!("\nfamily throughput, 4 PPO jobs × {wsteps} steps (best of 3): --workers 1 {w1:.1} s, --workers 2 {w2:.1} s: {:.2}x (target 1.8x)", w1 / w2);
+    println!(
+        "\nfamily throughput, 4 PPO jobs × {wsteps} steps (best of 3): --workers 1 {w1:.1} s, --workers 2 {w2:.1} s: {:.2}x (target 1.8x)",
+        w1 / w2
+    );
 }

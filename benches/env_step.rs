@@ -11,7 +11,6 @@
 use famjoco::family::Family;
 use famjoco::mujoco::Data;
 use famjoco::point_model::{compile_base, compile_point};
-use famjoco::tasks::Env;
 use rand::{Rng, SeedableRng};
 use std::hint::black_box;
 use std::time::Instant;
@@ -27,7 +26,7 @@ fn main() {
         let base = compile_base(&f).unwrap();
         let p = f.point("nominal").unwrap().clone();
         let pm = compile_point(&f, &base, &p).unwrap();
-        let mut env = Env::new(f.task, pm.model.clone(), f.frame_skip, f.episode_steps, 1).unwrap();
+        let mut env = pm.env(&f, 1).unwrap();
         let nu = env.act_dim();
         let mut rng = rand::rngs::StdRng::seed_from_u64(7);
         let actions: Vec<f32> = (0..steps * nu).map(|_| rng.gen_range(-1.0..1.0)).collect();

@@ -1,10 +1,14 @@
-fn main() {
-    if let Err(e) = famjoco::cli::run() {
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    match famjoco::cli::run() {
+        Ok(()) => ExitCode::SUCCESS,
         // A reader that stopped reading (`famjoco points … | head -1`) is not an error.
-        if famjoco::is_broken_pipe(&e) {
-            std::process::exit(0);
+        Err(e) if e.is_broken_pipe() => ExitCode::SUCCESS,
+        Err(e) => {
+            let code = e.exit_code();
+            eprintln!("error: {:#}", anyhow::Error::new(e));
+            ExitCode::from(code)
         }
-        eprintln!("error: {e:#}");
-        std::process::exit(famjoco::exit_code(&e));
     }
 }

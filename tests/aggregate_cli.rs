@@ -74,7 +74,20 @@ fn selection_with_k_at_least_family_size_gives_e_r_exactly() {
     for m in ["m1", "m2", "m3"] {
         let sel = d.path().join(format!("{m}.toml"));
         famjoco()
-            .args(["select", "pendulum5", "--budget", "15", "--seeds-per-point", "3", "--method", m, "--seed", "4", "--out", sel.to_str().unwrap()])
+            .args([
+                "select",
+                "pendulum5",
+                "--budget",
+                "15",
+                "--seeds-per-point",
+                "3",
+                "--method",
+                m,
+                "--seed",
+                "4",
+                "--out",
+                sel.to_str().unwrap(),
+            ])
             .assert()
             .success()
             .stdout(predicate::str::contains("5 of 5 points (K = 5)"));
@@ -118,7 +131,9 @@ fn report_writes_markdown_and_valid_charts() {
         .assert()
         .success();
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
-    for needle in ["# famjoco report — family `pendulum5`", "![performance profile](profile.svg)", "![sensitivity](sensitivity.svg)", "| sac |"] {
+    for needle in
+        ["# famjoco report — family `pendulum5`", "![performance profile](profile.svg)", "![sensitivity](sensitivity.svg)", "| sac |"]
+    {
         assert!(md.contains(needle), "{needle}");
     }
     for chart in ["profile", "histogram", "sensitivity"] {
@@ -200,9 +215,15 @@ fn bad_tables_give_clear_errors() {
     let t = p("nan.csv", "point,method,seed,score\n0,sac,0,NaN\n");
     fails(&["aggregate", &t, "--family", "pendulum5"], "nan.csv: row 2: score `NaN` is not a finite number");
     let t = p("imp.csv", "point,method,seed,score,importance\n0,sac,0,1,0.5\n1,sac,0,1,0.3\n");
-    fails(&["aggregate", &t, "--family", "pendulum5"], "imp.csv: the importance column sums to 0.8 over the family's points, must sum to 1");
+    fails(
+        &["aggregate", &t, "--family", "pendulum5"],
+        "imp.csv: the importance column sums to 0.8 over the family's points, must sum to 1",
+    );
     let t = p("ok.csv", P5);
-    fails(&["aggregate", &t, "--family", "pendulum5", "--methods", "sac,trpo"], "ok.csv: method `trpo` has no rows (the table has sac, td3, ppo)");
+    fails(
+        &["aggregate", &t, "--family", "pendulum5", "--methods", "sac,trpo"],
+        "ok.csv: method `trpo` has no rows (the table has sac, td3, ppo)",
+    );
     let t = p("missing.csv", "point,method,seed,score\n0,sac,0,1\n1,sac,0,1\n");
     fails(&["aggregate", &t, "--family", "pendulum5"], "missing.csv: method `sac` has no score for 3 of 5 points (ids 2, 3, 4)");
     let t = p("ctx.csv", "point,method,seed,score,mass\n0,sac,0,1,2.0\n");
@@ -212,7 +233,10 @@ fn bad_tables_give_clear_errors() {
     let t = p("dup.csv", "point,method,seed,score\n0,sac,0,1\n0,sac,0,2\n");
     fails(&["aggregate", &t, "--family", "pendulum5"], "dup.csv: row 3: repeats (point 0, method sac, seed 0) of row 2");
     fails(&["aggregate", &t], "name the family of these scores with --family NAME or --family-file PATH");
-    fails(&["select", "pendulum5", "--budget", "2", "--seeds-per-point", "3", "--method", "m1", "--out", "/tmp/never.toml"], "leaves no point to train (K = 0)");
+    fails(
+        &["select", "pendulum5", "--budget", "2", "--seeds-per-point", "3", "--method", "m1", "--out", "/tmp/never.toml"],
+        "leaves no point to train (K = 0)",
+    );
 }
 
 #[test]
@@ -255,6 +279,10 @@ fn results_directory_records_are_read_and_checked() {
     let want = (20.5 + 40.5 + 60.5 + 80.5 + 100.0) / 5.0 / 200.0;
     assert!((v["methods"][0]["overall"].as_f64().unwrap() - want).abs() < 1e-12);
     // A record whose context disagrees with the family is refused.
-    std::fs::write(rec.join("p0000-sac-s0.json"), r#"{"point":0,"method":"sac","seed":0,"status":"ok","score_raw":1,"context":[9,9]}"#).unwrap();
-    fails(&["aggregate", dir], "p0000-sac-s0.json: point 0 has context [9.0, 9.0] in the record but [1.0, 1.0] in the family: the family file changed");
+    std::fs::write(rec.join("p0000-sac-s0.json"), r#"{"point":0,"method":"sac","seed":0,"status":"ok","score_raw":1,"context":[9,9]}"#)
+        .unwrap();
+    fails(
+        &["aggregate", dir],
+        "p0000-sac-s0.json: point 0 has context [9.0, 9.0] in the record but [1.0, 1.0] in the family: the family file changed",
+    );
 }

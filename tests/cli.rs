@@ -60,7 +60,10 @@ fn points_csv_one_row_per_point() {
     let out = stdout(&["points", "cartpole", "--csv"]);
     let mut rows = csv::Reader::from_reader(out.as_bytes());
     let head = rows.headers().unwrap().clone();
-    assert_eq!(head.iter().collect::<Vec<_>>(), ["id", "pole_length", "cart_mass", "pole_mass", "force_magnifier", "gravity", "importance", "special"]);
+    assert_eq!(
+        head.iter().collect::<Vec<_>>(),
+        ["id", "pole_length", "cart_mass", "pole_mass", "force_magnifier", "gravity", "importance", "special"]
+    );
     let recs: Vec<_> = rows.records().map(|r| r.unwrap()).collect();
     assert_eq!(recs.len(), 576);
     assert_eq!(&recs[575][0], "575");
@@ -131,9 +134,9 @@ fn mjcf_output_loads_in_another_mujoco_with_the_same_physics() {
         let near = |a: &[f64], b: &[f64]| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9 * (1.0 + x.abs()));
         assert!(near(&nums(&other["gravity"]), &ours.gravity()), "{family} gravity");
         assert!(near(&nums(&other["body_mass"]), ours.body_mass()), "{family} masses {other}");
-        let fr: Vec<f64> = other["geom_friction"].as_array().unwrap().iter().flat_map(|r| nums(r)).collect();
+        let fr: Vec<f64> = other["geom_friction"].as_array().unwrap().iter().flat_map(&nums).collect();
         assert!(near(&fr, ours.geom_friction()), "{family} friction");
-        let sz: Vec<f64> = other["geom_size"].as_array().unwrap().iter().flat_map(|r| nums(r)).collect();
+        let sz: Vec<f64> = other["geom_size"].as_array().unwrap().iter().flat_map(&nums).collect();
         assert!(near(&sz, ours.geom_size()), "{family} sizes");
         let gear: Vec<f64> = ours.actuator_gear().iter().step_by(6).copied().collect();
         assert!(near(&nums(&other["actuator_gear"]), &gear), "{family} gears");
@@ -178,21 +181,30 @@ fn unknown_feature_in_special_point() {
 fn unknown_body_in_target() {
     let d = tempfile::tempdir().unwrap();
     let p = edited(&d, "cartpole", r#"body = "cart""#, r#"body = "wagon""#);
-    fails_with(&["mjcf", "--family-file", &p, "--point", "0"], "cartpole.toml: feature `cart_mass`: the base model has no body named `wagon`");
+    fails_with(
+        &["mjcf", "--family-file", &p, "--point", "0"],
+        "cartpole.toml: feature `cart_mass`: the base model has no body named `wagon`",
+    );
 }
 
 #[test]
 fn negative_mass_is_rejected_before_mujoco() {
     let d = tempfile::tempdir().unwrap();
     let p = edited(&d, "pendulum", "values = [0.4, 1, 1.5, 2, 3, 4]", "values = [-1, 1]");
-    fails_with(&["mjcf", "--family-file", &p, "--point", "0"], "pendulum.toml: features[0] (`mass`).values: -1 is not physical: a mass must be > 0");
+    fails_with(
+        &["mjcf", "--family-file", &p, "--point", "0"],
+        "pendulum.toml: features[0] (`mass`).values: -1 is not physical: a mass must be > 0",
+    );
 }
 
 #[test]
 fn zero_radius_is_rejected_before_mujoco() {
     let d = tempfile::tempdir().unwrap();
     let p = edited(&d, "swimmer5", "[0.05, 0.05, 0.05],", "[0.0, 0.05, 0.05],");
-    fails_with(&["check", "--family-file", &p], "swimmer5.toml: points.contexts[3][0] (`radius1`): 0 is not physical: a radius must be > 0");
+    fails_with(
+        &["check", "--family-file", &p],
+        "swimmer5.toml: points.contexts[3][0] (`radius1`): 0 is not physical: a radius must be > 0",
+    );
 }
 
 #[test]
@@ -216,13 +228,22 @@ fn importance_must_sum_to_one() {
 fn bad_score_metric() {
     let d = tempfile::tempdir().unwrap();
     let p = edited(&d, "cartpole", r#"metric = "balanced_fraction""#, r#"metric = "speed""#);
-    fails_with(&["show", "--family-file", &p], "cartpole.toml: field `score.metric` = \"speed\": task `cartpole` reports return, balanced_fraction");
+    fails_with(
+        &["show", "--family-file", &p],
+        "cartpole.toml: field `score.metric` = \"speed\": task `cartpole` reports return, balanced_fraction",
+    );
 }
 
 #[test]
 fn unknown_family_and_point() {
     fails_with(&["show", "nosuch"], "unknown family `nosuch` (shipped families: pendulum, half_cheetah, cartpole, swimmer5, pendulum5;");
-    fails_with(&["mjcf", "pendulum", "--point", "180"], "families/pendulum.toml: no point with id `180` (family `pendulum` has ids 0..=179)");
-    fails_with(&["rollout", "half_cheetah", "--point", "simplified"], "no point with id `simplified` (family `half_cheetah` has ids 0..=119)");
+    fails_with(
+        &["mjcf", "pendulum", "--point", "180"],
+        "families/pendulum.toml: no point with id `180` (family `pendulum` has ids 0..=179)",
+    );
+    fails_with(
+        &["rollout", "half_cheetah", "--point", "simplified"],
+        "no point with id `simplified` (family `half_cheetah` has ids 0..=119)",
+    );
     fails_with(&["show", "--family-file", "/nonexistent/f.toml"], "/nonexistent/f.toml: cannot read the family file");
 }

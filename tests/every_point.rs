@@ -94,7 +94,10 @@ fn cartpole_every_point() {
         assert!(close(m.body_mass()[body(m, "cart")], cart));
         assert!(close(m.body_mass()[body(m, "pole")], pole));
         assert_eq!(m.actuator_gear()[0], force);
-        assert_eq!(m.geom_size()[3 * geom(m, "cart")..3 * geom(m, "cart") + 3], base.geom_size()[3 * geom(base, "cart")..3 * geom(base, "cart") + 3]);
+        assert_eq!(
+            m.geom_size()[3 * geom(m, "cart")..3 * geom(m, "cart") + 3],
+            base.geom_size()[3 * geom(base, "cart")..3 * geom(base, "cart") + 3]
+        );
         assert_eq!(m.geom_friction(), base.geom_friction());
         n += 1;
     });

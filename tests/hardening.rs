@@ -57,11 +57,27 @@ fn tree(root: &Path) -> BTreeMap<String, Vec<u8>> {
 
 /// The arguments of a small, fast run (PPO, 256 env-steps) of pendulum5 into `out`.
 fn tiny_run(out: &Path, points: &str) -> Vec<String> {
-    ["run", "pendulum5", "--methods", "ppo", "--points", points, "--steps", "256", "--set", "ppo.n_steps=128", "--eval-episodes", "1", "--rerun", "off", "--out"]
-        .iter()
-        .map(|s| s.to_string())
-        .chain([out.display().to_string()])
-        .collect()
+    [
+        "run",
+        "pendulum5",
+        "--methods",
+        "ppo",
+        "--points",
+        points,
+        "--steps",
+        "256",
+        "--set",
+        "ppo.n_steps=128",
+        "--eval-episodes",
+        "1",
+        "--rerun",
+        "off",
+        "--out",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([out.display().to_string()])
+    .collect()
 }
 
 fn json(path: &Path) -> serde_json::Value {
@@ -78,7 +94,8 @@ fn job_processes(out: &Path) -> Vec<u32> {
         let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
         let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else { continue };
         let args: Vec<String> = cmd.split(|b| *b == 0).map(|a| String::from_utf8_lossy(a).to_string()).collect();
-        let zombie = std::fs::read_to_string(e.path().join("stat")).is_ok_and(|s| s.rsplit(')').next().is_some_and(|r| r.trim_start().starts_with('Z')));
+        let zombie = std::fs::read_to_string(e.path().join("stat"))
+            .is_ok_and(|s| s.rsplit(')').next().is_some_and(|r| r.trim_start().starts_with('Z')));
         if !zombie && args.len() >= 3 && args[1] == "job" && args[2].starts_with(&needle) {
             pids.push(pid);
         }
@@ -89,13 +106,34 @@ fn job_processes(out: &Path) -> Vec<u32> {
 /// Start a run of two long PPO jobs, wait until both job processes train, kill the run
 /// with `signal`, and assert that within 2 s no job process of the directory is alive.
 fn kill_run_while_jobs_train(out: &Path, signal: &str) -> Vec<String> {
-    let args: Vec<String> = ["run", "pendulum5", "--methods", "ppo", "--points", "0,1", "--steps", "60000", "--eval-episodes", "1", "--workers", "2", "--rerun", "off", "--out"]
-        .iter()
-        .map(|s| s.to_string())
-        .chain([out.display().to_string()])
-        .collect();
+    let args: Vec<String> = [
+        "run",
+        "pendulum5",
+        "--methods",
+        "ppo",
+        "--points",
+        "0,1",
+        "--steps",
+        "60000",
+        "--eval-episodes",
+        "1",
+        "--workers",
+        "2",
+        "--rerun",
+        "off",
+        "--out",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([out.display().to_string()])
+    .collect();
     let bin = assert_cmd::cargo::cargo_bin("famjoco");
-    let mut run = std::process::Command::new(&bin).args(&args).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let mut run = std::process::Command::new(&bin)
+        .args(&args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
     let t0 = Instant::now();
     while job_processes(out).len() < 2 {
         assert!(t0.elapsed() < Duration::from_secs(60), "the job processes did not start");
@@ -123,7 +161,8 @@ fn sigkill_of_the_run_kills_its_jobs_and_the_resume_writes_one_record_per_job() 
     std::thread::sleep(Duration::from_millis(500));
     assert!(std::fs::read_dir(out.join("records")).unwrap().next().is_none(), "an orphan wrote a record");
     famjoco().args(&args).assert().success();
-    let recs: Vec<String> = std::fs::read_dir(out.join("records")).unwrap().flatten().map(|e| e.file_name().to_string_lossy().to_string()).collect();
+    let recs: Vec<String> =
+        std::fs::read_dir(out.join("records")).unwrap().flatten().map(|e| e.file_name().to_string_lossy().to_string()).collect();
     let mut sorted = recs.clone();
     sorted.sort();
     assert_eq!(sorted, vec!["p0000-ppo-s0.json", "p0001-ppo-s0.json"], "exactly one record per job, no temporary files");
@@ -212,11 +251,29 @@ fn a_model_named_like_famjocos_files_does_not_overwrite_them() {
     let fam = dir.path().join("fam");
     std::fs::create_dir(&fam).unwrap();
     std::fs::copy(repo("models/pendulum.xml"), fam.join("family.toml")).unwrap();
-    let text = std::fs::read_to_string(repo("tests/fixtures/tiny_pendulum.toml")).unwrap().replace("model = \"pendulum.xml\"", "model = \"family.toml\"");
+    let text = std::fs::read_to_string(repo("tests/fixtures/tiny_pendulum.toml"))
+        .unwrap()
+        .replace("model = \"pendulum.xml\"", "model = \"family.toml\"");
     std::fs::write(fam.join("f.toml"), text).unwrap();
     let out = dir.path().join("res");
     famjoco()
-        .args(["run", "--family-file", fam.join("f.toml").to_str().unwrap(), "--methods", "ppo", "--steps", "128", "--set", "ppo.n_steps=128", "--eval-episodes", "1", "--rerun", "off", "--out", out.to_str().unwrap()])
+        .args([
+            "run",
+            "--family-file",
+            fam.join("f.toml").to_str().unwrap(),
+            "--methods",
+            "ppo",
+            "--steps",
+            "128",
+            "--set",
+            "ppo.n_steps=128",
+            "--eval-episodes",
+            "1",
+            "--rerun",
+            "off",
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .assert()
         .success();
     let copy = std::fs::read_to_string(out.join("family.toml")).unwrap();
@@ -249,7 +306,10 @@ fn a_family_of_a_billion_points_is_refused_before_anything_is_allocated() {
         ],
     );
     let t0 = Instant::now();
-    fails_with(&["show", "--family-file", &p], "pendulum.toml: the grid of mass (1000) × length (1000) × gravity (1000) has more than 100000 points");
+    fails_with(
+        &["show", "--family-file", &p],
+        "pendulum.toml: the grid of mass (1000) × length (1000) × gravity (1000) has more than 100000 points",
+    );
     fails_with(&["points", "--family-file", &p], "has more than 100000 points (the most a family may have)");
     assert!(t0.elapsed() < Duration::from_secs(10));
     let p = edited(d.path(), "pendulum", &[("values = [0.4, 1, 1.5, 2, 3, 4]", "range = { min = 0.1, max = 4, num = 1000000000000 }")]);
@@ -263,17 +323,24 @@ fn an_empty_or_missing_model_file_is_named() {
     std::fs::write(d.path().join("empty.xml"), "").unwrap();
     let f = d.path().join("f.toml");
     std::fs::write(&f, text.replace("model = \"pendulum.xml\"", "model = \"empty.xml\"")).unwrap();
-    fails_with(&["check", "--family-file", f.to_str().unwrap()], &format!("f.toml: field `model` = \"empty.xml\": {} is empty", d.path().join("empty.xml").display()));
+    fails_with(
+        &["check", "--family-file", f.to_str().unwrap()],
+        &format!("f.toml: field `model` = \"empty.xml\": {} is empty", d.path().join("empty.xml").display()),
+    );
     // A path with directories must exist: no silent fall-back to the shipped model.
     std::fs::write(&f, text.replace("model = \"pendulum.xml\"", "model = \"models/pendulum.xml\"")).unwrap();
-    fails_with(&["check", "--family-file", f.to_str().unwrap()], &format!("f.toml: field `model` = \"models/pendulum.xml\": {} does not exist", d.path().join("models/pendulum.xml").display()));
+    fails_with(
+        &["check", "--family-file", f.to_str().unwrap()],
+        &format!("f.toml: field `model` = \"models/pendulum.xml\": {} does not exist", d.path().join("models/pendulum.xml").display()),
+    );
 }
 
 #[test]
 fn special_points_must_be_finite() {
     let d = tempfile::tempdir().unwrap();
     for v in ["nan", "inf", "-inf"] {
-        let p = edited(d.path(), "pendulum5", &[("nominal = { mass = 1, length = 1 }", &format!("nominal = {{ mass = {v}, length = 1 }}"))]);
+        let p =
+            edited(d.path(), "pendulum5", &[("nominal = { mass = 1, length = 1 }", &format!("nominal = {{ mass = {v}, length = 1 }}"))]);
         fails_with(&["show", "--family-file", &p], &format!("special.nominal.mass = {}: must be a finite number", v.replace("nan", "NaN")));
     }
 }
@@ -282,13 +349,48 @@ fn special_points_must_be_finite() {
 fn physically_invalid_contexts_are_refused_per_target() {
     let d = tempfile::tempdir().unwrap();
     let cases: &[(&str, &str, &str, &str)] = &[
-        ("half_cheetah", "values = [0.1, 0.3, 0.6, 1.0]", "values = [-0.1, 0.3]", "features[2] (`friction`).values: -0.1 is not physical: a friction coefficient must be >= 0"),
-        ("pendulum", "values = [2, 5, 10, 12, 15]", "values = [2, 1e300]", "features[2] (`gravity`).values: 1e300 is not physical: a gravity magnitude must be within [0, 1000] m/s²"),
-        ("half_cheetah", "values = [-2, -5, -9.8, -12, -15]", "values = [-2, -5000]", "features[0] (`gravity`).values: -5000 is not physical: gravity z must be within [-1000, 1000] m/s²"),
-        ("pendulum", "values = [0.4, 1, 1.5, 2, 3, 4]", "values = [-1, 1]", "features[0] (`mass`).values: -1 is not physical: a mass must be > 0"),
-        ("pendulum", "values = [0.4, 1, 1.5, 2, 3, 4]", "values = [0, 1]", "features[0] (`mass`).values: 0 is not physical: a mass must be > 0"),
-        ("swimmer5", "[0.05, 0.05, 0.05],", "[0.0, 0.05, 0.05],", "points.contexts[3][0] (`radius1`): 0 is not physical: a radius must be > 0"),
-        ("cartpole", "values = [1, 50, 100]", "values = [0, 50]", "features[3] (`force_magnifier`).values: 0 is not physical: a gear must be non-zero"),
+        (
+            "half_cheetah",
+            "values = [0.1, 0.3, 0.6, 1.0]",
+            "values = [-0.1, 0.3]",
+            "features[2] (`friction`).values: -0.1 is not physical: a friction coefficient must be >= 0",
+        ),
+        (
+            "pendulum",
+            "values = [2, 5, 10, 12, 15]",
+            "values = [2, 1e300]",
+            "features[2] (`gravity`).values: 1e300 is not physical: a gravity magnitude must be within [0, 1000] m/s²",
+        ),
+        (
+            "half_cheetah",
+            "values = [-2, -5, -9.8, -12, -15]",
+            "values = [-2, -5000]",
+            "features[0] (`gravity`).values: -5000 is not physical: gravity z must be within [-1000, 1000] m/s²",
+        ),
+        (
+            "pendulum",
+            "values = [0.4, 1, 1.5, 2, 3, 4]",
+            "values = [-1, 1]",
+            "features[0] (`mass`).values: -1 is not physical: a mass must be > 0",
+        ),
+        (
+            "pendulum",
+            "values = [0.4, 1, 1.5, 2, 3, 4]",
+            "values = [0, 1]",
+            "features[0] (`mass`).values: 0 is not physical: a mass must be > 0",
+        ),
+        (
+            "swimmer5",
+            "[0.05, 0.05, 0.05],",
+            "[0.0, 0.05, 0.05],",
+            "points.contexts[3][0] (`radius1`): 0 is not physical: a radius must be > 0",
+        ),
+        (
+            "cartpole",
+            "values = [1, 50, 100]",
+            "values = [0, 50]",
+            "features[3] (`force_magnifier`).values: 0 is not physical: a gear must be non-zero",
+        ),
     ];
     for (fam, from, to, msg) in cases {
         let p = edited(d.path(), fam, &[(from, to)]);
@@ -302,17 +404,49 @@ fn a_context_whose_physics_blows_up_is_marked_unstable_never_scored() {
     // accepts the model, then resets the simulation (bad qacc) to its initial state,
     // which on the pendulum is upright: a silent, nearly perfect score.
     let d = tempfile::tempdir().unwrap();
-    let stiff = std::fs::read_to_string(repo("models/pendulum.xml")).unwrap().replace(r#"<joint name="hinge" type="hinge""#, r#"<joint name="hinge" type="hinge" stiffness="1e9""#);
+    let stiff = std::fs::read_to_string(repo("models/pendulum.xml"))
+        .unwrap()
+        .replace(r#"<joint name="hinge" type="hinge""#, r#"<joint name="hinge" type="hinge" stiffness="1e9""#);
     std::fs::write(d.path().join("stiff.xml"), stiff).unwrap();
     let fam = d.path().join("f.toml");
-    std::fs::write(&fam, std::fs::read_to_string(repo("tests/fixtures/tiny_pendulum.toml")).unwrap().replace("model = \"pendulum.xml\"", "model = \"stiff.xml\"")).unwrap();
+    std::fs::write(
+        &fam,
+        std::fs::read_to_string(repo("tests/fixtures/tiny_pendulum.toml"))
+            .unwrap()
+            .replace("model = \"pendulum.xml\"", "model = \"stiff.xml\""),
+    )
+    .unwrap();
     let fam = fam.to_str().unwrap();
-    let o = famjoco().args(["rollout", "--family-file", fam, "--point", "0", "--policy", "random", "--episodes", "1"]).assert().success().get_output().stdout.clone();
+    let o = famjoco()
+        .args(["rollout", "--family-file", fam, "--point", "0", "--policy", "random", "--episodes", "1"])
+        .assert()
+        .success()
+        .get_output()
+        .stdout
+        .clone();
     let o = String::from_utf8(o).unwrap();
     assert!(o.contains("bad_qacc") && o.contains("INVALID: MuJoCo reset the simulation"), "{o}");
     let out = d.path().join("res");
     famjoco()
-        .args(["run", "--family-file", fam, "--points", "0", "--methods", "ppo", "--steps", "128", "--set", "ppo.n_steps=128", "--eval-episodes", "1", "--rerun", "off", "--out", out.to_str().unwrap()])
+        .args([
+            "run",
+            "--family-file",
+            fam,
+            "--points",
+            "0",
+            "--methods",
+            "ppo",
+            "--steps",
+            "128",
+            "--set",
+            "ppo.n_steps=128",
+            "--eval-episodes",
+            "1",
+            "--rerun",
+            "off",
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .assert()
         .code(1)
         .stdout(predicate::str::contains("unstable"))
@@ -354,7 +488,12 @@ fn bootstrap_options_are_validated_when_parsed() {
         if cmd == "report" {
             args.extend(["--out", "/nonexistent-famjoco-report"]);
         }
-        famjoco().args(&args).assert().code(2).stdout("").stderr(predicate::str::contains(format!("invalid value '{value}' for '{flag}")).and(predicate::str::contains(msg)));
+        famjoco()
+            .args(&args)
+            .assert()
+            .code(2)
+            .stdout("")
+            .stderr(predicate::str::contains(format!("invalid value '{value}' for '{flag}")).and(predicate::str::contains(msg)));
     }
 }
 
@@ -381,12 +520,10 @@ fn a_rerun_over_failed_records_exits_1_listing_them() {
     r["status"] = "failed".into();
     r["reason"] = "exit status 3: MuJoCo engine error".into();
     std::fs::write(&rp, serde_json::to_vec_pretty(&r).unwrap()).unwrap();
-    famjoco()
-        .args(&args)
-        .assert()
-        .code(1)
-        .stdout(predicate::str::contains("failed"))
-        .stderr(predicate::str::contains("1 job(s) failed").and(predicate::str::contains("p0001-ppo-s0: exit status 3: MuJoCo engine error (an earlier run)")));
+    famjoco().args(&args).assert().code(1).stdout(predicate::str::contains("failed")).stderr(
+        predicate::str::contains("1 job(s) failed")
+            .and(predicate::str::contains("p0001-ppo-s0: exit status 3: MuJoCo engine error (an earlier run)")),
+    );
     let mut retry = args.clone();
     retry.push("--retry-failed".into());
     famjoco().args(&retry).assert().success();
@@ -395,7 +532,10 @@ fn a_rerun_over_failed_records_exits_1_listing_them() {
 
 #[test]
 fn a_missing_hyper_file_is_a_usage_error() {
-    fails_with(&["run", "pendulum5", "--hyper", "/nonexistent/hyper.toml", "--out", "/nonexistent-famjoco-out"], "--hyper /nonexistent/hyper.toml: cannot read the hyper-parameter file");
+    fails_with(
+        &["run", "pendulum5", "--hyper", "/nonexistent/hyper.toml", "--out", "/nonexistent-famjoco-out"],
+        "--hyper /nonexistent/hyper.toml: cannot read the hyper-parameter file",
+    );
 }
 
 #[test]
@@ -418,7 +558,10 @@ fn a_stray_copy_of_a_record_is_an_error() {
     let out = dir.path().join("res");
     famjoco().args(tiny_run(&out, "all")).assert().success();
     std::fs::copy(out.join("records/p0000-ppo-s0.json"), out.join("records/p0000-ppo-s0 (copy).json")).unwrap();
-    fails_with(&["aggregate", out.to_str().unwrap()], "p0000-ppo-s0 (copy).json: holds the record of job p0000-ppo-s0, whose file is records/p0000-ppo-s0.json");
+    fails_with(
+        &["aggregate", out.to_str().unwrap()],
+        "p0000-ppo-s0 (copy).json: holds the record of job p0000-ppo-s0, whose file is records/p0000-ppo-s0.json",
+    );
 }
 
 #[test]
@@ -432,7 +575,11 @@ fn a_damaged_record_says_how_to_recover_and_retry_failed_redoes_it() {
     std::fs::write(&rp, &bytes[..bytes.len() / 2]).unwrap();
     let hint = "delete it to have the next `famjoco run` redo that job, or rerun with --retry-failed";
     fails_with(&["aggregate", out.to_str().unwrap()], hint);
-    famjoco().args(&args).assert().code(2).stderr(predicate::str::contains("p0002-ppo-s0.json: not a job record").and(predicate::str::contains(hint)));
+    famjoco()
+        .args(&args)
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("p0002-ppo-s0.json: not a job record").and(predicate::str::contains(hint)));
     let mut retry = args.clone();
     retry.push("--retry-failed".into());
     famjoco().args(&retry).assert().success();
@@ -450,11 +597,9 @@ fn a_refused_resume_names_the_settings_that_differ() {
     let i = other.iter().position(|a| a == "ppo.n_steps=128").unwrap();
     other[i] = "ppo.n_steps=256".into();
     other.extend(["--set".into(), "ppo.lr=0.001".into()]);
-    famjoco()
-        .args(&other)
-        .assert()
-        .code(2)
-        .stderr(predicate::str::contains("this job finished with other settings than this run asks for (recorded → asked: hyper.lr 0.0003 → 0.001; hyper.n_steps 128 → 256)"));
+    famjoco().args(&other).assert().code(2).stderr(predicate::str::contains(
+        "this job finished with other settings than this run asks for (recorded → asked: hyper.lr 0.0003 → 0.001; hyper.n_steps 128 → 256)",
+    ));
 }
 
 #[test]

@@ -20,7 +20,20 @@ fn train(family: &str, method: &str, steps: u64, extra: &[&str]) -> serde_json::
     let out = dir.path().join("res");
     Command::cargo_bin("famjoco")
         .unwrap()
-        .args(["run", family, "--points", "nominal", "--methods", method, "--steps", &steps.to_string(), "--eval-episodes", "10", "--workers", "1"])
+        .args([
+            "run",
+            family,
+            "--points",
+            "nominal",
+            "--methods",
+            method,
+            "--steps",
+            &steps.to_string(),
+            "--eval-episodes",
+            "10",
+            "--workers",
+            "1",
+        ])
         .args(extra)
         .arg("--out")
         .arg(&out)

@@ -8,7 +8,6 @@ use famjoco::evaluate::run_episodes;
 use famjoco::family::Family;
 use famjoco::point_model::{compile_base, compile_point};
 use famjoco::run::job::eval_seed;
-use famjoco::tasks::Env;
 use predicates::prelude::*;
 use re_chunk::Chunk;
 use re_log_encoding::rrd::DecoderApp;
@@ -81,7 +80,21 @@ const ROLLOUT: u64 = 1024;
 /// One PPO job on pendulum5's point 0, recorded (the default), 2 evaluation episodes.
 fn run_one(out: &Path) -> serde_json::Value {
     famjoco()
-        .args(["run", "pendulum5", "--points", "0", "--methods", "ppo", "--steps", &STEPS.to_string(), "--set", &format!("ppo.n_steps={ROLLOUT}"), "--eval-episodes", "2", "--out"])
+        .args([
+            "run",
+            "pendulum5",
+            "--points",
+            "0",
+            "--methods",
+            "ppo",
+            "--steps",
+            &STEPS.to_string(),
+            "--set",
+            &format!("ppo.n_steps={ROLLOUT}"),
+            "--eval-episodes",
+            "2",
+            "--out",
+        ])
         .arg(out)
         .assert()
         .success();
@@ -96,7 +109,21 @@ fn a_job_recording_holds_curves_context_and_the_moving_model() {
     assert_eq!(r["recording"], "jobs/p0000-ppo-s0/recording.rrd");
     let rrd = Rrd::read(&out.join("jobs/p0000-ppo-s0/recording.rrd"));
     let ents = rrd.entities();
-    for e in ["info/summary", "info/context", "train/episode_return", "train/loss/policy", "train/loss/value", "train/approx_kl", "train/steps_per_second", "eval/return", "eval/score", "eval/score_raw", "eval/reward", "world/geoms/0_pivot", "world/geoms/1_pole"] {
+    for e in [
+        "info/summary",
+        "info/context",
+        "train/episode_return",
+        "train/loss/policy",
+        "train/loss/value",
+        "train/approx_kl",
+        "train/steps_per_second",
+        "eval/return",
+        "eval/score",
+        "eval/score_raw",
+        "eval/reward",
+        "world/geoms/0_pivot",
+        "world/geoms/1_pole",
+    ] {
         assert!(ents.contains(e), "{e} missing from {ents:?}");
     }
     // One sample per training episode, per rollout, per 1 000 steps, per evaluation step.
@@ -121,20 +148,19 @@ fn a_job_recording_holds_curves_context_and_the_moving_model() {
     let policy = Policy::load(&out.join("jobs/p0000-ppo-s0/policy.safetensors")).unwrap();
     let base = compile_base(&f).unwrap();
     let pm = compile_point(&f, &base, &f.points[0]).unwrap();
-    let mut env = Env::new(f.task, pm.model.clone(), f.frame_skip, f.episode_steps, eval_seed(0)).unwrap();
+    let mut env = pm.env(&f, eval_seed(0)).unwrap();
     run_episodes(&mut env, 1, |o, a| policy.act(o, a));
     let (mut obs, mut act) = (vec![0f32; 3], vec![0f32; 1]);
     env.reset(&mut obs);
     let poses = rrd.translations("world/geoms/1_pole", "eval_frame");
     assert_eq!(poses.len(), 201, "frames 0..=200");
-    for k in 0..=60usize {
+    for (k, &(t, got)) in poses.iter().enumerate().take(61) {
         if k > 0 {
             policy.act(&obs, &mut act);
             env.step(&act, &mut obs);
         }
         if k % 20 == 0 {
             let want = &env.data().geom_xpos()[3..6];
-            let (t, got) = poses[k];
             assert_eq!(t, k as i64);
             for d in 0..3 {
                 assert!((got[d] as f64 - want[d]).abs() < 1e-5, "frame {k}: {got:?} vs {want:?}");
@@ -156,12 +182,19 @@ fn replay_and_family_view_record_without_retraining() {
         .args(["replay", o, "--point", "0", "--method", "ppo", "--episodes", "2", "--out", file.to_str().unwrap()])
         .assert()
         .success()
-        .stdout(predicate::str::contains(format!("p0000-ppo-s0: returns [")).and(predicate::str::contains(format!("{:.4}", r["score"].as_f64().unwrap()))));
+        .stdout(
+            predicate::str::contains("p0000-ppo-s0: returns [".to_string())
+                .and(predicate::str::contains(format!("{:.4}", r["score"].as_f64().unwrap()))),
+        );
     let rrd = Rrd::read(&file);
     assert_eq!(rrd.translations("world/geoms/1_pole", "eval_frame").len(), 201);
     // The same policy from the same seed: the replay's score is the recorded one.
     let view = dir.path().join("family.rrd");
-    famjoco().args(["family-view", o, "--x", "mass", "--y", "length", "--out", view.to_str().unwrap()]).assert().success().stdout(predicate::str::contains("ppo: 1 points"));
+    famjoco()
+        .args(["family-view", o, "--x", "mass", "--y", "length", "--out", view.to_str().unwrap()])
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("ppo: 1 points"));
     let rrd = Rrd::read(&view);
     assert!(rrd.entities().contains("family/ppo"), "{:?}", rrd.entities());
 
@@ -173,8 +206,19 @@ fn replay_and_family_view_record_without_retraining() {
     fails(&["replay", o, "--point", "3", "--method", "ppo", "--out", f], "p0003-ppo-s0.json: no such job in");
     std::fs::remove_file(out.join("jobs/p0000-ppo-s0/policy.safetensors")).unwrap();
     fails(&["replay", o, "--point", "0", "--method", "ppo", "--out", f], "job p0000-ppo-s0 has no saved model");
-    fails(&["family-view", o, "--x", "mass", "--y", "gravity", "--out", f], "unknown feature `gravity` (family `pendulum5` has: mass, length)");
+    fails(
+        &["family-view", o, "--x", "mass", "--y", "gravity", "--out", f],
+        "unknown feature `gravity` (family `pendulum5` has: mass, length)",
+    );
     fails(&["replay", dir.path().to_str().unwrap(), "--point", "0", "--method", "ppo", "--out", f], "not a famjoco run results directory");
-    fails(&["run", "pendulum5", "--rerun", "always"], "--rerun always: expected save, spawn or off");
-    famjoco().args(["run", "pendulum5", "--rerun", "spawn"]).env("PATH", "/nonexistent").assert().code(2).stderr(predicate::str::contains("--rerun spawn: no `rerun` viewer on PATH"));
+    fails(
+        &["run", "pendulum5", "--rerun", "always"],
+        "invalid value 'always' for '--rerun <RERUN>'\n  [possible values: save, spawn, off]",
+    );
+    famjoco()
+        .args(["run", "pendulum5", "--rerun", "spawn"])
+        .env("PATH", "/nonexistent")
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("--rerun spawn: no `rerun` viewer on PATH"));
 }

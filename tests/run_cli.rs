@@ -25,7 +25,20 @@ fn records(out: &Path) -> BTreeMap<String, Vec<u8>> {
         .unwrap_or_default()
 }
 
-const SMALL: &[&str] = &["run", "pendulum5", "--methods", "ppo,trpo", "--steps", "1024", "--eval-episodes", "2", "--set", "ppo.n_steps=512", "--set", "trpo.n_steps=512"];
+const SMALL: &[&str] = &[
+    "run",
+    "pendulum5",
+    "--methods",
+    "ppo,trpo",
+    "--steps",
+    "1024",
+    "--eval-episodes",
+    "2",
+    "--set",
+    "ppo.n_steps=512",
+    "--set",
+    "trpo.n_steps=512",
+];
 
 #[test]
 fn a_run_writes_one_complete_record_per_job_and_a_rerun_skips_them() {
@@ -60,7 +73,9 @@ fn a_run_writes_one_complete_record_per_job_and_a_rerun_skips_them() {
     // Other settings into the same directory are refused, naming the difference.
     let mut other = args.clone();
     other[5] = "2048";
-    famjoco().args(&other).assert().code(2).stderr(predicate::str::contains("this job finished with other settings than this run asks for (recorded → asked: steps 1024 → 2048)"));
+    famjoco().args(&other).assert().code(2).stderr(predicate::str::contains(
+        "this job finished with other settings than this run asks for (recorded → asked: steps 1024 → 2048)",
+    ));
 }
 
 #[test]
@@ -70,7 +85,12 @@ fn a_run_killed_mid_way_resumes_to_the_same_set_of_records() {
     let mut args: Vec<String> = SMALL.iter().map(|s| s.to_string()).collect();
     args.extend(["--points", "all", "--seeds", "2", "--workers", "1", "--out", out.to_str().unwrap()].map(String::from));
     let bin = assert_cmd::cargo::cargo_bin("famjoco");
-    let mut child = std::process::Command::new(&bin).args(&args).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let mut child = std::process::Command::new(&bin)
+        .args(&args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
     let t0 = Instant::now();
     while records(&out).len() < 2 {
         assert!(t0.elapsed() < Duration::from_secs(120), "no records appeared");
@@ -89,14 +109,18 @@ fn a_run_killed_mid_way_resumes_to_the_same_set_of_records() {
     for (name, bytes) in &after {
         let r: serde_json::Value = serde_json::from_slice(bytes).unwrap();
         assert_eq!(r["status"], "ok");
-        assert!(keys.insert((r["point"].as_u64().unwrap(), r["method"].as_str().unwrap().to_string(), r["seed"].as_u64().unwrap())), "duplicate {name}");
+        assert!(
+            keys.insert((r["point"].as_u64().unwrap(), r["method"].as_str().unwrap().to_string(), r["seed"].as_u64().unwrap())),
+            "duplicate {name}"
+        );
         if let Some(b) = before.get(name) {
             assert_eq!(b, bytes, "{name} was finished before the kill and must not be redone");
         }
     }
     // The aggregation reads the directory as it is.
     famjoco().args(["aggregate", out.to_str().unwrap(), "--reps", "50"]).assert().success().stdout(predicate::str::contains("trpo"));
-    let leftovers: Vec<_> = std::fs::read_dir(out.join("records")).unwrap().flatten().filter(|e| e.file_name().to_string_lossy().starts_with('.')).collect();
+    let leftovers: Vec<_> =
+        std::fs::read_dir(out.join("records")).unwrap().flatten().filter(|e| e.file_name().to_string_lossy().starts_with('.')).collect();
     assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
 }
 
@@ -123,22 +147,42 @@ fn a_diverging_job_is_recorded_as_diverged_and_the_run_goes_on() {
 #[test]
 fn bad_run_arguments_name_the_problem() {
     fails_with(&["run", "pendulum5", "--methods", "sac,dqn"], "unknown method `dqn` (known: sac, td3, ppo, trpo)");
-    fails_with(&["run", "pendulum5", "--set", "sac.learning_rate=1"], "--set sac.learning_rate=1: sac hyper-parameters: unknown field `learning_rate`");
-    fails_with(&["run", "pendulum5", "--set", "sac.batch_size=\"big\""], "sac hyper-parameters: invalid type: string \"big\", expected usize");
+    fails_with(
+        &["run", "pendulum5", "--set", "sac.learning_rate=1"],
+        "--set sac.learning_rate=1: sac hyper-parameters: unknown field `learning_rate`",
+    );
+    fails_with(
+        &["run", "pendulum5", "--set", "sac.batch_size=\"big\""],
+        "sac hyper-parameters: invalid type: string \"big\", expected usize",
+    );
     fails_with(&["run", "pendulum5", "--methods", "sac", "--set", "ppo.lr=1"], "--set ppo.lr=1: ppo is not among --methods");
-    fails_with(&["run", "pendulum5", "--set", "sac.tau=2"], "lr must be positive, tau and gamma in [0, 1]");
+    fails_with(&["run", "pendulum5", "--set", "sac.tau=2"], "--set sac.tau=2: sac hyper-parameters: tau = 2: must lie in [0, 1]");
     fails_with(&["run", "pendulum5", "--points", "0,7"], "no point with id `7` (family `pendulum5` has ids 0..=4)");
-    fails_with(&["run", "pendulum5", "--seeds", "0"], "--seeds, --steps, --eval-episodes, --workers and --threads must be at least 1");
-    fails_with(&["run", "pendulum5", "--device", "tpu"], "--device tpu: expected cpu, cuda or cuda:N");
+    for (flag, meta) in [
+        ("--seeds", "SEEDS"),
+        ("--steps", "STEPS"),
+        ("--eval-episodes", "EVAL_EPISODES"),
+        ("--workers", "WORKERS"),
+        ("--threads", "THREADS"),
+    ] {
+        fails_with(&["run", "pendulum5", flag, "0"], &format!("invalid value '0' for '{flag} <{meta}>': must be at least 1"));
+    }
+    fails_with(&["run", "pendulum5", "--device", "tpu"], "invalid value 'tpu' for '--device <DEVICE>': expected cpu, cuda or cuda:N");
     if !std::path::Path::new("/proc/driver/nvidia/version").exists() {
-        fails_with(&["run", "pendulum5", "--device", "cuda"], "--device cuda: this famjoco was built without CUDA");
+        fails_with(&["run", "pendulum5", "--device", "cuda"], "--device cuda:0: this famjoco was built without CUDA");
     }
     let dir = tempfile::tempdir().unwrap();
     let hyper = dir.path().join("hyper.toml");
     std::fs::write(&hyper, "[sac]\nlr = 1e-3\n[dqn]\nlr = 1\n").unwrap();
-    fails_with(&["run", "pendulum5", "--hyper", hyper.to_str().unwrap()], "hyper.toml: unknown method table [dqn] (known: sac, td3, ppo, trpo)");
+    fails_with(
+        &["run", "pendulum5", "--hyper", hyper.to_str().unwrap()],
+        "hyper.toml: unknown method table [dqn] (known: sac, td3, ppo, trpo)",
+    );
     std::fs::write(&hyper, "[sac]\ngamma = \"high\"\n").unwrap();
-    fails_with(&["run", "pendulum5", "--hyper", hyper.to_str().unwrap()], "hyper.toml [sac]: sac hyper-parameters: invalid type: string \"high\", expected f64");
+    fails_with(
+        &["run", "pendulum5", "--hyper", hyper.to_str().unwrap()],
+        "hyper.toml [sac]: sac hyper-parameters: invalid type: string \"high\", expected f64",
+    );
 }
 
 #[test]
@@ -146,8 +190,29 @@ fn a_results_dir_of_another_family_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("res");
     let o = out.to_str().unwrap();
-    famjoco().args(["run", "pendulum5", "--points", "0", "--methods", "ppo", "--steps", "256", "--set", "ppo.n_steps=256", "--eval-episodes", "1", "--out", o]).assert().success();
-    fails_with(&["run", "cartpole", "--points", "0", "--methods", "ppo", "--out", o], "this results directory holds another family file (`pendulum5`)");
+    famjoco()
+        .args([
+            "run",
+            "pendulum5",
+            "--points",
+            "0",
+            "--methods",
+            "ppo",
+            "--steps",
+            "256",
+            "--set",
+            "ppo.n_steps=256",
+            "--eval-episodes",
+            "1",
+            "--out",
+            o,
+        ])
+        .assert()
+        .success();
+    fails_with(
+        &["run", "cartpole", "--points", "0", "--methods", "ppo", "--out", o],
+        "this results directory holds another family file (`pendulum5`)",
+    );
 }
 
 #[test]
@@ -158,7 +223,22 @@ fn a_selection_runs_only_its_points_and_weights_the_estimate() {
     famjoco().args(["select", "pendulum5", "--budget", "2", "--method", "m3", "--out", sel.to_str().unwrap()]).assert().success();
     let text = std::fs::read_to_string(&sel).unwrap();
     let o = famjoco()
-        .args(["run", "pendulum5", "--methods", "ppo", "--steps", "256", "--set", "ppo.n_steps=256", "--eval-episodes", "1", "--selection", sel.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args([
+            "run",
+            "pendulum5",
+            "--methods",
+            "ppo",
+            "--steps",
+            "256",
+            "--set",
+            "ppo.n_steps=256",
+            "--eval-episodes",
+            "1",
+            "--selection",
+            sel.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .assert()
         .success()
         .get_output()

@@ -29,8 +29,18 @@ pub enum RecordingError {
     #[error("--rerun spawn: cannot start or reach a rerun viewer ({0}); install the viewer matching rerun {version} (`pip install rerun-sdk=={version}`) or use --rerun save", version = RERUN_VERSION)]
     Spawn(String),
     /// This famjoco was built without the `rerun` feature.
-    #[error("{0}: this famjoco was built without rerun recordings (cargo feature `rerun`, on by default); rebuild with it, or use --rerun off")]
+    #[error(
+        "{0}: this famjoco was built without rerun recordings (cargo feature `rerun`, on by default); rebuild with it, or use --rerun off"
+    )]
     NotBuilt(String),
+}
+
+impl RecordingError {
+    /// Whether the error is in the user's input (exit status 2): asking for a recording
+    /// this build cannot make.
+    pub fn is_usage(&self) -> bool {
+        matches!(self, RecordingError::NotBuilt(_))
+    }
 }
 
 /// Where a recording goes.

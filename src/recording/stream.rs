@@ -46,7 +46,8 @@ impl Recording {
     /// The family, point and (for a job) method and seed, as static data.
     pub fn context(&self, family: &Family, point: &Point, method: Option<&str>, seed: Option<u64>) {
         let Some(rec) = &self.rec else { return };
-        let ctx: serde_json::Map<String, serde_json::Value> = family.features.iter().zip(&point.context).map(|(f, v)| (f.name.clone(), serde_json::json!(v))).collect();
+        let ctx: serde_json::Map<String, serde_json::Value> =
+            family.features.iter().zip(&point.context).map(|(f, v)| (f.name.clone(), serde_json::json!(v))).collect();
         let json = serde_json::json!({ "family": family.name, "point": point.id, "method": method, "seed": seed, "context": ctx });
         let mut md = format!("# {} — point {}\n\n", family.name, point.id);
         if let (Some(m), Some(s)) = (method, seed) {
@@ -81,23 +82,34 @@ impl Recording {
             let path = format!("world/geoms/{g}_{}", if name.is_empty() { "geom" } else { &name });
             let (s0, s1, s2) = (size[3 * g] as f32, size[3 * g + 1] as f32, size[3 * g + 2] as f32);
             let c = &rgba[4 * g..4 * g + 4];
-            let color = rerun::Color::from_unmultiplied_rgba((c[0] * 255.0) as u8, (c[1] * 255.0) as u8, (c[2] * 255.0) as u8, (c[3] * 255.0) as u8);
+            let color = rerun::Color::from_unmultiplied_rgba(
+                (c[0] * 255.0) as u8,
+                (c[1] * 255.0) as u8,
+                (c[2] * 255.0) as u8,
+                (c[3] * 255.0) as u8,
+            );
             let _ = match model.geom_type(g) {
                 // MuJoCo's capsule and cylinder: radius, half-length along local z, centred.
                 GeomType::Capsule => rec.log_static(
                     path.as_str(),
                     &rerun::Capsules3D::from_lengths_and_radii([2.0 * s1], [s0]).with_translations([[0.0, 0.0, -s1]]).with_colors([color]),
                 ),
-                GeomType::Cylinder => rec.log_static(path.as_str(), &rerun::Cylinders3D::from_lengths_and_radii([2.0 * s1], [s0]).with_colors([color])),
+                GeomType::Cylinder => {
+                    rec.log_static(path.as_str(), &rerun::Cylinders3D::from_lengths_and_radii([2.0 * s1], [s0]).with_colors([color]))
+                }
                 GeomType::Sphere => rec.log_static(path.as_str(), &rerun::Ellipsoids3D::from_radii([s0]).with_colors([color])),
-                GeomType::Ellipsoid => rec.log_static(path.as_str(), &rerun::Ellipsoids3D::from_half_sizes([[s0, s1, s2]]).with_colors([color])),
+                GeomType::Ellipsoid => {
+                    rec.log_static(path.as_str(), &rerun::Ellipsoids3D::from_half_sizes([[s0, s1, s2]]).with_colors([color]))
+                }
                 GeomType::Box => rec.log_static(path.as_str(), &rerun::Boxes3D::from_half_sizes([[s0, s1, s2]]).with_colors([color])),
                 // An infinite plane (size 0) is drawn 20 m wide.
                 GeomType::Plane => {
                     let (hx, hy) = (if s0 > 0.0 { s0 } else { 10.0 }, if s1 > 0.0 { s1 } else { 10.0 });
                     rec.log_static(path.as_str(), &rerun::Boxes3D::from_half_sizes([[hx, hy, 0.001]]).with_colors([color]))
                 }
-                GeomType::Mesh | GeomType::Hfield => rec.log_static(path.as_str(), &rerun::Boxes3D::from_half_sizes([[0.05, 0.05, 0.05]]).with_colors([color])),
+                GeomType::Mesh | GeomType::Hfield => {
+                    rec.log_static(path.as_str(), &rerun::Boxes3D::from_half_sizes([[0.05, 0.05, 0.05]]).with_colors([color]))
+                }
             };
             self.geoms.push(path);
         }
@@ -130,13 +142,23 @@ impl Recording {
             positions.push([c[x] as f32, c[y] as f32]);
             let t = if hi > lo { (s - lo) / (hi - lo) } else { 1.0 };
             let good = if higher { t } else { 1.0 - t };
-            colors.push(if s.is_finite() { rerun::Color::from_rgb((255.0 * (1.0 - good)) as u8, (200.0 * good) as u8, 60) } else { rerun::Color::from_rgb(128, 128, 128) });
+            colors.push(if s.is_finite() {
+                rerun::Color::from_rgb((255.0 * (1.0 - good)) as u8, (200.0 * good) as u8, 60)
+            } else {
+                rerun::Color::from_rgb(128, 128, 128)
+            });
             labels.push(format!("{id}: {s:.3}"));
         }
-        let _ = rec.log_static(format!("family/{method}").as_str(), &rerun::Points2D::new(positions).with_colors(colors).with_labels(labels).with_radii([0.05]));
+        let _ = rec.log_static(
+            format!("family/{method}").as_str(),
+            &rerun::Points2D::new(positions).with_colors(colors).with_labels(labels).with_radii([0.05]),
+        );
         let _ = rec.log_static(
             format!("family/{method}/axes").as_str(),
-            &rerun::TextDocument::new(format!("x = {} ({}), y = {} ({}); colour: {} from red (worst) to green (best)", family.features[x].name, family.features[x].unit, family.features[y].name, family.features[y].unit, family.score.metric)),
+            &rerun::TextDocument::new(format!(
+                "x = {} ({}), y = {} ({}); colour: {} from red (worst) to green (best)",
+                family.features[x].name, family.features[x].unit, family.features[y].name, family.features[y].unit, family.score.metric
+            )),
         );
     }
 

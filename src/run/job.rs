@@ -7,13 +7,15 @@
 //! its own partial training.
 
 use super::record::{now, JobRecord, JobSpec, JobStatus};
-use super::RunError;
-use crate::agents::{self, AgentError, Hyper, Method, Observer, TrainSpec};
+use super::results_dir::{hold_jobs_lock, write_record};
+use crate::agents::{self, AgentError, Hyper, Method, Observer, TrainSpec, Trained};
+use crate::aggregate::results::Layout;
 use crate::evaluate::{run_episodes, summarize};
-use crate::family::Family;
-use crate::point_model::{compile_base, compile_point};
-use crate::recording::{Mode, Recording};
+use crate::family::{Family, Point};
+use crate::point_model::{compile_base, compile_point, PointModel};
+use crate::recording::Recording;
 use crate::tasks::Env;
+use crate::Error;
 use std::io::{Read, Write};
 use std::path::Path;
 use std::time::Instant;
@@ -43,7 +45,7 @@ impl Observer for JobObserver<'_> {
             let _ = o.flush();
             p.next = done + p.every;
         }
-        if self.rec.is_on() && done % 1000 == 0 {
+        if self.rec.is_on() && done.is_multiple_of(1000) {
             let dt = self.clock.0.elapsed().as_secs_f64();
             self.rec.scalar("env_step", done, "train/steps_per_second", (done - self.clock.1) as f64 / dt.max(1e-9));
             self.clock = (Instant::now(), done);
@@ -61,7 +63,13 @@ impl Observer for JobObserver<'_> {
 
 /// Run `k` deterministic evaluation episodes; the last one is recorded frame by frame
 /// (frame 0 is the state after the reset, frame t the state after t control steps).
-pub fn evaluate_recorded(env: &mut Env, k: usize, policy: &crate::agents::policy::Policy, rec: &mut Recording, model: &crate::mujoco::Model) -> Vec<crate::tasks::EpisodeStats> {
+pub fn evaluate_recorded(
+    env: &mut Env,
+    k: usize,
+    policy: &crate::agents::policy::Policy,
+    rec: &mut Recording,
+    model: &crate::mujoco::Model,
+) -> Vec<crate::tasks::EpisodeStats> {
     let mut eps = run_episodes(env, k.saturating_sub(1), |o, a| policy.act(o, a));
     rec.model(model);
     let mut obs = vec![0f32; env.obs_dim()];
@@ -81,28 +89,6 @@ pub fn evaluate_recorded(env: &mut Env, k: usize, policy: &crate::agents::policy
     }
     eps.push(env.episode());
     eps
-}
-
-/// Parse `cpu`, `cuda` or `cuda:N`; CUDA must exist.
-pub fn device(s: &str) -> Result<tch::Device, RunError> {
-    let d = match s {
-        "cpu" => return Ok(tch::Device::Cpu),
-        "cuda" => 0,
-        _ => match s.strip_prefix("cuda:").and_then(|n| n.parse::<usize>().ok()) {
-            Some(n) => n,
-            None => return Err(RunError::Usage(format!("--device {s}: expected cpu, cuda or cuda:N"))),
-        },
-    };
-    if !cfg!(famjoco_cuda) {
-        return Err(RunError::Usage(format!(
-            "--device {s}: this famjoco was built without CUDA (no NVIDIA driver on the build machine; rebuild with FAMJOCO_CUDA=1 to force it)"
-        )));
-    }
-    let n = tch::Cuda::device_count() as usize;
-    if d >= n {
-        return Err(RunError::Usage(format!("--device {s}: torch sees {n} CUDA device(s) on this machine")));
-    }
-    Ok(tch::Device::Cuda(d))
 }
 
 pub fn hyper_from(method: Method, v: &serde_json::Value) -> Result<Hyper, serde_json::Error> {
@@ -155,93 +141,61 @@ fn kill_self(why: &str) -> ! {
     std::process::abort() // not reached: SIGKILL cannot be caught
 }
 
-/// Hold a shared lock on the results directory's [`super::JOBS_LOCK`] for the life of
-/// the process: a later run refuses to start while any job of this directory is alive.
-fn hold_jobs_lock(out: &Path) -> Result<std::fs::File, RunError> {
-    let (f, p) = super::jobs_lock_file(out)?;
-    f.lock_shared().map_err(|e| RunError::io(&p, e))?;
-    Ok(f)
+/// The job's spec, and what it names: the family, the point and its compiled model.
+struct Loaded {
+    spec: JobSpec,
+    hyper: Hyper,
+    family: Family,
+    point: Point,
+    model: PointModel,
+    layout: Layout,
 }
 
-pub fn run_job(spec_path: &Path) -> Result<(), RunError> {
-    die_with_the_run();
-    let text = std::fs::read_to_string(spec_path).map_err(|e| RunError::io(spec_path, e))?;
-    let spec: JobSpec = serde_json::from_str(&text).map_err(|e| RunError::Usage(format!("{}: {e}", spec_path.display())))?;
-    let out_dir = spec.record.parent().and_then(|p| p.parent()).unwrap_or(Path::new(".")).to_path_buf();
-    let _jobs_lock = hold_jobs_lock(&out_dir)?;
-    tch::set_num_threads(spec.threads as i32);
-    tch::set_num_interop_threads(1);
-    let device = device(&spec.device)?;
-    let method = Method::parse(&spec.method)?;
-    let hyper = hyper_from(method, &spec.settings.hyper).map_err(|e| RunError::Usage(format!("{}: hyper-parameters: {e}", spec_path.display())))?;
+fn load(spec_path: &Path) -> Result<Loaded, Error> {
+    let text = std::fs::read_to_string(spec_path).map_err(|e| Error::io(spec_path, e))?;
+    let spec: JobSpec = serde_json::from_str(&text).map_err(|e| Error::Usage(format!("{}: {e}", spec_path.display())))?;
+    let hyper = hyper_from(spec.method, &spec.settings.hyper)
+        .map_err(|e| Error::Usage(format!("{}: hyper-parameters: {e}", spec_path.display())))?;
     let family = Family::from_file(&spec.family_file)?;
     let point = family
         .points
         .get(spec.point)
-        .ok_or_else(|| RunError::Usage(format!("{}: point {} is not in family `{}`", spec_path.display(), spec.point, family.name)))?
+        .ok_or_else(|| Error::Usage(format!("{}: point {} is not in family `{}`", spec_path.display(), spec.point, family.name)))?
         .clone();
     let base = compile_base(&family)?;
-    let pm = compile_point(&family, &base, &point)?;
-    let mut env = Env::new(family.task, pm.model.clone(), family.frame_skip, family.episode_steps, spec.seed)?;
+    let model = compile_point(&family, &base, &point)?;
+    // The spec's record lies in `OUT/records/`.
+    let layout = Layout::new(spec.record.parent().and_then(|p| p.parent()).unwrap_or(Path::new(".")));
+    Ok(Loaded { spec, hyper, family, point, model, layout })
+}
 
-    let mode = Mode::parse(&spec.rerun).ok_or_else(|| RunError::Usage(format!("--rerun {}: expected save, spawn or off", spec.rerun)))?;
-    let rec_path = spec.dir.join("recording.rrd");
-    let key = super::record::job_key(point.id, method.name(), spec.seed);
-    let mut recording = Recording::open(mode, &rec_path, &format!("{} {key}", family.name))?;
-    recording.context(&family, &point, Some(method.name()), Some(spec.seed));
+pub fn run_job(spec_path: &Path) -> Result<(), Error> {
+    die_with_the_run();
+    let j = load(spec_path)?;
+    let _jobs_lock = hold_jobs_lock(&j.layout)?;
+    let spec = &j.spec;
+    tch::set_num_threads(spec.threads as i32);
+    tch::set_num_interop_threads(1);
+    let device = spec.device.tch()?;
+    let mut env = j.model.env(&j.family, spec.seed)?;
+    let key = spec.key();
+    let mut recording = Recording::open(spec.rerun, &j.layout.job_recording(&key), &format!("{} {key}", j.family.name))?;
+    recording.context(&j.family, &j.point, Some(spec.method.name()), Some(spec.seed));
 
     let t0 = Instant::now();
-    let mut observer = JobObserver { progress: Progress { every: (spec.settings.steps / 100).clamp(1, 2000), next: 0 }, rec: &recording, clock: (Instant::now(), 0) };
-    let trained = agents::train(&hyper, &mut env, TrainSpec { steps: spec.settings.steps, seed: spec.seed, device }, &mut observer);
-    let train_seconds = t0.elapsed().as_secs_f64();
-    let warnings_train = env.warnings_total();
-
-    let mut rec = JobRecord::blank(&family, point.id, method.name(), spec.seed, spec.settings.clone(), &spec.device, spec.threads);
-    rec.train_seconds = train_seconds;
-    rec.warnings_train = warnings_train;
-    let rel = |p: &Path| p.strip_prefix(&out_dir).unwrap_or(p).display().to_string();
+    let mut observer = JobObserver {
+        progress: Progress { every: (spec.settings.steps / 100).clamp(1, 2000), next: 0 },
+        rec: &recording,
+        clock: (Instant::now(), 0),
+    };
+    let trained = agents::train(&j.hyper, &mut env, TrainSpec { steps: spec.settings.steps, seed: spec.seed, device }, &mut observer);
+    let mut rec = JobRecord::blank(&j.family, spec);
+    rec.train_seconds = t0.elapsed().as_secs_f64();
+    rec.warnings_train = env.warnings_total();
     match trained {
         Ok(t) => {
-            rec.train_steps = t.env_steps;
-            rec.train_episodes = t.episodes;
-            rec.updates = t.updates;
-            rec.steps_per_second = t.env_steps as f64 / train_seconds.max(1e-9);
-            let policy_path = spec.dir.join("policy.safetensors");
-            let state_path = spec.dir.join("state.safetensors");
-            t.policy.save(&policy_path)?;
-            crate::atomic::write_with(&state_path, |tmp| tch::Tensor::write_safetensors(&t.state, tmp).map_err(|e| std::io::Error::other(e.to_string())))
-                .map_err(|e| RunError::io(&state_path, e))?;
-            rec.policy = Some(rel(&policy_path));
-            rec.policy_digest = Some(super::record::file_digest(&policy_path).map_err(|e| RunError::io(&policy_path, e))?);
-            rec.state = Some(rel(&state_path));
-
-            let t1 = Instant::now();
-            let mut eval_env = Env::new(family.task, pm.model.clone(), family.frame_skip, family.episode_steps, eval_seed(spec.seed))?;
-            let eps = evaluate_recorded(&mut eval_env, spec.settings.eval_episodes, &t.policy, &mut recording, &pm.model);
-            rec.eval_seconds = t1.elapsed().as_secs_f64();
-            let ev = summarize(&family, &eps);
-            rec.warnings_eval = ev.warnings;
-            rec.eval_returns = eps.iter().map(|e| e.ret).collect();
-            rec.metrics = ev.metrics.iter().cloned().collect();
-            let steps = spec.settings.steps;
-            recording.scalar("env_step", steps, "eval/return", ev.mean_return);
-            recording.scalar("env_step", steps, "eval/score", ev.score);
-            recording.scalar("env_step", steps, "eval/score_raw", ev.score_raw);
-            let resets = crate::evaluate::engine_resets(&eps);
-            if resets > 0 {
-                rec.status = JobStatus::Unstable;
-                rec.reason = Some(format!(
-                    "MuJoCo reset the simulation {resets} time(s) in the evaluation (bad qpos/qvel/qacc): this context's physics is unstable, so no score is recorded"
-                ));
-            } else if ev.score_raw.is_finite() && ev.mean_return.is_finite() {
-                rec.score_raw = Some(ev.score_raw);
-                rec.score = Some(ev.score);
-                rec.failure = Some(ev.failure);
-                rec.mean_return = Some(ev.mean_return);
-            } else {
-                rec.status = JobStatus::Diverged;
-                rec.reason = Some(format!("the evaluation gave score {} and return {}", ev.score_raw, ev.mean_return));
-            }
+            save_artifacts(&j, &t, &mut rec)?;
+            evaluate(&j, &t, &mut recording, &mut rec)?;
         }
         Err(AgentError::Diverged(reason)) => {
             rec.status = JobStatus::Diverged;
@@ -250,15 +204,62 @@ pub fn run_job(spec_path: &Path) -> Result<(), RunError> {
         Err(e) => return Err(e.into()),
     }
     if let Some(p) = recording.finish()? {
-        rec.recording = Some(rel(&p));
+        rec.recording = Some(j.layout.relative(&p));
     }
     rec.wall_seconds = t0.elapsed().as_secs_f64();
     rec.finished_at = now();
     write_record(&spec.record, &rec)
 }
 
-pub fn write_record(path: &Path, rec: &JobRecord) -> Result<(), RunError> {
-    let mut bytes = serde_json::to_vec_pretty(rec).expect("records serialize");
-    bytes.push(b'\n');
-    crate::atomic::write(path, &bytes).map_err(|e| RunError::io(path, e))
+/// Save the policy (with its digest in the record) and the full network state.
+fn save_artifacts(j: &Loaded, t: &Trained, rec: &mut JobRecord) -> Result<(), Error> {
+    let key = j.spec.key();
+    rec.train_steps = t.env_steps;
+    rec.train_episodes = t.episodes;
+    rec.updates = t.updates;
+    rec.steps_per_second = t.env_steps as f64 / rec.train_seconds.max(1e-9);
+    let policy_path = j.layout.job_policy(&key);
+    let state_path = j.layout.job_state(&key);
+    t.policy.save(&policy_path)?;
+    crate::atomic::write_with(&state_path, |tmp| {
+        tch::Tensor::write_safetensors(&t.state, tmp).map_err(|e| std::io::Error::other(e.to_string()))
+    })
+    .map_err(|e| Error::io(&state_path, e))?;
+    rec.policy = Some(j.layout.relative(&policy_path));
+    rec.policy_digest = Some(super::record::file_digest(&policy_path).map_err(|e| Error::io(&policy_path, e))?);
+    rec.state = Some(j.layout.relative(&state_path));
+    Ok(())
+}
+
+/// Evaluate the final policy from the evaluation seed and put the score (or why there
+/// is none) into the record.
+fn evaluate(j: &Loaded, t: &Trained, recording: &mut Recording, rec: &mut JobRecord) -> Result<(), Error> {
+    let t1 = Instant::now();
+    let mut eval_env = j.model.env(&j.family, eval_seed(j.spec.seed))?;
+    let eps = evaluate_recorded(&mut eval_env, j.spec.settings.eval_episodes, &t.policy, recording, &j.model.model);
+    rec.eval_seconds = t1.elapsed().as_secs_f64();
+    let ev = summarize(&j.family, &eps);
+    rec.warnings_eval = ev.warnings;
+    rec.eval_returns = eps.iter().map(|e| e.ret).collect();
+    rec.metrics = ev.metrics.iter().cloned().collect();
+    let steps = j.spec.settings.steps;
+    recording.scalar("env_step", steps, "eval/return", ev.mean_return);
+    recording.scalar("env_step", steps, "eval/score", ev.score);
+    recording.scalar("env_step", steps, "eval/score_raw", ev.score_raw);
+    let resets = crate::evaluate::engine_resets(&eps);
+    if resets > 0 {
+        rec.status = JobStatus::Unstable;
+        rec.reason = Some(format!(
+            "MuJoCo reset the simulation {resets} time(s) in the evaluation (bad qpos/qvel/qacc): this context's physics is unstable, so no score is recorded"
+        ));
+    } else if ev.score_raw.is_finite() && ev.mean_return.is_finite() {
+        rec.score_raw = Some(ev.score_raw);
+        rec.score = Some(ev.score);
+        rec.failure = Some(ev.failure);
+        rec.mean_return = Some(ev.mean_return);
+    } else {
+        rec.status = JobStatus::Diverged;
+        rec.reason = Some(format!("the evaluation gave score {} and return {}", ev.score_raw, ev.mean_return));
+    }
+    Ok(())
 }

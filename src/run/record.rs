@@ -3,6 +3,9 @@
 //! record exists exactly when the job finished). The record is a superset of
 //! [`crate::aggregate::ScoreRecord`], which the aggregation reads.
 
+use crate::agents::{Device, Method};
+pub use crate::aggregate::results::{job_key, JobStatus};
+use crate::recording::Mode;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -22,60 +25,23 @@ pub struct JobSpec {
     /// The results directory's copy of the family file.
     pub family_file: PathBuf,
     pub point: usize,
-    pub method: String,
+    pub method: Method,
     pub seed: u64,
     pub settings: Settings,
-    pub device: String,
+    pub device: Device,
     pub threads: usize,
-    /// Recording mode (`save`, `spawn`, `off`).
-    pub rerun: String,
+    /// Recording mode.
+    pub rerun: Mode,
     /// Where the record goes, and the job's directory for its artifacts.
     pub record: PathBuf,
     pub dir: PathBuf,
-}
-
-/// How a job ended. Only `ok` records carry a score.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum JobStatus {
-    /// Trained and evaluated: the score is the method's.
-    Ok,
-    /// The method's numbers became NaN or inf (a result about the method).
-    Diverged,
-    /// The job process failed (an engine error, a crash): nothing about the method.
-    Failed,
-    /// MuJoCo reset the simulation during the evaluation (bad qpos/qvel/qacc): the
-    /// context's physics is unstable and any score would describe states the policy
-    /// never reached, so there is none.
-    Unstable,
-}
-
-impl JobStatus {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            JobStatus::Ok => "ok",
-            JobStatus::Diverged => "diverged",
-            JobStatus::Failed => "failed",
-            JobStatus::Unstable => "unstable",
-        }
-    }
-    /// Statuses that make a run incomplete (exit status 1) until the user acts.
-    pub fn needs_attention(self) -> bool {
-        matches!(self, JobStatus::Failed | JobStatus::Unstable)
-    }
-}
-
-impl std::fmt::Display for JobStatus {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
-    }
 }
 
 /// A finished job.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct JobRecord {
     pub point: usize,
-    pub method: String,
+    pub method: Method,
     pub seed: u64,
     pub status: JobStatus,
     /// Why a job diverged or failed.
@@ -108,7 +74,7 @@ pub struct JobRecord {
     /// MuJoCo warnings during training and during the evaluation.
     pub warnings_train: u64,
     pub warnings_eval: u64,
-    pub device: String,
+    pub device: Device,
     pub threads: usize,
     /// Saved artifacts, relative to the results directory.
     #[serde(default)]
@@ -128,12 +94,12 @@ pub struct JobRecord {
 
 impl JobRecord {
     /// A record of a job on `point` with nothing measured yet (status `ok`).
-    pub fn blank(family: &crate::family::Family, point: usize, method: &str, seed: u64, settings: Settings, device: &str, threads: usize) -> JobRecord {
-        let p = &family.points[point];
+    pub fn blank(family: &crate::family::Family, spec: &JobSpec) -> JobRecord {
+        let p = &family.points[spec.point];
         JobRecord {
-            point,
-            method: method.to_string(),
-            seed,
+            point: spec.point,
+            method: spec.method,
+            seed: spec.seed,
             status: JobStatus::Ok,
             reason: None,
             score_raw: None,
@@ -145,7 +111,7 @@ impl JobRecord {
             family: family.name.clone(),
             context: p.context.clone(),
             context_named: family.features.iter().map(|f| f.name.clone()).zip(p.context.iter().copied()).collect(),
-            settings,
+            settings: spec.settings.clone(),
             train_steps: 0,
             train_episodes: 0,
             updates: 0,
@@ -155,8 +121,8 @@ impl JobRecord {
             steps_per_second: 0.0,
             warnings_train: 0,
             warnings_eval: 0,
-            device: device.to_string(),
-            threads,
+            device: spec.device,
+            threads: spec.threads,
             policy: None,
             policy_digest: None,
             state: None,
@@ -165,19 +131,42 @@ impl JobRecord {
             finished_at: 0,
         }
     }
+
+    /// A record of a job whose process failed (an engine error, a crash): the run's
+    /// results say what happened, and `--retry-failed` redoes it.
+    pub fn failed(family: &crate::family::Family, spec: &JobSpec, reason: String) -> JobRecord {
+        let mut r = JobRecord::blank(family, spec);
+        r.status = JobStatus::Failed;
+        r.reason = Some(reason);
+        r.finished_at = now();
+        r
+    }
+
+    /// The job's key (`p0007-sac-s0`).
+    pub fn key(&self) -> String {
+        job_key(self.point, self.method.name(), self.seed)
+    }
+
+    /// One line for the run's log: the score, or the status and why.
+    pub fn describe(&self) -> String {
+        match self.status {
+            JobStatus::Ok => format!(
+                "ok, score {:.4} (return {:.1}) in {:.0} s, {:.0} env-steps/s",
+                self.score.unwrap_or(f64::NAN),
+                self.mean_return.unwrap_or(f64::NAN),
+                self.wall_seconds,
+                self.steps_per_second
+            ),
+            s => format!("{s}: {}", self.reason.clone().unwrap_or_default()),
+        }
+    }
 }
 
-/// The file name stem of a job: `p0007-sac-s0`.
-pub fn job_key(point: usize, method: &str, seed: u64) -> String {
-    format!("p{point:04}-{method}-s{seed}")
-}
-
-pub fn record_path(out: &Path, key: &str) -> PathBuf {
-    out.join("records").join(format!("{key}.json"))
-}
-
-pub fn job_dir(out: &Path, key: &str) -> PathBuf {
-    out.join("jobs").join(key)
+impl JobSpec {
+    /// The job's key (`p0007-sac-s0`).
+    pub fn key(&self) -> String {
+        job_key(self.point, self.method.name(), self.seed)
+    }
 }
 
 pub fn now() -> u64 {

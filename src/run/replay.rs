@@ -3,22 +3,22 @@
 //! scores over two context features, one layer per method.
 
 use super::job::{eval_seed, evaluate_recorded};
-use super::record::{job_dir, job_key, record_path, JobRecord};
-use super::RunError;
+use super::record::{job_key, JobRecord, JobStatus};
 use crate::agents::policy::Policy;
 use crate::agents::Method;
+use crate::aggregate::results::Layout;
 use crate::evaluate::summarize;
 use crate::family::Family;
 use crate::point_model::{compile_base, compile_point};
 use crate::recording::{Mode, Recording};
-use crate::tasks::Env;
+use crate::Error;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-fn results_family(results: &Path) -> Result<Family, RunError> {
-    let f = results.join("family.toml");
+fn results_family(l: &Layout) -> Result<Family, Error> {
+    let f = l.family_file();
     if !f.exists() {
-        return Err(RunError::Usage(format!("{}: not a famjoco run results directory (no family.toml)", results.display())));
+        return Err(Error::Usage(format!("{}: not a famjoco run results directory (no family.toml)", l.root().display())));
     }
     Ok(Family::from_file(&f)?)
 }
@@ -31,30 +31,36 @@ pub struct Replayed {
     pub recorded_score: Option<f64>,
 }
 
-pub fn replay(results: &Path, point: &str, method: &str, seed: u64, episodes: usize, out: &Path) -> Result<Replayed, RunError> {
-    if episodes == 0 {
-        return Err(RunError::Usage("--episodes must be at least 1".into()));
-    }
-    let family = results_family(results)?;
-    let method = Method::parse(method)?;
+pub fn replay(results: &Path, point: &str, method: Method, seed: u64, episodes: usize, out: &Path) -> Result<Replayed, Error> {
+    let l = Layout::new(results);
+    let family = results_family(&l)?;
     let p = family.point(point)?.clone();
     let key = job_key(p.id, method.name(), seed);
-    let rp = record_path(results, &key);
-    let text = std::fs::read_to_string(&rp)
-        .map_err(|_| RunError::Usage(format!("{}: no such job in {} (was it run? `famjoco run` writes one record per finished job)", rp.display(), results.display())))?;
-    let r: JobRecord = serde_json::from_str(&text).map_err(|e| RunError::Usage(format!("{}: not a job record: {e}", rp.display())))?;
-    let policy_path = job_dir(results, &key).join("policy.safetensors");
+    let rp = l.record(&key);
+    let text = std::fs::read_to_string(&rp).map_err(|_| {
+        Error::Usage(format!(
+            "{}: no such job in {} (was it run? `famjoco run` writes one record per finished job)",
+            rp.display(),
+            results.display()
+        ))
+    })?;
+    let r: JobRecord = serde_json::from_str(&text).map_err(|e| Error::Usage(format!("{}: not a job record: {e}", rp.display())))?;
+    let policy_path = l.job_policy(&key);
     if r.policy.is_none() || !policy_path.exists() {
-        return Err(RunError::Usage(format!("job {key} has no saved model ({} is missing; the job's status is `{}`)", policy_path.display(), r.status)));
+        return Err(Error::Usage(format!(
+            "job {key} has no saved model ({} is missing; the job's status is `{}`)",
+            policy_path.display(),
+            r.status
+        )));
     }
     // The policy must be the one this job saved: its digest is in the record.
-    if (r.point, r.method.as_str(), r.seed) != (p.id, method.name(), seed) {
-        return Err(RunError::Usage(format!("{}: holds job {} instead of {key}", rp.display(), job_key(r.point, &r.method, r.seed))));
+    if (r.point, r.method, r.seed) != (p.id, method, seed) {
+        return Err(Error::Usage(format!("{}: holds job {} instead of {key}", rp.display(), r.key())));
     }
     if let Some(want) = &r.policy_digest {
-        let got = super::record::file_digest(&policy_path).map_err(|e| RunError::io(&policy_path, e))?;
+        let got = super::record::file_digest(&policy_path).map_err(|e| Error::io(&policy_path, e))?;
         if &got != want {
-            return Err(RunError::Usage(format!(
+            return Err(Error::Usage(format!(
                 "{}: is not the policy job {key} saved (digest {got}, the record says {want}): was it copied from another job? restore it, or retrain the job",
                 policy_path.display()
             )));
@@ -63,9 +69,16 @@ pub fn replay(results: &Path, point: &str, method: &str, seed: u64, episodes: us
     let policy = Policy::load(&policy_path)?;
     let base = compile_base(&family)?;
     let pm = compile_point(&family, &base, &p)?;
-    let mut env = Env::new(family.task, pm.model.clone(), family.frame_skip, family.episode_steps, eval_seed(seed))?;
+    let mut env = pm.env(&family, eval_seed(seed))?;
     if policy.obs_dim() != env.obs_dim() || policy.act_dim() != env.act_dim() {
-        return Err(RunError::Usage(format!("{}: the policy takes {} observations and gives {} actions, the task has {} and {}", policy_path.display(), policy.obs_dim(), policy.act_dim(), env.obs_dim(), env.act_dim())));
+        return Err(Error::Usage(format!(
+            "{}: the policy takes {} observations and gives {} actions, the task has {} and {}",
+            policy_path.display(),
+            policy.obs_dim(),
+            policy.act_dim(),
+            env.obs_dim(),
+            env.act_dim()
+        )));
     }
     let mut rec = Recording::open(Mode::Save, out, &format!("{} {key} replay", family.name))?;
     rec.context(&family, &p, Some(method.name()), Some(seed));
@@ -76,31 +89,31 @@ pub fn replay(results: &Path, point: &str, method: &str, seed: u64, episodes: us
 }
 
 /// Per method, the mean normalized score of each point over its `ok` seeds.
-pub fn family_view(results: &Path, x: &str, y: &str, out: &Path) -> Result<BTreeMap<String, Vec<(usize, f64)>>, RunError> {
-    let family = results_family(results)?;
+pub fn family_view(results: &Path, x: &str, y: &str, out: &Path) -> Result<BTreeMap<String, Vec<(usize, f64)>>, Error> {
+    let l = Layout::new(results);
+    let family = results_family(&l)?;
     let feat = |name: &str| {
         family.features.iter().position(|f| f.name == name).ok_or_else(|| {
-            RunError::Usage(format!("unknown feature `{name}` (family `{}` has: {})", family.name, family.features.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", ")))
+            Error::Usage(format!(
+                "unknown feature `{name}` (family `{}` has: {})",
+                family.name,
+                family.features.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", ")
+            ))
         })
     };
     let (xi, yi) = (feat(x)?, feat(y)?);
-    let dir = results.join("records");
     let mut sums: BTreeMap<String, BTreeMap<usize, (f64, usize)>> = BTreeMap::new();
-    for e in std::fs::read_dir(&dir).map_err(|e| RunError::io(&dir, e))?.flatten() {
-        let path = e.path();
-        if path.extension().is_none_or(|x| x != "json") || e.file_name().to_string_lossy().starts_with('.') {
-            continue;
-        }
-        let text = std::fs::read_to_string(&path).map_err(|e| RunError::io(&path, e))?;
-        let r: JobRecord = serde_json::from_str(&text).map_err(|e| RunError::Usage(format!("{}: not a job record: {e}", path.display())))?;
-        if let (Some(s), super::record::JobStatus::Ok) = (r.score, r.status) {
-            let c = sums.entry(r.method.clone()).or_default().entry(r.point).or_insert((0.0, 0));
+    for path in l.record_files().map_err(|e| Error::io(&l.records_dir(), e))? {
+        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+        let r: JobRecord = serde_json::from_str(&text).map_err(|e| Error::Usage(format!("{}: not a job record: {e}", path.display())))?;
+        if let (Some(s), JobStatus::Ok) = (r.score, r.status) {
+            let c = sums.entry(r.method.to_string()).or_default().entry(r.point).or_insert((0.0, 0));
             c.0 += s;
             c.1 += 1;
         }
     }
     if sums.is_empty() {
-        return Err(RunError::Usage(format!("{}: no finished (status ok) records", results.display())));
+        return Err(Error::Usage(format!("{}: no finished (status ok) records", results.display())));
     }
     let rec = Recording::open(Mode::Save, out, &format!("{} family view", family.name))?;
     let mut by_method = BTreeMap::new();

@@ -80,7 +80,13 @@ impl Replay {
             rew.push(self.rew[i]);
             term.push(self.term[i]);
         }
-        Batch { obs: rows(&obs, od, device), act: rows(&act, ad, device), rew: rows(&rew, 1, device), next: rows(&next, od, device), term: rows(&term, 1, device) }
+        Batch {
+            obs: rows(&obs, od, device),
+            act: rows(&act, ad, device),
+            rew: rows(&rew, 1, device),
+            next: rows(&next, od, device),
+            term: rows(&term, 1, device),
+        }
     }
 }
 

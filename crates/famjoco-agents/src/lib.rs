@@ -2,14 +2,17 @@
 //! [`sac`], [`td3`], [`ppo`], [`trpo`]. Each file starts with its documented
 //! hyper-parameter struct, then its networks, its update, and its training loop.
 //!
-//! Shared parts: [`nets`] (MLPs, polyak averaging, finiteness checks), [`buffer`]
+//! Shared parts: [`nets`] (MLPs, SAC's and TD3's twin Q, polyak averaging, finiteness
+//! checks), [`actor_critic`] (PPO's and TRPO's policy, value and advantages), [`buffer`]
 //! (replay with termination vs truncation), [`rollout`] (on-policy storage and GAE),
 //! [`normalize`] (running observation / reward statistics), [`policy`] (the trained,
 //! deterministic policy as saved with every job and evaluated without torch).
 
+pub mod actor_critic;
 pub mod buffer;
 pub mod nets;
 pub mod normalize;
+pub mod param;
 pub mod policy;
 pub mod ppo;
 pub mod rollout;
@@ -44,10 +47,7 @@ impl Method {
     }
 
     pub fn parse(s: &str) -> Result<Method, AgentError> {
-        Method::ALL
-            .into_iter()
-            .find(|m| m.name() == s.trim().to_ascii_lowercase())
-            .ok_or_else(|| AgentError::UnknownMethod(s.to_string()))
+        Method::ALL.into_iter().find(|m| m.name() == s.trim().to_ascii_lowercase()).ok_or_else(|| AgentError::UnknownMethod(s.to_string()))
     }
 }
 
@@ -57,8 +57,81 @@ impl fmt::Display for Method {
     }
 }
 
+impl std::str::FromStr for Method {
+    type Err = AgentError;
+    fn from_str(s: &str) -> Result<Method, AgentError> {
+        Method::parse(s)
+    }
+}
+
+/// Where the networks live: `cpu`, `cuda` (device 0) or `cuda:N`. Parsing checks the
+/// spelling; [`Device::tch`] checks that this build and machine have the device.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum Device {
+    Cpu,
+    Cuda(usize),
+}
+
+impl std::str::FromStr for Device {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Device, String> {
+        match s {
+            "cpu" => Ok(Device::Cpu),
+            "cuda" => Ok(Device::Cuda(0)),
+            _ => s
+                .strip_prefix("cuda:")
+                .and_then(|n| n.parse().ok())
+                .map(Device::Cuda)
+                .ok_or_else(|| "expected cpu, cuda or cuda:N".to_string()),
+        }
+    }
+}
+
+impl TryFrom<String> for Device {
+    type Error = String;
+    fn try_from(s: String) -> Result<Device, String> {
+        s.parse()
+    }
+}
+
+impl From<Device> for String {
+    fn from(d: Device) -> String {
+        d.to_string()
+    }
+}
+
+impl fmt::Display for Device {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Device::Cpu => f.write_str("cpu"),
+            Device::Cuda(n) => write!(f, "cuda:{n}"),
+        }
+    }
+}
+
+impl Device {
+    /// The torch device, if this build has CUDA and torch sees device N.
+    pub fn tch(self) -> Result<tch::Device, AgentError> {
+        let Device::Cuda(d) = self else { return Ok(tch::Device::Cpu) };
+        if !cfg!(famjoco_cuda) {
+            return Err(AgentError::Device(format!(
+                "--device {self}: this famjoco was built without CUDA (no NVIDIA driver on the build machine; rebuild with FAMJOCO_CUDA=1 to force it)"
+            )));
+        }
+        let n = tch::Cuda::device_count() as usize;
+        if d >= n {
+            return Err(AgentError::Device(format!("--device {self}: torch sees {n} CUDA device(s) on this machine")));
+        }
+        Ok(tch::Device::Cuda(d))
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum AgentError {
+    /// A device this build or machine does not have.
+    #[error("{0}")]
+    Device(String),
     #[error("unknown method `{0}` (known: sac, td3, ppo, trpo)")]
     UnknownMethod(String),
     /// A hyper-parameter file or `--set` override that does not fit the method.
@@ -71,6 +144,14 @@ pub enum AgentError {
     Policy { file: String, msg: String },
     #[error("torch: {0}")]
     Torch(#[from] tch::TchError),
+}
+
+impl AgentError {
+    /// Whether the error is in the user's input (exit status 2): a method name or
+    /// hyper-parameters; a divergence, a damaged policy file or torch are not.
+    pub fn is_usage(&self) -> bool {
+        matches!(self, AgentError::UnknownMethod(_) | AgentError::Config { .. } | AgentError::Device(_))
+    }
 }
 
 /// The hyper-parameters of one method.
@@ -104,11 +185,7 @@ impl Hyper {
     /// Defaults, overridden by a table (`[sac]` of a hyper-parameter file), then by
     /// `key=value` pairs (values in TOML syntax). Unknown keys and wrong types are
     /// errors naming `source_name`.
-    pub fn resolve(
-        m: Method,
-        table: Option<(&str, &toml::Table)>,
-        sets: &[(String, String)],
-    ) -> Result<Hyper, AgentError> {
+    pub fn resolve(m: Method, table: Option<(&str, &toml::Table)>, sets: &[(String, String)]) -> Result<Hyper, AgentError> {
         let defaults = match Hyper::defaults(m) {
             Hyper::Sac(c) => toml::Value::try_from(c),
             Hyper::Td3(c) => toml::Value::try_from(c),
@@ -150,7 +227,7 @@ impl Hyper {
         Ok(h)
     }
 
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), param::ParamError> {
         match self {
             Hyper::Sac(c) => c.validate(),
             Hyper::Td3(c) => c.validate(),

@@ -104,6 +104,41 @@ impl Mlp {
 /// becomes a view of `flat`. Optimizer steps, gradient norms and polyak averaging are
 /// then a handful of tensor operations in all, instead of a handful per layer (with
 /// 64-unit networks the per-operation overhead, not arithmetic, bounds an update).
+/// Twin Q networks Q1(s, a), Q2(s, a) for SAC's and TD3's clipped double-Q: ReLU MLPs
+/// with PyTorch's default initialization, in one VarStore so a target copies and
+/// polyak-averages the pair as a whole.
+pub struct TwinQ {
+    pub vs: nn::VarStore,
+    q1: Mlp,
+    q2: Mlp,
+}
+
+impl TwinQ {
+    pub fn new(device: Device, od: i64, ad: i64, hidden: &[i64]) -> TwinQ {
+        let vs = nn::VarStore::new(device);
+        let mut sizes = vec![od + ad];
+        sizes.extend(hidden);
+        sizes.push(1);
+        let q1 = Mlp::new(&(vs.root() / "q1"), &sizes, Act::Relu, false, MlpInit::Torch);
+        let q2 = Mlp::new(&(vs.root() / "q2"), &sizes, Act::Relu, false, MlpInit::Torch);
+        TwinQ { vs, q1, q2 }
+    }
+    /// Both Q values of a batch.
+    pub fn q(&self, obs: &Tensor, act: &Tensor) -> (Tensor, Tensor) {
+        let x = Tensor::cat(&[obs, act], 1);
+        (self.q1.forward(&x), self.q2.forward(&x))
+    }
+    /// Q1 alone (TD3's actor loss).
+    pub fn q1(&self, obs: &Tensor, act: &Tensor) -> Tensor {
+        self.q1.forward(&Tensor::cat(&[obs, act], 1))
+    }
+    pub fn params(&self) -> Vec<Tensor> {
+        let mut p = self.q1.params();
+        p.extend(self.q2.params());
+        p
+    }
+}
+
 pub struct FlatParams {
     pub params: Vec<Tensor>,
     pub flat: Tensor,
@@ -201,7 +236,7 @@ impl Adam {
             norm = g.norm().double_value(&[]);
             let coef = max / (norm + 1e-6);
             if coef < 1.0 {
-                g = g * coef;
+                g *= coef;
             }
         }
         self.step(&g);

@@ -41,10 +41,8 @@ pub struct Policy {
 impl Policy {
     /// From `Mlp::export` rows.
     pub fn from_export(ex: Vec<(Vec<f32>, Vec<f32>, usize, usize)>, hidden: Act, output: Output, low: &[f64], high: &[f64]) -> Policy {
-        let layers = ex
-            .into_iter()
-            .map(|(w, b, out, inp)| Layer { w: DMatrix::from_row_slice(out, inp, &w), b: DVector::from_vec(b) })
-            .collect();
+        let layers =
+            ex.into_iter().map(|(w, b, out, inp)| Layer { w: DMatrix::from_row_slice(out, inp, &w), b: DVector::from_vec(b) }).collect();
         Policy {
             layers,
             hidden,
@@ -137,9 +135,7 @@ impl Policy {
             return Err(bad("no such file (was the job trained with this famjoco, and did it finish?)".into()));
         }
         let tensors = Tensor::read_safetensors(path).map_err(|e| bad(e.to_string()))?;
-        let get = |name: &str| -> Option<Vec<f32>> {
-            tensors.iter().find(|(n, _)| n == name).map(|(_, t)| super::nets::to_vec(t))
-        };
+        let get = |name: &str| -> Option<Vec<f32>> { tensors.iter().find(|(n, _)| n == name).map(|(_, t)| super::nets::to_vec(t)) };
         let meta = get("meta").ok_or_else(|| bad("missing `meta`".into()))?;
         if meta.len() != 3 {
             return Err(bad("`meta` must hold 3 values".into()));
@@ -165,7 +161,12 @@ impl Policy {
         }
         for k in 1..layers.len() {
             if layers[k].w.ncols() != layers[k - 1].w.nrows() {
-                return Err(bad(format!("layer {k} takes {} inputs but layer {} gives {}", layers[k].w.ncols(), k - 1, layers[k - 1].w.nrows())));
+                return Err(bad(format!(
+                    "layer {k} takes {} inputs but layer {} gives {}",
+                    layers[k].w.ncols(),
+                    k - 1,
+                    layers[k - 1].w.nrows()
+                )));
             }
         }
         let low = get("action.low").ok_or_else(|| bad("missing action.low".into()))?;

@@ -8,18 +8,18 @@
 //! Rollouts run the policy mean on the host (see [`Collector`]); the update runs on
 //! libtorch in minibatches.
 
-use super::nets::{self, finite, gaussian_entropy, gaussian_log_prob, Act, Adam, FlatParams, Mlp, MlpInit};
+use super::actor_critic::{advantages, finish, standardize, ActorCritic};
+use super::nets::{finite, gaussian_entropy, gaussian_log_prob, Adam, FlatParams};
 use super::normalize::{ObsNorm, RewardNorm};
-use super::policy::{Output, Policy};
-use super::rollout::{gae, Collector, Rollout};
+use super::param::{self, ParamError};
+use super::rollout::Collector;
 use super::{AgentError, Observer, TrainSpec, Trained};
 use famjoco_sim::tasks::Env;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
-use tch::nn;
-use tch::{Device, Kind, Tensor};
+use tch::{Kind, Tensor};
 
 /// PPO hyper-parameters. Defaults are Stable-Baselines3's `PPO` for MuJoCo.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -81,108 +81,27 @@ impl Default for Config {
 }
 
 impl Config {
-    pub fn validate(&self) -> Result<(), String> {
-        if self.hidden.is_empty() || self.hidden.iter().any(|&h| h < 1) {
-            return Err(format!("hidden = {:?}: give at least one positive layer size", self.hidden));
-        }
-        if self.n_steps < 2 || self.batch_size < 2 || self.n_epochs == 0 {
-            return Err("n_steps and batch_size must be at least 2, n_epochs positive".into());
-        }
-        if !(self.lr > 0.0) || !(self.clip_range > 0.0) || !(self.max_grad_norm > 0.0) {
-            return Err("lr, clip_range and max_grad_norm must be positive".into());
-        }
-        if !(0.0..=1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.gae_lambda) {
-            return Err("gamma and gae_lambda must lie in [0, 1]".into());
-        }
-        Ok(())
+    pub fn validate(&self) -> Result<(), ParamError> {
+        param::hidden(&self.hidden)?;
+        param::at_least("n_steps", self.n_steps, 2)?;
+        param::at_least("batch_size", self.batch_size, 2)?;
+        param::at_least("n_epochs", self.n_epochs, 1)?;
+        param::positive("lr", self.lr)?;
+        param::positive("clip_range", self.clip_range)?;
+        param::positive("max_grad_norm", self.max_grad_norm)?;
+        param::unit_interval("gamma", self.gamma)?;
+        param::unit_interval("gae_lambda", self.gae_lambda)
     }
 }
 
 // ---------------------------------------------------------------- networks
-
-/// Gaussian policy (tanh MLP mean, state-independent log std) and a separate value MLP.
-pub(crate) struct ActorCritic {
-    pub vs: nn::VarStore,
-    pub pi: Mlp,
-    pub log_std: Tensor,
-    pub vf: Mlp,
-}
-
-impl ActorCritic {
-    pub fn new(device: Device, od: i64, ad: i64, hidden: &[i64], log_std_init: f64) -> ActorCritic {
-        let vs = nn::VarStore::new(device);
-        let mut pi_sizes = vec![od];
-        pi_sizes.extend(hidden);
-        let mut vf_sizes = pi_sizes.clone();
-        pi_sizes.push(ad);
-        vf_sizes.push(1);
-        // SB3's orthogonal initialization: gain 0.01 on the policy output, 1 on the value.
-        let pi = Mlp::new(&(vs.root() / "pi"), &pi_sizes, Act::Tanh, false, MlpInit::Orthogonal { out_gain: 0.01 });
-        let vf = Mlp::new(&(vs.root() / "vf"), &vf_sizes, Act::Tanh, false, MlpInit::Orthogonal { out_gain: 1.0 });
-        let log_std = vs.root().var("log_std", &[ad], nn::Init::Const(log_std_init));
-        ActorCritic { vs, pi, log_std, vf }
-    }
-
-    /// The policy mean network on the host, for rollouts and the saved policy.
-    pub fn host_policy(&self, low: &[f64], high: &[f64]) -> Policy {
-        Policy::from_export(self.pi.export(), Act::Tanh, Output::Clipped, low, high)
-    }
-
-    /// The policy's parameters: mean network, then log std.
-    pub fn policy_params(&self) -> Vec<Tensor> {
-        let mut p = self.pi.params();
-        p.push(self.log_std.shallow_clone());
-        p
-    }
-
-    pub fn std(&self) -> Vec<f32> {
-        nets::to_vec(&self.log_std.exp())
-    }
-}
+// The actor-critic is shared with TRPO: see [`super::actor_critic`].
 
 /// The clipped surrogate loss −E[min(r·A, clip(r, 1 − ε, 1 + ε)·A)].
 pub fn clipped_surrogate(ratio: &Tensor, adv: &Tensor, clip: f64) -> Tensor {
     let unclipped = adv * ratio;
     let clipped = adv * ratio.clamp(1.0 - clip, 1.0 + clip);
     -unclipped.minimum(&clipped).mean(Kind::Float)
-}
-
-/// Standardize advantages (per minibatch, as SB3 does).
-pub(crate) fn standardize(adv: &Tensor) -> Tensor {
-    if adv.size()[0] < 2 {
-        return adv.shallow_clone();
-    }
-    (adv - adv.mean(Kind::Float)) / (adv.std(true) + 1e-8)
-}
-
-/// The values of a rollout's states and bootstrap states, then GAE: (advantages,
-/// returns) as `[n, 1]` tensors. Shared with TRPO.
-pub(crate) fn advantages(ac: &ActorCritic, r: &Rollout, obs: &Tensor, gamma: f64, lambda: f64) -> (Tensor, Tensor) {
-    let dev = obs.device();
-    let (values, boot) = tch::no_grad(|| (ac.vf.forward(obs), ac.vf.forward(&r.boot_tensor(dev))));
-    let values = nets::to_vec(&values);
-    let next = r.next_values(&values, &nets::to_vec(&boot));
-    let (adv, ret) = gae(&r.rew, &values, &next, &r.end, gamma as f32, lambda as f32);
-    (nets::rows(&adv, 1, dev), nets::rows(&ret, 1, dev))
-}
-
-/// The trained deterministic policy (with the frozen observation normalization) and
-/// every tensor worth saving. Shared with TRPO.
-pub(crate) fn finish(ac: &ActorCritic, col: &Collector, low: &[f64], high: &[f64]) -> (Policy, Vec<(String, Tensor)>) {
-    let mut policy = ac.host_policy(low, high);
-    let mut state = nets::state("actor_critic", &ac.vs);
-    if let Some(n) = &col.obs_norm {
-        let (m, v) = n.frozen();
-        policy.obs_norm = Some((m, v, n.clip as f32));
-        state.push(("obs_norm/mean".into(), Tensor::from_slice(&n.rms.mean)));
-        state.push(("obs_norm/var".into(), Tensor::from_slice(&n.rms.var)));
-        state.push(("obs_norm/count".into(), Tensor::from_slice(&[n.rms.count])));
-    }
-    if let Some(n) = &col.rew_norm {
-        state.push(("reward_norm/var".into(), Tensor::from_slice(&n.rms.var)));
-        state.push(("reward_norm/count".into(), Tensor::from_slice(&[n.rms.count])));
-    }
-    (policy, state)
 }
 
 // ---------------------------------------------------------------- update
@@ -199,7 +118,18 @@ struct Stats {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn update(c: &Config, ac: &ActorCritic, opt: &mut Adam, obs: &Tensor, act: &Tensor, old_logp: &Tensor, adv: &Tensor, ret: &Tensor, rng: &mut StdRng, step: u64) -> Result<Stats, AgentError> {
+fn update(
+    c: &Config,
+    ac: &ActorCritic,
+    opt: &mut Adam,
+    obs: &Tensor,
+    act: &Tensor,
+    old_logp: &Tensor,
+    adv: &Tensor,
+    ret: &Tensor,
+    rng: &mut StdRng,
+    step: u64,
+) -> Result<Stats, AgentError> {
     let n = obs.size()[0] as usize;
     let mut idx: Vec<i64> = (0..n as i64).collect();
     let mut st = Stats::default();
@@ -208,7 +138,13 @@ fn update(c: &Config, ac: &ActorCritic, opt: &mut Adam, obs: &Tensor, act: &Tens
         // Shuffle the rollout once per epoch; minibatches are then contiguous views.
         idx.shuffle(rng);
         let perm = Tensor::from_slice(&idx).to_device(obs.device());
-        let (obs_p, act_p, lp_p, adv_p, ret_p) = (obs.index_select(0, &perm), act.index_select(0, &perm), old_logp.index_select(0, &perm), adv.index_select(0, &perm), ret.index_select(0, &perm));
+        let (obs_p, act_p, lp_p, adv_p, ret_p) = (
+            obs.index_select(0, &perm),
+            act.index_select(0, &perm),
+            old_logp.index_select(0, &perm),
+            adv.index_select(0, &perm),
+            ret.index_select(0, &perm),
+        );
         for start in (0..n).step_by(bs) {
             let len = bs.min(n - start) as i64;
             let s0 = start as i64;
@@ -231,7 +167,8 @@ fn update(c: &Config, ac: &ActorCritic, opt: &mut Adam, obs: &Tensor, act: &Tens
             st.entropy += entropy.double_value(&[]);
             let kl = tch::no_grad(|| ((&ratio - 1.0) - &log_ratio).mean(Kind::Float)).double_value(&[]);
             st.approx_kl += kl;
-            st.clip_fraction += tch::no_grad(|| (&ratio - 1.0).abs().gt(c.clip_range).to_kind(Kind::Float).mean(Kind::Float)).double_value(&[]);
+            st.clip_fraction +=
+                tch::no_grad(|| (&ratio - 1.0).abs().gt(c.clip_range).to_kind(Kind::Float).mean(Kind::Float)).double_value(&[]);
             st.n += 1.0;
             if let Some(t) = c.target_kl {
                 if kl > 1.5 * t {
@@ -247,7 +184,10 @@ fn update(c: &Config, ac: &ActorCritic, opt: &mut Adam, obs: &Tensor, act: &Tens
 
 pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Observer) -> Result<Trained, AgentError> {
     let (od, ad) = (env.obs_dim(), env.act_dim());
-    let (low, high): (Vec<f64>, Vec<f64>) = { let (l, h) = env.action_bounds(); (l.to_vec(), h.to_vec()) };
+    let (low, high): (Vec<f64>, Vec<f64>) = {
+        let (l, h) = env.action_bounds();
+        (l.to_vec(), h.to_vec())
+    };
     let dev = spec.device;
     let ac = ActorCritic::new(dev, od as i64, ad as i64, &c.hidden, c.log_std_init);
     // One optimizer over policy and value (SB3), with SB3's ε = 1e-5.
@@ -273,7 +213,17 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
         let st = update(c, &ac, &mut opt, &obs, &act, &old_logp, &adv, &ret, &mut rng, done)?;
         updates += st.n as u64;
         let k = st.n.max(1.0);
-        observer.scalars(done, &[("loss/policy", st.pg / k), ("loss/value", st.vf / k), ("entropy", st.entropy / k), ("approx_kl", st.approx_kl / k), ("clip_fraction", st.clip_fraction / k), ("std", ac.std().iter().map(|&s| s as f64).sum::<f64>() / ad as f64)]);
+        observer.scalars(
+            done,
+            &[
+                ("loss/policy", st.pg / k),
+                ("loss/value", st.vf / k),
+                ("entropy", st.entropy / k),
+                ("approx_kl", st.approx_kl / k),
+                ("clip_fraction", st.clip_fraction / k),
+                ("std", ac.std().iter().map(|&s| s as f64).sum::<f64>() / ad as f64),
+            ],
+        );
     }
 
     let (policy, state) = finish(&ac, &col, &low, &high);

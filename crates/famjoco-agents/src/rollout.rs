@@ -119,7 +119,16 @@ impl Collector {
 
     /// `n` steps with actions mean(obs) + std·ε (stored unclipped, clipped by the
     /// environment). `step0` is the number of environment steps before this rollout.
-    pub fn collect(&mut self, env: &mut Env, mean: &Policy, std: &[f32], n: usize, step0: u64, rng: &mut StdRng, observer: &mut dyn Observer) -> Result<Rollout, AgentError> {
+    pub fn collect(
+        &mut self,
+        env: &mut Env,
+        mean: &Policy,
+        std: &[f32],
+        n: usize,
+        step0: u64,
+        rng: &mut StdRng,
+        observer: &mut dyn Observer,
+    ) -> Result<Rollout, AgentError> {
         let (od, ad) = (env.obs_dim(), env.act_dim());
         let mut r = Rollout::new(n, od, ad);
         let mut act = vec![0f32; ad];

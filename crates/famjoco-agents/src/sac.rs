@@ -8,7 +8,8 @@
 //! onto the actuators' control range when stepping the environment.
 
 use super::buffer::{Batch, Replay};
-use super::nets::{self, finite, linear_params, polyak_flat, Act, Adam, FlatParams, Mlp, MlpInit};
+use super::nets::{self, finite, linear_params, polyak_flat, Act, Adam, FlatParams, Mlp, MlpInit, TwinQ};
+use super::param::{self, ParamError};
 use super::policy::{scale_unit, Output, Policy};
 use super::{check_obs, AgentError, Observer, TrainSpec, Trained};
 use famjoco_sim::tasks::Env;
@@ -75,25 +76,19 @@ impl Default for Config {
 }
 
 impl Config {
-    pub fn validate(&self) -> Result<(), String> {
-        if self.hidden.is_empty() || self.hidden.iter().any(|&h| h < 1) {
-            return Err(format!("hidden = {:?}: give at least one positive layer size", self.hidden));
-        }
-        if !(self.lr > 0.0) || !(0.0..=1.0).contains(&self.tau) || !(0.0..=1.0).contains(&self.gamma) {
-            return Err("lr must be positive, tau and gamma in [0, 1]".into());
-        }
-        if self.batch_size == 0 || self.buffer_size == 0 || self.train_freq == 0 || self.log_every == 0 {
-            return Err("batch_size, buffer_size, train_freq and log_every must be positive".into());
-        }
+    pub fn validate(&self) -> Result<(), ParamError> {
+        param::hidden(&self.hidden)?;
+        param::positive("lr", self.lr)?;
+        param::unit_interval("tau", self.tau)?;
+        param::unit_interval("gamma", self.gamma)?;
+        param::at_least("batch_size", self.batch_size, 1)?;
+        param::at_least("buffer_size", self.buffer_size, 1)?;
+        param::at_least("train_freq", self.train_freq, 1)?;
+        param::at_least("log_every", self.log_every, 1)?;
         if let Some(a) = self.alpha {
-            if !(a >= 0.0) {
-                return Err(format!("alpha = {a}: must be non-negative"));
-            }
+            param::non_negative("alpha", a)?;
         }
-        if !(self.alpha_init > 0.0) {
-            return Err(format!("alpha_init = {}: must be positive", self.alpha_init));
-        }
-        Ok(())
+        param::positive("alpha_init", self.alpha_init)
     }
 }
 
@@ -162,36 +157,6 @@ pub fn squashed_gaussian(mean: &Tensor, log_std: &Tensor, eps: &Tensor) -> (Tens
     (u.tanh(), logp)
 }
 
-/// Twin Q networks Q(s, a) and their polyak-averaged targets.
-struct Critics {
-    vs: nn::VarStore,
-    q1: Mlp,
-    q2: Mlp,
-}
-
-impl Critics {
-    fn new(device: Device, od: i64, ad: i64, c: &Config) -> Critics {
-        let vs = nn::VarStore::new(device);
-        let mut sizes = vec![od + ad];
-        sizes.extend(&c.hidden);
-        sizes.push(1);
-        let q1 = Mlp::new(&(vs.root() / "q1"), &sizes, Act::Relu, false, MlpInit::Torch);
-        let q2 = Mlp::new(&(vs.root() / "q2"), &sizes, Act::Relu, false, MlpInit::Torch);
-        Critics { vs, q1, q2 }
-    }
-
-    fn q(&self, obs: &Tensor, act: &Tensor) -> (Tensor, Tensor) {
-        let x = Tensor::cat(&[obs, act], 1);
-        (self.q1.forward(&x), self.q2.forward(&x))
-    }
-
-    fn params(&self) -> Vec<Tensor> {
-        let mut p = self.q1.params();
-        p.extend(self.q2.params());
-        p
-    }
-}
-
 // ---------------------------------------------------------------- update
 
 struct Sac<'a> {
@@ -199,8 +164,8 @@ struct Sac<'a> {
     actor_vs: nn::VarStore,
     actor: Actor,
     actor_opt: Adam,
-    critic: Critics,
-    target: Critics,
+    critic: TwinQ,
+    target: TwinQ,
     critic_opt: Adam,
     target_flat: FlatParams,
     log_alpha: Tensor,
@@ -222,8 +187,8 @@ impl<'a> Sac<'a> {
         let actor_vs = nn::VarStore::new(device);
         let actor = Actor::new(&actor_vs.root(), od, ad, c);
         let actor_opt = Adam::new(FlatParams::new(actor.params()), c.lr);
-        let critic = Critics::new(device, od, ad, c);
-        let mut target = Critics::new(device, od, ad, c);
+        let critic = TwinQ::new(device, od, ad, &c.hidden);
+        let mut target = TwinQ::new(device, od, ad, &c.hidden);
         target.vs.copy(&critic.vs)?;
         nets::set_trainable(&target.vs, false);
         // Same parameter order in both flat buffers, so polyak averaging is one lerp.
@@ -236,7 +201,20 @@ impl<'a> Sac<'a> {
             None => Some(Adam::new(FlatParams::new(vec![log_alpha.shallow_clone()]), c.lr)),
             Some(_) => None,
         };
-        Ok(Sac { c, actor_vs, actor, actor_opt, critic, target, critic_opt, target_flat, log_alpha, alpha_opt, _alpha_vs: alpha_vs, target_entropy: c.target_entropy.unwrap_or(-(ad as f64)) })
+        Ok(Sac {
+            c,
+            actor_vs,
+            actor,
+            actor_opt,
+            critic,
+            target,
+            critic_opt,
+            target_flat,
+            log_alpha,
+            alpha_opt,
+            _alpha_vs: alpha_vs,
+            target_entropy: c.target_entropy.unwrap_or(-(ad as f64)),
+        })
     }
 
     /// One gradient step on a minibatch (the order of SB3's `SAC.train`).
@@ -285,7 +263,10 @@ impl<'a> Sac<'a> {
 
 pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Observer) -> Result<Trained, AgentError> {
     let (od, ad) = (env.obs_dim(), env.act_dim());
-    let (low, high): (Vec<f64>, Vec<f64>) = { let (l, h) = env.action_bounds(); (l.to_vec(), h.to_vec()) };
+    let (low, high): (Vec<f64>, Vec<f64>) = {
+        let (l, h) = env.action_bounds();
+        (l.to_vec(), h.to_vec())
+    };
     let (lowf, highf): (Vec<f32>, Vec<f32>) = (low.iter().map(|&v| v as f32).collect(), high.iter().map(|&v| v as f32).collect());
     let mut sac = Sac::new(c, spec.device, od as i64, ad as i64)?;
     let mut rng = StdRng::seed_from_u64(spec.seed ^ 0x5ac);
@@ -323,7 +304,16 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
                 updates += 1;
                 if updates % c.log_every == 0 {
                     let alpha = sac.log_alpha.exp().double_value(&[0]);
-                    observer.scalars(step + 1, &[("loss/critic", l.critic), ("loss/actor", l.actor), ("loss/alpha", l.alpha), ("alpha", alpha), ("entropy", l.entropy)]);
+                    observer.scalars(
+                        step + 1,
+                        &[
+                            ("loss/critic", l.critic),
+                            ("loss/actor", l.actor),
+                            ("loss/alpha", l.alpha),
+                            ("alpha", alpha),
+                            ("entropy", l.entropy),
+                        ],
+                    );
                 }
             }
         }
@@ -359,10 +349,14 @@ mod tests {
 
     #[test]
     fn squashed_log_prob_matches_the_numerical_density() {
-        for &(mu, log_std, eps) in &[(0.0, 0.0, 0.3), (0.5, -1.0, -1.2), (-1.5, 0.5, 0.8), (2.0, -2.0, 1.5)] {
-            let (a, logp) = squashed_gaussian(&Tensor::from_slice(&[mu as f32]).view([1, 1]), &Tensor::from_slice(&[log_std as f32]).view([1, 1]), &Tensor::from_slice(&[eps as f32]).view([1, 1]));
+        for &(mu, log_std, eps) in &[(0.0f64, 0.0f64, 0.3f64), (0.5, -1.0, -1.2), (-1.5, 0.5, 0.8), (2.0, -2.0, 1.5)] {
+            let (a, logp) = squashed_gaussian(
+                &Tensor::from_slice(&[mu as f32]).view([1, 1]),
+                &Tensor::from_slice(&[log_std as f32]).view([1, 1]),
+                &Tensor::from_slice(&[eps as f32]).view([1, 1]),
+            );
             let a = a.double_value(&[0, 0]);
-            let want = numerical_density(a, mu, (log_std as f64).exp()).ln();
+            let want = numerical_density(a, mu, log_std.exp()).ln();
             let got = logp.double_value(&[0, 0]);
             assert!((got - want).abs() < 2e-3, "mu {mu} log_std {log_std}: {got} vs numerical {want}");
         }

@@ -8,7 +8,8 @@
 //! actuators' control range when stepping the environment.
 
 use super::buffer::{Batch, Replay};
-use super::nets::{self, finite, polyak_flat, Act, Adam, FlatParams, Mlp, MlpInit};
+use super::nets::{self, finite, polyak_flat, Act, Adam, FlatParams, Mlp, MlpInit, TwinQ};
+use super::param::{self, ParamError};
 use super::policy::{scale_unit, Output, Policy};
 use super::{check_obs, AgentError, Observer, TrainSpec, Trained};
 use famjoco_sim::tasks::Env;
@@ -64,20 +65,18 @@ impl Default for Config {
 }
 
 impl Config {
-    pub fn validate(&self) -> Result<(), String> {
-        if self.hidden.is_empty() || self.hidden.iter().any(|&h| h < 1) {
-            return Err(format!("hidden = {:?}: give at least one positive layer size", self.hidden));
-        }
-        if !(self.lr > 0.0) || !(0.0..=1.0).contains(&self.tau) || !(0.0..=1.0).contains(&self.gamma) {
-            return Err("lr must be positive, tau and gamma in [0, 1]".into());
-        }
-        if self.batch_size == 0 || self.buffer_size == 0 || self.policy_delay == 0 || self.log_every == 0 {
-            return Err("batch_size, buffer_size, policy_delay and log_every must be positive".into());
-        }
-        if !(self.exploration_noise >= 0.0 && self.target_noise >= 0.0 && self.noise_clip >= 0.0) {
-            return Err("noise parameters must be non-negative".into());
-        }
-        Ok(())
+    pub fn validate(&self) -> Result<(), ParamError> {
+        param::hidden(&self.hidden)?;
+        param::positive("lr", self.lr)?;
+        param::unit_interval("tau", self.tau)?;
+        param::unit_interval("gamma", self.gamma)?;
+        param::at_least("batch_size", self.batch_size, 1)?;
+        param::at_least("buffer_size", self.buffer_size, 1)?;
+        param::at_least("policy_delay", self.policy_delay, 1)?;
+        param::at_least("log_every", self.log_every, 1)?;
+        param::non_negative("exploration_noise", self.exploration_noise)?;
+        param::non_negative("target_noise", self.target_noise)?;
+        param::non_negative("noise_clip", self.noise_clip)
     }
 }
 
@@ -103,36 +102,6 @@ impl Actor {
     }
 }
 
-struct Critics {
-    vs: nn::VarStore,
-    q1: Mlp,
-    q2: Mlp,
-}
-
-impl Critics {
-    fn new(device: Device, od: i64, ad: i64, c: &Config) -> Critics {
-        let vs = nn::VarStore::new(device);
-        let mut sizes = vec![od + ad];
-        sizes.extend(&c.hidden);
-        sizes.push(1);
-        let q1 = Mlp::new(&(vs.root() / "q1"), &sizes, Act::Relu, false, MlpInit::Torch);
-        let q2 = Mlp::new(&(vs.root() / "q2"), &sizes, Act::Relu, false, MlpInit::Torch);
-        Critics { vs, q1, q2 }
-    }
-    fn q(&self, obs: &Tensor, act: &Tensor) -> (Tensor, Tensor) {
-        let x = Tensor::cat(&[obs, act], 1);
-        (self.q1.forward(&x), self.q2.forward(&x))
-    }
-    fn q1(&self, obs: &Tensor, act: &Tensor) -> Tensor {
-        self.q1.forward(&Tensor::cat(&[obs, act], 1))
-    }
-    fn params(&self) -> Vec<Tensor> {
-        let mut p = self.q1.params();
-        p.extend(self.q2.params());
-        p
-    }
-}
-
 /// Target policy smoothing: μ'(s') plus noise clipped to ±`noise_clip`, clipped back
 /// into the action box [−1, 1]. `noise` is the unclipped Gaussian sample.
 pub fn smoothed_target_action(mu_next: &Tensor, noise: &Tensor, noise_clip: f64) -> Tensor {
@@ -147,8 +116,8 @@ struct Td3<'a> {
     actor_target: Actor,
     actor_opt: Adam,
     actor_target_flat: FlatParams,
-    critic: Critics,
-    critic_target: Critics,
+    critic: TwinQ,
+    critic_target: TwinQ,
     critic_opt: Adam,
     critic_target_flat: FlatParams,
     last_actor_loss: f64,
@@ -160,8 +129,8 @@ impl<'a> Td3<'a> {
         let mut actor_target = Actor::new(device, od, ad, c);
         actor_target.vs.copy(&actor.vs)?;
         nets::set_trainable(&actor_target.vs, false);
-        let critic = Critics::new(device, od, ad, c);
-        let mut critic_target = Critics::new(device, od, ad, c);
+        let critic = TwinQ::new(device, od, ad, &c.hidden);
+        let mut critic_target = TwinQ::new(device, od, ad, &c.hidden);
         critic_target.vs.copy(&critic.vs)?;
         nets::set_trainable(&critic_target.vs, false);
         // Same parameter order in source and target buffers: polyak averaging is one lerp.
@@ -169,7 +138,18 @@ impl<'a> Td3<'a> {
         let actor_target_flat = FlatParams::new(actor_target.net.params());
         let critic_opt = Adam::new(FlatParams::new(critic.params()), c.lr);
         let critic_target_flat = FlatParams::new(critic_target.params());
-        Ok(Td3 { c, actor, actor_target, actor_opt, actor_target_flat, critic, critic_target, critic_opt, critic_target_flat, last_actor_loss: f64::NAN })
+        Ok(Td3 {
+            c,
+            actor,
+            actor_target,
+            actor_opt,
+            actor_target_flat,
+            critic,
+            critic_target,
+            critic_opt,
+            critic_target_flat,
+            last_actor_loss: f64::NAN,
+        })
     }
 
     /// One critic update, and every `policy_delay`-th update the actor and the targets.
@@ -186,7 +166,7 @@ impl<'a> Td3<'a> {
         self.critic_opt.minimize(&critic_loss, false, None);
         let critic_v = finite("critic loss", step, &critic_loss)?;
 
-        if n_update % c.policy_delay == 0 {
+        if n_update.is_multiple_of(c.policy_delay) {
             // Only the actor's gradients are computed through Q1.
             let actor_loss = -self.critic.q1(&b.obs, &self.actor.mu(&b.obs)).mean(Kind::Float);
             self.actor_opt.minimize(&actor_loss, false, None);
@@ -207,7 +187,10 @@ impl<'a> Td3<'a> {
 
 pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Observer) -> Result<Trained, AgentError> {
     let (od, ad) = (env.obs_dim(), env.act_dim());
-    let (low, high): (Vec<f64>, Vec<f64>) = { let (l, h) = env.action_bounds(); (l.to_vec(), h.to_vec()) };
+    let (low, high): (Vec<f64>, Vec<f64>) = {
+        let (l, h) = env.action_bounds();
+        (l.to_vec(), h.to_vec())
+    };
     let (lowf, highf): (Vec<f32>, Vec<f32>) = (low.iter().map(|&v| v as f32).collect(), high.iter().map(|&v| v as f32).collect());
     let mut td3 = Td3::new(c, spec.device, od as i64, ad as i64)?;
     let mut rng = StdRng::seed_from_u64(spec.seed ^ 0x7d3);

@@ -6,9 +6,10 @@
 //! surrogate and respect the bound, and a separately trained value function. GAE and
 //! the observation / reward normalization are PPO's.
 
+use super::actor_critic::{advantages, finish, standardize, ActorCritic};
 use super::nets::{finite, gaussian_log_prob, Adam, FlatParams};
 use super::normalize::{ObsNorm, RewardNorm};
-use super::ppo::{advantages, finish, ActorCritic};
+use super::param::{self, ParamError};
 use super::rollout::Collector;
 use super::{AgentError, Observer, TrainSpec, Trained};
 use famjoco_sim::tasks::Env;
@@ -75,20 +76,16 @@ impl Default for Config {
 }
 
 impl Config {
-    pub fn validate(&self) -> Result<(), String> {
-        if self.hidden.is_empty() || self.hidden.iter().any(|&h| h < 1) {
-            return Err(format!("hidden = {:?}: give at least one positive layer size", self.hidden));
-        }
-        if self.n_steps < 2 || self.cg_iters == 0 || self.line_search_max_iter == 0 || self.vf_batch_size == 0 {
-            return Err("n_steps ≥ 2; cg_iters, line_search_max_iter and vf_batch_size positive".into());
-        }
-        if !(self.target_kl > 0.0) || !(self.cg_damping >= 0.0) || !(self.vf_lr > 0.0) {
-            return Err("target_kl and vf_lr must be positive, cg_damping non-negative".into());
-        }
-        if !(self.line_search_shrink > 0.0 && self.line_search_shrink < 1.0) {
-            return Err(format!("line_search_shrink = {}: must lie in (0, 1)", self.line_search_shrink));
-        }
-        Ok(())
+    pub fn validate(&self) -> Result<(), ParamError> {
+        param::hidden(&self.hidden)?;
+        param::at_least("n_steps", self.n_steps, 2)?;
+        param::at_least("cg_iters", self.cg_iters, 1)?;
+        param::at_least("line_search_max_iter", self.line_search_max_iter, 1)?;
+        param::at_least("vf_batch_size", self.vf_batch_size, 1)?;
+        param::positive("target_kl", self.target_kl)?;
+        param::non_negative("cg_damping", self.cg_damping)?;
+        param::positive("vf_lr", self.vf_lr)?;
+        param::open_unit_interval("line_search_shrink", self.line_search_shrink)
     }
 }
 
@@ -140,7 +137,7 @@ impl Flat {
     }
     fn set(&self, x: &Tensor) {
         tch::no_grad(|| {
-            let _ = self.0.flat.shallow_clone().copy_(x);
+            self.0.flat.shallow_clone().copy_(x);
         });
     }
     fn grad(&self, y: &Tensor, create_graph: bool) -> Tensor {
@@ -161,7 +158,15 @@ struct StepStats {
     accepted: bool,
 }
 
-fn policy_step(c: &Config, ac: &ActorCritic, flat: &Flat, obs: &Tensor, act: &Tensor, adv: &Tensor, step: u64) -> Result<StepStats, AgentError> {
+fn policy_step(
+    c: &Config,
+    ac: &ActorCritic,
+    flat: &Flat,
+    obs: &Tensor,
+    act: &Tensor,
+    adv: &Tensor,
+    step: u64,
+) -> Result<StepStats, AgentError> {
     let (old_mean, old_log_std, old_logp) = tch::no_grad(|| {
         let m = ac.pi.forward(obs);
         let lp = gaussian_log_prob(&m, &ac.log_std, act);
@@ -207,7 +212,10 @@ fn policy_step(c: &Config, ac: &ActorCritic, flat: &Flat, obs: &Tensor, act: &Te
 
 pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Observer) -> Result<Trained, AgentError> {
     let (od, ad) = (env.obs_dim(), env.act_dim());
-    let (low, high): (Vec<f64>, Vec<f64>) = { let (l, h) = env.action_bounds(); (l.to_vec(), h.to_vec()) };
+    let (low, high): (Vec<f64>, Vec<f64>) = {
+        let (l, h) = env.action_bounds();
+        (l.to_vec(), h.to_vec())
+    };
     let dev = spec.device;
     let ac = ActorCritic::new(dev, od as i64, ad as i64, &c.hidden, c.log_std_init);
     let flat = Flat(FlatParams::new(ac.policy_params()));
@@ -229,7 +237,7 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
         let (obs, act) = (r.obs_tensor(dev), r.act_tensor(dev));
         let (mut adv, ret) = advantages(&ac, &r, &obs, c.gamma, c.gae_lambda);
         if c.normalize_advantage {
-            adv = super::ppo::standardize(&adv);
+            adv = standardize(&adv);
         }
         let st = policy_step(c, &ac, &flat, &obs, &act, &adv, done)?;
 
@@ -248,7 +256,16 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
             }
         }
         updates += 1;
-        observer.scalars(done, &[("loss/value", vf_loss_sum / vf_n.max(1.0)), ("surrogate_improvement", st.improve), ("approx_kl", st.kl), ("step_accepted", if st.accepted { 1.0 } else { 0.0 }), ("std", ac.std().iter().map(|&s| s as f64).sum::<f64>() / ad as f64)]);
+        observer.scalars(
+            done,
+            &[
+                ("loss/value", vf_loss_sum / vf_n.max(1.0)),
+                ("surrogate_improvement", st.improve),
+                ("approx_kl", st.kl),
+                ("step_accepted", if st.accepted { 1.0 } else { 0.0 }),
+                ("std", ac.std().iter().map(|&s| s as f64).sum::<f64>() / ad as f64),
+            ],
+        );
     }
 
     let (policy, state) = finish(&ac, &col, &low, &high);

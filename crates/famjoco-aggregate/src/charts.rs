@@ -29,7 +29,8 @@ fn font() -> Result<(), String> {
         let bytes = std::fs::read(FONT_PATH)
             .map_err(|e| format!("{FONT_PATH}: {e} (install Debian's fonts-dejavu-core; the setup script does)"))?;
         let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-        plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).map_err(|_| format!("{FONT_PATH}: not a usable TrueType font"))
+        plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
+            .map_err(|_| format!("{FONT_PATH}: not a usable TrueType font"))
     })
     .clone()
 }
@@ -47,7 +48,6 @@ fn colour(i: usize) -> RGBColor {
     ];
     C[i % C.len()]
 }
-
 
 /// Draw with `f` into `stem.svg` and `stem.png` (each written to a temp file, then renamed).
 fn render(stem: &Path, size: (u32, u32), f: &dyn Fn(Area) -> Result<(), DynErr>) -> Result<Vec<PathBuf>, ChartError> {
@@ -104,11 +104,23 @@ macro_rules! on_area {
 }
 
 /// Weighted performance profiles, one curve per method with its bootstrap band.
-pub fn profile_chart(stem: &Path, family: &str, metric: &str, direction: Direction, profiles: &[Profile]) -> Result<Vec<PathBuf>, ChartError> {
+pub fn profile_chart(
+    stem: &Path,
+    family: &str,
+    metric: &str,
+    direction: Direction,
+    profiles: &[Profile],
+) -> Result<Vec<PathBuf>, ChartError> {
     render(stem, (900, 560), &|area| on_area!(area, |root| draw_profiles(&root, family, metric, direction, profiles)))
 }
 
-fn draw_profiles<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, family: &str, metric: &str, direction: Direction, profiles: &[Profile]) -> Result<(), DynErr>
+fn draw_profiles<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    family: &str,
+    metric: &str,
+    direction: Direction,
+    profiles: &[Profile],
+) -> Result<(), DynErr>
 where
     DB::ErrorType: 'static,
 {
@@ -158,12 +170,28 @@ where
 /// score bin (SPEC §5: each point weighs p_i), the number of points on each bar, and
 /// the family's failure threshold.
 #[allow(clippy::too_many_arguments)]
-pub fn histogram_chart(stem: &Path, family: &str, metric: &str, direction: Direction, failure: f64, methods: &[String], hists: &[Histogram]) -> Result<Vec<PathBuf>, ChartError> {
+pub fn histogram_chart(
+    stem: &Path,
+    family: &str,
+    metric: &str,
+    direction: Direction,
+    failure: f64,
+    methods: &[String],
+    hists: &[Histogram],
+) -> Result<Vec<PathBuf>, ChartError> {
     let h = 120 + 220 * methods.len() as u32;
     render(stem, (900, h), &|area| on_area!(area, |root| draw_histograms(&root, family, metric, direction, failure, methods, hists)))
 }
 
-fn draw_histograms<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, family: &str, metric: &str, direction: Direction, failure: f64, methods: &[String], hists: &[Histogram]) -> Result<(), DynErr>
+fn draw_histograms<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    family: &str,
+    metric: &str,
+    direction: Direction,
+    failure: f64,
+    methods: &[String],
+    hists: &[Histogram],
+) -> Result<(), DynErr>
 where
     DB::ErrorType: 'static,
 {
@@ -192,10 +220,16 @@ where
             .axis_desc_style(("sans-serif", 15))
             .draw()?;
         let c = colour(i);
-        chart.draw_series(h.mass.iter().enumerate().map(|(b, w)| Rectangle::new([(h.edges[b], 0.0), (h.edges[b + 1], *w)], c.mix(0.75).filled())))?;
+        chart.draw_series(
+            h.mass.iter().enumerate().map(|(b, w)| Rectangle::new([(h.edges[b], 0.0), (h.edges[b + 1], *w)], c.mix(0.75).filled())),
+        )?;
         chart.draw_series(h.count.iter().enumerate().filter(|(_, n)| **n > 0).map(|(b, n)| {
             let x = (h.edges[b] + h.edges[b + 1]) / 2.0;
-            Text::new(format!("{n}"), (x, h.mass[b] + ymax * 0.02), TextStyle::from(("sans-serif", 12).into_font()).pos(Pos::new(HPos::Center, VPos::Bottom)))
+            Text::new(
+                format!("{n}"),
+                (x, h.mass[b] + ymax * 0.02),
+                TextStyle::from(("sans-serif", 12).into_font()).pos(Pos::new(HPos::Center, VPos::Bottom)),
+            )
         }))?;
         chart
             .draw_series(LineSeries::new(vec![(failure, 0.0), (failure, ymax)], RED.stroke_width(2)))?
@@ -214,90 +248,130 @@ where
 
 /// Sensitivity: estimate vs budget (log x) with a ±std band per selection method and
 /// the ground-truth line; one panel per RL method; original importance only.
-pub fn sensitivity_chart(stem: &Path, family: &str, n_points: usize, direction: Direction, methods: &[String], rows: &[SensRow]) -> Result<Vec<PathBuf>, ChartError> {
+pub fn sensitivity_chart(
+    stem: &Path,
+    family: &str,
+    n_points: usize,
+    direction: Direction,
+    methods: &[String],
+    rows: &[SensRow],
+) -> Result<Vec<PathBuf>, ChartError> {
     let h = 120 + 260 * methods.len() as u32;
     render(stem, (900, h), &|area| on_area!(area, |root| draw_sensitivity(&root, family, n_points, direction, methods, rows)))
 }
 
-fn draw_sensitivity<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, family: &str, n_points: usize, direction: Direction, methods: &[String], rows: &[SensRow]) -> Result<(), DynErr>
+fn draw_sensitivity<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    family: &str,
+    n_points: usize,
+    direction: Direction,
+    methods: &[String],
+    rows: &[SensRow],
+) -> Result<(), DynErr>
 where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE)?;
-    let root = root.titled(&format!("Budgeted estimates of E_R — {family} ({n_points} scored points, original importance)"), ("sans-serif", 20))?;
+    let root =
+        root.titled(&format!("Budgeted estimates of E_R — {family} ({n_points} scored points, original importance)"), ("sans-serif", 20))?;
     let rows_of = root.split_evenly((methods.len(), 1));
     for (row, m) in rows_of.iter().zip(methods) {
         let (left, right) = row.split_horizontally(row.dim_in_pixel().0 as i32 * 58 / 100);
         let mine: Vec<&SensRow> = rows.iter().filter(|r| &r.method == m && r.weighting == Weighting::Original).collect();
-        let truth = mine.first().map(|r| r.truth).unwrap_or(0.0);
-        let ylo = mine.iter().map(|r| r.mean - r.std).fold(truth, f64::min);
-        let yhi = mine.iter().map(|r| r.mean + r.std).fold(truth, f64::max);
-        let pad = ((yhi - ylo) * 0.08).max(1e-3);
         let kmax = mine.iter().map(|r| r.budget).max().unwrap_or(1).max(2) as f64;
         let kmin = mine.iter().map(|r| r.budget).min().unwrap_or(1).max(1) as f64;
-        let mut budgets: Vec<usize> = mine.iter().map(|r| r.budget).collect();
-        budgets.sort_unstable();
-        budgets.dedup();
-        let xr = || (kmin / 1.5..kmax * 1.5).log_scale();
-        let mut chart = ChartBuilder::on(&left)
-            .margin(10)
-            .caption(format!("{m}: estimate vs E_R = {truth:.4} (black); band ± std"), ("sans-serif", 15))
-            .x_label_area_size(44)
-            .y_label_area_size(70)
-            .build_cartesian_2d(xr(), (ylo - pad)..(yhi + pad))?;
-        chart
-            .configure_mesh()
-            .x_desc("number of points K (log scale)")
-            .x_labels(12)
-            .x_label_formatter(&|x| format!("{x:.0}"))
-            .y_desc(format!("estimate of E_R ({})", direction.word()))
-            .label_style(("sans-serif", 12))
-            .axis_desc_style(("sans-serif", 14))
-            .draw()?;
-        chart.draw_series(LineSeries::new(vec![(kmin / 1.5, truth), (kmax * 1.5, truth)], BLACK.stroke_width(2)))?;
-        for (si, sel) in SelMethod::ALL.iter().enumerate() {
-            let mut pts: Vec<&&SensRow> = mine.iter().filter(|r| r.selection == *sel).collect();
-            pts.sort_by_key(|r| r.budget);
-            let c = colour(si);
-            let mut band: Vec<(f64, f64)> = pts.iter().map(|r| (r.budget as f64, r.mean + r.std)).collect();
-            band.extend(pts.iter().rev().map(|r| (r.budget as f64, r.mean - r.std)));
-            chart.draw_series(std::iter::once(Polygon::new(band, c.mix(0.12))))?;
-            chart.draw_series(LineSeries::new(pts.iter().map(|r| (r.budget as f64, r.mean)), c.stroke_width(2)))?;
-            chart.draw_series(pts.iter().map(|r| Circle::new((r.budget as f64, r.mean), 3, c.filled())))?;
-        }
-        // The reported metric, in its own panel, with the legend (errors fall with K,
-        // so the upper right is free).
-        let emax = mine.iter().map(|r| r.abs_error).fold(0.0, f64::max).max(1e-6) * 1.1;
-        let mut err = ChartBuilder::on(&right)
-            .margin(10)
-            .caption("mean absolute error |estimate − E_R|", ("sans-serif", 15))
-            .x_label_area_size(44)
-            .y_label_area_size(64)
-            .build_cartesian_2d(xr(), 0.0..emax)?;
-        err.configure_mesh()
-            .x_desc("number of points K (log scale)")
-            .x_labels(12)
-            .x_label_formatter(&|x| format!("{x:.0}"))
-            .y_desc("mean abs error")
-            .y_label_formatter(&|y| if emax < 0.01 { format!("{y:.1e}") } else { format!("{y:.3}") })
-            .label_style(("sans-serif", 12))
-            .axis_desc_style(("sans-serif", 14))
-            .draw()?;
-        for (si, sel) in SelMethod::ALL.iter().enumerate() {
-            let mut pts: Vec<&&SensRow> = mine.iter().filter(|r| r.selection == *sel).collect();
-            pts.sort_by_key(|r| r.budget);
-            let c = colour(si);
-            err.draw_series(LineSeries::new(pts.iter().map(|r| (r.budget as f64, r.abs_error)), c.stroke_width(2)))?
-                .label(sel.name().to_uppercase())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(2)));
-            err.draw_series(pts.iter().map(|r| Circle::new((r.budget as f64, r.abs_error), 3, c.filled())))?;
-        }
-        err.configure_series_labels()
-            .label_font(("sans-serif", 13))
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()?;
+        let ks = (kmin / 1.5, kmax * 1.5);
+        draw_estimates(&left, m, direction, &mine, ks)?;
+        draw_errors(&right, &mine, ks)?;
     }
+    Ok(())
+}
+
+/// One selection method's rows of `rows`, by budget.
+fn by_budget<'a>(rows: &[&'a SensRow], sel: SelMethod) -> Vec<&'a SensRow> {
+    let mut pts: Vec<&SensRow> = rows.iter().copied().filter(|r| r.selection == sel).collect();
+    pts.sort_by_key(|r| r.budget);
+    pts
+}
+
+/// The estimates of one method against its E_R, with ± std bands, over K in `ks`.
+fn draw_estimates<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    m: &str,
+    direction: Direction,
+    mine: &[&SensRow],
+    ks: (f64, f64),
+) -> Result<(), DynErr>
+where
+    DB::ErrorType: 'static,
+{
+    let truth = mine.first().map(|r| r.truth).unwrap_or(0.0);
+    let ylo = mine.iter().map(|r| r.mean - r.std).fold(truth, f64::min);
+    let yhi = mine.iter().map(|r| r.mean + r.std).fold(truth, f64::max);
+    let pad = ((yhi - ylo) * 0.08).max(1e-3);
+    let mut chart = ChartBuilder::on(area)
+        .margin(10)
+        .caption(format!("{m}: estimate vs E_R = {truth:.4} (black); band ± std"), ("sans-serif", 15))
+        .x_label_area_size(44)
+        .y_label_area_size(70)
+        .build_cartesian_2d((ks.0..ks.1).log_scale(), (ylo - pad)..(yhi + pad))?;
+    chart
+        .configure_mesh()
+        .x_desc("number of points K (log scale)")
+        .x_labels(12)
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_desc(format!("estimate of E_R ({})", direction.word()))
+        .label_style(("sans-serif", 12))
+        .axis_desc_style(("sans-serif", 14))
+        .draw()?;
+    chart.draw_series(LineSeries::new(vec![(ks.0, truth), (ks.1, truth)], BLACK.stroke_width(2)))?;
+    for (si, sel) in SelMethod::ALL.iter().enumerate() {
+        let pts = by_budget(mine, *sel);
+        let c = colour(si);
+        let mut band: Vec<(f64, f64)> = pts.iter().map(|r| (r.budget as f64, r.mean + r.std)).collect();
+        band.extend(pts.iter().rev().map(|r| (r.budget as f64, r.mean - r.std)));
+        chart.draw_series(std::iter::once(Polygon::new(band, c.mix(0.12))))?;
+        chart.draw_series(LineSeries::new(pts.iter().map(|r| (r.budget as f64, r.mean)), c.stroke_width(2)))?;
+        chart.draw_series(pts.iter().map(|r| Circle::new((r.budget as f64, r.mean), 3, c.filled())))?;
+    }
+    Ok(())
+}
+
+/// The reported metric, the mean absolute error, in its own panel with the legend
+/// (errors fall with K, so the upper right is free).
+fn draw_errors<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, mine: &[&SensRow], ks: (f64, f64)) -> Result<(), DynErr>
+where
+    DB::ErrorType: 'static,
+{
+    let emax = mine.iter().map(|r| r.abs_error).fold(0.0, f64::max).max(1e-6) * 1.1;
+    let mut err = ChartBuilder::on(area)
+        .margin(10)
+        .caption("mean absolute error |estimate − E_R|", ("sans-serif", 15))
+        .x_label_area_size(44)
+        .y_label_area_size(64)
+        .build_cartesian_2d((ks.0..ks.1).log_scale(), 0.0..emax)?;
+    err.configure_mesh()
+        .x_desc("number of points K (log scale)")
+        .x_labels(12)
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_desc("mean abs error")
+        .y_label_formatter(&|y| if emax < 0.01 { format!("{y:.1e}") } else { format!("{y:.3}") })
+        .label_style(("sans-serif", 12))
+        .axis_desc_style(("sans-serif", 14))
+        .draw()?;
+    for (si, sel) in SelMethod::ALL.iter().enumerate() {
+        let pts = by_budget(mine, *sel);
+        let c = colour(si);
+        err.draw_series(LineSeries::new(pts.iter().map(|r| (r.budget as f64, r.abs_error)), c.stroke_width(2)))?
+            .label(sel.name().to_uppercase())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(2)));
+        err.draw_series(pts.iter().map(|r| Circle::new((r.budget as f64, r.abs_error), 3, c.filled())))?;
+    }
+    err.configure_series_labels()
+        .label_font(("sans-serif", 13))
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()?;
     Ok(())
 }

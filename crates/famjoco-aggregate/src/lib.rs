@@ -15,6 +15,7 @@
 pub mod charts;
 pub mod profile;
 pub mod report;
+pub mod results;
 pub mod select;
 pub mod sensitivity;
 pub mod stats;
@@ -31,14 +32,21 @@ pub enum TableError {
     Row { file: String, row: usize, msg: String },
 }
 
+impl TableError {
+    /// Whether the error is in the user's input (exit status 2): always, a score table is the user's.
+    pub fn is_usage(&self) -> bool {
+        true
+    }
+}
+
 /// One job's score as `famjoco run` records it (`records/*.json` in a results dir).
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct ScoreRecord {
     pub point: usize,
     pub method: String,
     pub seed: u64,
-    /// `ok`, `diverged` or `failed`; only `ok` records carry a usable score.
-    pub status: String,
+    /// Only `ok` records carry a usable score.
+    pub status: results::JobStatus,
     /// The family's score metric (raw) of the final evaluation.
     pub score_raw: Option<f64>,
     /// The point's context, checked against the family.
@@ -159,6 +167,24 @@ impl ScoreTable {
     }
 
     /// Keep only the named methods, in that order; each must have rows.
+    /// Estimate from a selection instead of the whole family: the importance becomes
+    /// the selection's weights (SPEC §3). Returns a description of the estimate.
+    pub fn use_selection(&mut self, sel: &select::SelectionFile, path: &Path) -> String {
+        let mut p = vec![0.0; self.family.points.len()];
+        for c in sel.chosen() {
+            p[c.id] += c.weight;
+        }
+        self.importance = p;
+        format!(
+            "selection {} of {} points (budget {}, {} seeds per point; {})",
+            sel.method.name().to_uppercase(),
+            sel.points.len(),
+            sel.budget,
+            sel.seeds_per_point,
+            path.display()
+        )
+    }
+
     pub fn restrict(&mut self, methods: &[String]) -> Result<(), TableError> {
         let mut scores = Vec::new();
         let mut raw = Vec::new();
@@ -182,33 +208,9 @@ impl ScoreTable {
     pub fn from_csv(family: Family, path: &Path) -> Result<ScoreTable, TableError> {
         let file = path.display().to_string();
         let bad = |msg: String| TableError::Bad { file: file.clone(), msg };
-        let mut rdr = csv::ReaderBuilder::new()
-            .trim(csv::Trim::All)
-            .from_path(path)
-            .map_err(|e| bad(format!("cannot read: {e}")))?;
+        let mut rdr = csv::ReaderBuilder::new().trim(csv::Trim::All).from_path(path).map_err(|e| bad(format!("cannot read: {e}")))?;
         let head: Vec<String> = rdr.headers().map_err(|e| bad(format!("bad header: {e}")))?.iter().map(String::from).collect();
-        if let Some((j, h)) = head.iter().enumerate().find(|(j, h)| head[..*j].contains(h)) {
-            let first = head.iter().position(|x| x == h).unwrap_or(0);
-            return Err(bad(format!("column `{h}` appears twice in the header (columns {} and {})", first + 1, j + 1)));
-        }
-        let col = |name: &str| head.iter().position(|h| h == name);
-        let expected = "point, method, seed, score[, importance][, one column per feature]";
-        let need = |name: &str| col(name).ok_or_else(|| bad(format!("missing column `{name}` (columns: {expected})")));
-        let (cp, cm, cs, cv) = (need("point")?, need("method")?, need("seed")?, need("score")?);
-        let ci = col("importance");
-        let feature_cols: Vec<(usize, usize)> = family
-            .features
-            .iter()
-            .enumerate()
-            .filter_map(|(k, f)| col(&f.name).map(|c| (k, c)))
-            .collect();
-        for h in &head {
-            let known = ["point", "method", "seed", "score", "importance"].contains(&h.as_str()) || family.features.iter().any(|f| &f.name == h);
-            if !known {
-                return Err(bad(format!("unknown column `{h}` (columns: {expected}; features of `{}`: {})", family.name,
-                    family.features.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", "))));
-            }
-        }
+        let cols = Columns::of(head, &family).map_err(&bad)?;
         let mut table = ScoreTable::new(family, &file);
         let n = table.family.points.len();
         let mut imp: Vec<Option<f64>> = vec![None; n];
@@ -217,51 +219,24 @@ impl ScoreTable {
             let row = r + 2; // 1-based, after the header
             let rowerr = |msg: String| TableError::Row { file: file.clone(), row, msg };
             let rec = rec.map_err(|e| rowerr(e.to_string()))?;
-            let get = |c: usize| rec.get(c).unwrap_or("");
-            let point: usize = get(cp).parse().map_err(|_| rowerr(format!("point `{}` is not a point id", get(cp))))?;
-            if point >= n {
-                return Err(rowerr(format!("unknown point id `{point}` (family `{}` has ids 0..={})", table.family.name, n - 1)));
-            }
-            let method = get(cm).to_string();
-            if method.is_empty() {
-                return Err(rowerr("empty method".into()));
-            }
-            let seed: u64 = get(cs).parse().map_err(|_| rowerr(format!("seed `{}` is not a non-negative integer", get(cs))))?;
-            let score: f64 = get(cv).parse().map_err(|_| rowerr(format!("score `{}` is not a number", get(cv))))?;
-            if !score.is_finite() {
-                return Err(rowerr(format!("score `{}` is not a finite number", get(cv))));
-            }
-            for &(k, c) in &feature_cols {
-                let v: f64 = get(c).parse().map_err(|_| rowerr(format!("{} `{}` is not a number", head[c], get(c))))?;
-                if !v.is_finite() {
-                    return Err(rowerr(format!("{} `{}` is not a finite number", head[c], get(c))));
-                }
-                let want = table.family.points[point].context[k];
-                if (v - want).abs() > 1e-9 * (1.0 + want.abs()) {
-                    return Err(rowerr(format!("{} = {v} but point {point} of family `{}` has {} = {want}", head[c], table.family.name, head[c])));
-                }
-            }
-            if let Some(c) = ci {
-                let w: f64 = get(c).parse().map_err(|_| rowerr(format!("importance `{}` is not a number", get(c))))?;
-                if !(w.is_finite() && w >= 0.0) {
-                    return Err(rowerr(format!("importance `{}` must be a finite number >= 0", get(c))));
-                }
-                match imp[point] {
+            let x = cols.row(&rec, &table.family).map_err(rowerr)?;
+            if let Some(w) = x.importance {
+                match imp[x.point] {
                     Some(prev) if prev != w => {
-                        return Err(rowerr(format!("importance {w} of point {point} differs from {prev} on an earlier row")))
+                        return Err(rowerr(format!("importance {w} of point {} differs from {prev} on an earlier row", x.point)))
                     }
-                    _ => imp[point] = Some(w),
+                    _ => imp[x.point] = Some(w),
                 }
             }
-            if let Some(prev) = seen.insert((point, method.clone(), seed), row) {
-                return Err(rowerr(format!("repeats (point {point}, method {method}, seed {seed}) of row {prev}")));
+            if let Some(prev) = seen.insert((x.point, x.method.clone(), x.seed), row) {
+                return Err(rowerr(format!("repeats (point {}, method {}, seed {}) of row {prev}", x.point, x.method, x.seed)));
             }
-            table.push_raw(&method, point, score);
+            table.push_raw(&x.method, x.point, x.score);
         }
         if table.methods.is_empty() {
             return Err(bad("the table has no rows".into()));
         }
-        if ci.is_some() {
+        if cols.importance.is_some() {
             // Points without rows keep importance 0 only if the column gives none.
             let p: Vec<f64> = imp.iter().map(|w| w.unwrap_or(0.0)).collect();
             let sum: f64 = p.iter().sum();
@@ -277,13 +252,8 @@ impl ScoreTable {
     pub fn from_results(family: Family, dir: &Path) -> Result<ScoreTable, TableError> {
         let file = dir.display().to_string();
         let bad = |msg: String| TableError::Bad { file: file.clone(), msg };
-        let rec_dir = dir.join("records");
-        let mut paths: Vec<_> = std::fs::read_dir(&rec_dir)
-            .map_err(|e| bad(format!("cannot read {}: {e}", rec_dir.display())))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().is_some_and(|x| x == "json"))
-            .collect();
-        paths.sort();
+        let layout = results::Layout::new(dir);
+        let paths = layout.record_files().map_err(|e| bad(format!("cannot read {}: {e}", layout.records_dir().display())))?;
         let mut table = ScoreTable::new(family, &file);
         let mut by_key: BTreeMap<(usize, String, u64), f64> = BTreeMap::new();
         for p in &paths {
@@ -292,7 +262,7 @@ impl ScoreTable {
             let r: ScoreRecord = serde_json::from_str(&text).map_err(|e| TableError::Bad { file: pf.clone(), msg: damaged_record(&e) })?;
             // A record lives under its job's key and nowhere else: a copy under another
             // name would count the same seed twice, or one of the two would silently win.
-            let key = format!("p{:04}-{}-s{}", r.point, r.method, r.seed);
+            let key = results::job_key(r.point, &r.method, r.seed);
             if p.file_stem().and_then(|s| s.to_str()) != Some(key.as_str()) {
                 return Err(TableError::Bad {
                     file: pf.clone(),
@@ -307,13 +277,19 @@ impl ScoreTable {
             if point.context != r.context {
                 return Err(TableError::Bad {
                     file: pf.clone(),
-                    msg: format!("point {} has context {:?} in the record but {:?} in the family: the family file changed", r.point, r.context, point.context),
+                    msg: format!(
+                        "point {} has context {:?} in the record but {:?} in the family: the family file changed",
+                        r.point, r.context, point.context
+                    ),
                 });
             }
-            if r.status != "ok" {
+            if r.status != results::JobStatus::Ok {
                 continue;
             }
-            let raw = r.score_raw.filter(|s| s.is_finite()).ok_or_else(|| TableError::Bad { file: pf.clone(), msg: "status ok without a finite score_raw".into() })?;
+            let raw = r
+                .score_raw
+                .filter(|s| s.is_finite())
+                .ok_or_else(|| TableError::Bad { file: pf.clone(), msg: "status ok without a finite score_raw".into() })?;
             by_key.insert((r.point, r.method, r.seed), raw);
         }
         for ((point, method, _), raw) in by_key {
@@ -323,6 +299,97 @@ impl ScoreTable {
             return Err(bad("no finished (status ok) records".into()));
         }
         Ok(table)
+    }
+}
+
+/// The columns of a CSV score table.
+struct Columns {
+    head: Vec<String>,
+    point: usize,
+    method: usize,
+    seed: usize,
+    score: usize,
+    importance: Option<usize>,
+    /// (feature index, column) of the feature columns present.
+    features: Vec<(usize, usize)>,
+}
+
+/// One row of a CSV score table, checked against the family.
+struct CsvRow {
+    point: usize,
+    method: String,
+    seed: u64,
+    score: f64,
+    importance: Option<f64>,
+}
+
+impl Columns {
+    /// The header: no column twice, the four required ones, nothing unknown.
+    fn of(head: Vec<String>, family: &Family) -> Result<Columns, String> {
+        if let Some((j, h)) = head.iter().enumerate().find(|(j, h)| head[..*j].contains(h)) {
+            let first = head.iter().position(|x| x == h).unwrap_or(0);
+            return Err(format!("column `{h}` appears twice in the header (columns {} and {})", first + 1, j + 1));
+        }
+        let col = |name: &str| head.iter().position(|h| h == name);
+        let expected = "point, method, seed, score[, importance][, one column per feature]";
+        let need = |name: &str| col(name).ok_or_else(|| format!("missing column `{name}` (columns: {expected})"));
+        let (point, method, seed, score) = (need("point")?, need("method")?, need("seed")?, need("score")?);
+        let features = family.features.iter().enumerate().filter_map(|(k, f)| col(&f.name).map(|c| (k, c))).collect();
+        for h in &head {
+            let known =
+                ["point", "method", "seed", "score", "importance"].contains(&h.as_str()) || family.features.iter().any(|f| &f.name == h);
+            if !known {
+                return Err(format!(
+                    "unknown column `{h}` (columns: {expected}; features of `{}`: {})",
+                    family.name,
+                    family.features.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", ")
+                ));
+            }
+        }
+        let importance = col("importance");
+        Ok(Columns { head, point, method, seed, score, importance, features })
+    }
+
+    /// A row's values: a known point, a method, a seed, a finite score, feature values
+    /// equal to the point's context, an importance ≥ 0.
+    fn row(&self, rec: &csv::StringRecord, family: &Family) -> Result<CsvRow, String> {
+        let get = |c: usize| rec.get(c).unwrap_or("");
+        let n = family.points.len();
+        let point: usize = get(self.point).parse().map_err(|_| format!("point `{}` is not a point id", get(self.point)))?;
+        if point >= n {
+            return Err(format!("unknown point id `{point}` (family `{}` has ids 0..={})", family.name, n - 1));
+        }
+        let method = get(self.method).to_string();
+        if method.is_empty() {
+            return Err("empty method".into());
+        }
+        let seed: u64 = get(self.seed).parse().map_err(|_| format!("seed `{}` is not a non-negative integer", get(self.seed)))?;
+        let score: f64 = get(self.score).parse().map_err(|_| format!("score `{}` is not a number", get(self.score)))?;
+        if !score.is_finite() {
+            return Err(format!("score `{}` is not a finite number", get(self.score)));
+        }
+        for &(k, c) in &self.features {
+            let h = &self.head[c];
+            let v: f64 = get(c).parse().map_err(|_| format!("{h} `{}` is not a number", get(c)))?;
+            if !v.is_finite() {
+                return Err(format!("{h} `{}` is not a finite number", get(c)));
+            }
+            let want = family.points[point].context[k];
+            if (v - want).abs() > 1e-9 * (1.0 + want.abs()) {
+                return Err(format!("{h} = {v} but point {point} of family `{}` has {h} = {want}", family.name));
+            }
+        }
+        let importance = match self.importance {
+            None => None,
+            Some(c) => {
+                let w: f64 = get(c).parse().map_err(|_| format!("importance `{}` is not a number", get(c)))?;
+                if !(w.is_finite() && w >= 0.0) {
+                    return Err(format!("importance `{}` must be a finite number >= 0", get(c)));
+                }
+                Some(w)
+            }
+        };
+        Ok(CsvRow { point, method, seed, score, importance })
     }
 }
 
@@ -376,7 +443,11 @@ mod tests {
         t.push_raw("a", 1, 0.4);
         t.push_raw("b", 0, 0.4);
         let e = t.complete().unwrap_err().to_string();
-        assert!(e.contains("method `b` has no score for 2 of 3 points (ids 1, 2)") || e.contains("method `b` has no score for 1 of 3 points (ids 1)"), "{e}");
+        assert!(
+            e.contains("method `b` has no score for 2 of 3 points (ids 1, 2)")
+                || e.contains("method `b` has no score for 1 of 3 points (ids 1)"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -12,6 +12,32 @@ use rand::rngs::StdRng;
 use rand::SeedableRng;
 use serde::Serialize;
 
+/// Profiles and histograms of every method over the scored points that carry
+/// importance (SPEC §5), with the per-point means and importance they used.
+pub struct Profiles {
+    pub profiles: Vec<Profile>,
+    pub histograms: Vec<Histogram>,
+    /// `means[m][j]`: method m's mean score on the j-th point used.
+    pub means: Vec<Vec<f64>>,
+    pub p: Vec<f64>,
+}
+
+/// [`Profiles`] of a table: 201 thresholds over the scores' range (padded 2 %), bands
+/// at 95 % from `reps` bootstrap resamples of seeds, 20-bin histograms.
+pub fn of_table(t: &crate::ScoreTable, reps: usize, seed: u64) -> Result<Profiles, crate::TableError> {
+    let c = t.complete()?.weighted();
+    let all = c.means.iter().flatten().copied();
+    let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+    let pad = ((hi - lo) * 0.02).max(1e-6);
+    let taus = grid(lo - pad, hi + pad, 201);
+    let d = t.family.score.direction;
+    let profiles = (0..t.methods.len())
+        .map(|m| profile(&t.methods[m], &c.p, &c.seeds[m], &c.means[m], d, &taus, reps, 0.95, seed.wrapping_add(m as u64)))
+        .collect();
+    let histograms = c.means.iter().map(|s| histogram(&c.p, s, lo, hi, 20)).collect();
+    Ok(Profiles { profiles, histograms, means: c.means, p: c.p })
+}
+
 pub fn mass_at(p: &[f64], s: &[f64], direction: Direction, tau: f64) -> f64 {
     p.iter()
         .zip(s)
@@ -42,7 +68,17 @@ pub struct Profile {
 }
 
 #[allow(clippy::too_many_arguments)]
-pub fn profile(method: &str, p: &[f64], seeds: &[Vec<f64>], means: &[f64], direction: Direction, taus: &[f64], reps: usize, level: f64, seed: u64) -> Profile {
+pub fn profile(
+    method: &str,
+    p: &[f64],
+    seeds: &[Vec<f64>],
+    means: &[f64],
+    direction: Direction,
+    taus: &[f64],
+    reps: usize,
+    level: f64,
+    seed: u64,
+) -> Profile {
     let mass: Vec<f64> = taus.iter().map(|t| mass_at(p, means, direction, *t)).collect();
     let mut rng = StdRng::seed_from_u64(seed);
     let mut boot = vec![Vec::with_capacity(reps); taus.len()];
@@ -142,7 +178,10 @@ mod tests {
         // Lower-better: b (smaller) dominates a.
         assert!(dominates(&p, &b, &a, Direction::Lower));
         let m = vec!["a".to_string(), "b".to_string(), "c".to_string()];
-        assert_eq!(dominance_pairs(&m, &p, &[a.to_vec(), b.to_vec(), c.to_vec()], Direction::Higher), vec![("a".to_string(), "b".to_string())]);
+        assert_eq!(
+            dominance_pairs(&m, &p, &[a.to_vec(), b.to_vec(), c.to_vec()], Direction::Higher),
+            vec![("a".to_string(), "b".to_string())]
+        );
     }
 
     #[test]

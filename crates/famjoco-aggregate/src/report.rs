@@ -129,7 +129,6 @@ fn opt(x: Option<f64>, prec: usize) -> String {
     x.map(|v| format!("{v:.prec$}")).unwrap_or_else(|| "—".into())
 }
 
-
 /// Markdown tables (no charts).
 pub fn markdown(h: &Headline) -> String {
     let mut s = String::new();
@@ -141,7 +140,9 @@ pub fn markdown(h: &Headline) -> String {
         h.direction.word(),
         h.estimate
     ));
-    s.push_str(&format!("| method | E_R | {lvl}% interval | weighted median | IQM | failure mass | worst decile | family rank | points | runs |\n"));
+    s.push_str(&format!(
+        "| method | E_R | {lvl}% interval | weighted median | IQM | failure mass | worst decile | family rank | points | runs |\n"
+    ));
     s.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
     for (m, r) in h.methods.iter().zip(&h.family_ranks) {
         s.push_str(&format!(

@@ -95,12 +95,7 @@ pub fn m1(p: &[f64], k: usize, rng: &mut StdRng) -> Vec<Chosen> {
     for _ in 0..k {
         counts[draw(&cdf, rng)] += 1;
     }
-    counts
-        .iter()
-        .enumerate()
-        .filter(|(_, &c)| c > 0)
-        .map(|(id, &c)| Chosen { id, weight: c as f64 / k as f64, draws: c })
-        .collect()
+    counts.iter().enumerate().filter(|(_, &c)| c > 0).map(|(id, &c)| Chosen { id, weight: c as f64 / k as f64, draws: c }).collect()
 }
 
 /// One successive draw ∝ p among the points `left`, which loses the drawn point (M2
@@ -204,7 +199,11 @@ impl Clustering {
                 *s += x;
             }
         }
-        let centroids = sum.into_iter().zip(&count).map(|(s, &n)| s.into_iter().map(|x| if n > 0 { x / n as f64 } else { f64::NAN }).collect()).collect();
+        let centroids = sum
+            .into_iter()
+            .zip(&count)
+            .map(|(s, &n)| s.into_iter().map(|x| if n > 0 { x / n as f64 } else { f64::NAN }).collect())
+            .collect();
         Clustering { labels, centroids }
     }
 
@@ -262,11 +261,12 @@ fn kmeans_pp(z: &[Vec<f64>], k: usize, rng: &mut StdRng) -> Array2<f64> {
         let pick = if total > 0.0 {
             let u = rng.gen::<f64>() * total;
             let mut acc = 0.0;
-            best.iter().position(|&b| {
-                acc += b;
-                acc > u
-            })
-            .unwrap_or(n - 1)
+            best.iter()
+                .position(|&b| {
+                    acc += b;
+                    acc > u
+                })
+                .unwrap_or(n - 1)
         } else {
             rng.gen_range(0..n)
         };
@@ -360,6 +360,13 @@ pub struct SelectionError {
     pub msg: String,
 }
 
+impl SelectionError {
+    /// Whether the error is in the user's input (exit status 2): always, a selection file is the user's.
+    pub fn is_usage(&self) -> bool {
+        true
+    }
+}
+
 impl SelectionFile {
     pub fn new(family: &Family, method: SelMethod, budget: usize, seeds_per_point: usize, seed: u64, chosen: &[Chosen]) -> Self {
         SelectionFile {
@@ -381,6 +388,19 @@ impl SelectionFile {
         }
     }
 
+    /// The file's text: a comment saying what it is and how to use it, then the TOML.
+    pub fn to_text(&self) -> String {
+        format!(
+            "# famjoco selection: {} of family `{}`, budget {}, {} seed(s) per point, seed {}.\n# Estimate E_R as the sum of weight x score over these points.\n{}",
+            self.method.name().to_uppercase(),
+            self.family,
+            self.budget,
+            self.seeds_per_point,
+            self.seed,
+            toml::to_string(self).expect("a selection serializes")
+        )
+    }
+
     pub fn chosen(&self) -> Vec<Chosen> {
         self.points.iter().map(|p| Chosen { id: p.id, weight: p.weight, draws: p.draws }).collect()
     }
@@ -395,7 +415,8 @@ impl SelectionFile {
             return Err(bad(format!("selection is for family `{}`, not `{}`", s.family, family.name)));
         }
         for (k, sp) in s.points.iter().enumerate() {
-            let p = family.points.get(sp.id).ok_or_else(|| bad(format!("points[{k}].id = {}: no such point in `{}`", sp.id, family.name)))?;
+            let p =
+                family.points.get(sp.id).ok_or_else(|| bad(format!("points[{k}].id = {}: no such point in `{}`", sp.id, family.name)))?;
             for (f, v) in family.features.iter().zip(&p.context) {
                 if sp.context.get(&f.name) != Some(v) {
                     return Err(bad(format!("points[{k}] (id {}): context does not match the family's ({} = {v})", sp.id, f.name)));

@@ -47,9 +47,7 @@ impl Weighting {
 /// Points where at least half of the methods fail.
 pub fn failure_points(means: &[Vec<f64>], score: &Score) -> Vec<bool> {
     let n = means[0].len();
-    (0..n)
-        .map(|i| 2 * means.iter().filter(|s| score.is_failure(s[i])).count() >= means.len())
-        .collect()
+    (0..n).map(|i| 2 * means.iter().filter(|s| score.is_failure(s[i])).count() >= means.len()).collect()
 }
 
 pub fn reweight(w: Weighting, p: &[f64], failing: &[bool], seed: u64) -> Vec<f64> {
@@ -58,7 +56,7 @@ pub fn reweight(w: Weighting, p: &[f64], failing: &[bool], seed: u64) -> Vec<f64
         Weighting::FailuresLow => p.iter().zip(failing).map(|(x, f)| if *f { x * FAILURE_FACTOR_LOW } else { *x }).collect(),
         Weighting::FailuresHigh => p.iter().zip(failing).map(|(x, f)| if *f { x * FAILURE_FACTOR_HIGH } else { *x }).collect(),
         Weighting::UniformRandom => {
-            let mut rng = StdRng::seed_from_u64(seed ^ 0x5eed_0f_a11);
+            let mut rng = StdRng::seed_from_u64(seed ^ 0x0005_eed0_fa11);
             p.iter().map(|_| rng.gen::<f64>()).collect()
         }
     };
@@ -101,6 +99,25 @@ fn rep_seed(seed: u64, k: usize, r: usize) -> u64 {
     seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ ((k as u64) << 32) ^ r as u64
 }
 
+/// The sensitivity rows of a score table, over its scored points only, and their
+/// number: a point of p = 0 without scores is in no re-weighting and no selection
+/// (SPEC §3), and p > 0 without scores is an error. `budgets` defaults to
+/// [`default_budgets`].
+pub fn of_table(
+    t: &crate::ScoreTable,
+    budgets: Option<Vec<usize>>,
+    reps: usize,
+    restarts: usize,
+    seed: u64,
+) -> Result<(Vec<SensRow>, usize), crate::TableError> {
+    let c = t.complete()?;
+    let n = c.ids.len();
+    let budgets = budgets.unwrap_or_else(|| default_budgets(n));
+    let zf = t.family.standardized();
+    let z: Vec<Vec<f64>> = c.ids.iter().map(|&i| zf[i].clone()).collect();
+    Ok((analyse(&t.methods, &c.means, &c.p, &z, &t.family.score, &Params { budgets, reps, seed, restarts }), n))
+}
+
 /// Run the analysis. `means[m][i]` is method m's score on point i; `z` the
 /// standardized features for M3.
 pub fn analyse(methods: &[String], means: &[Vec<f64>], p: &[f64], z: &[Vec<f64>], score: &Score, params: &Params) -> Vec<SensRow> {
@@ -141,8 +158,19 @@ pub fn analyse(methods: &[String], means: &[Vec<f64>], p: &[f64], z: &[Vec<f64>]
         acc
     };
 
-    // (budget, chunk of repetitions) tasks are independent: spread them over the
-    // cores, the most expensive (largest K) first.
+    let results = over_cores(params, n, nw * NS * nm, run_chunk);
+    summarize_rows(methods, &truths, &results, params)
+}
+
+/// Run `chunk(K, repetitions)` for every (budget, chunk of repetitions) on all cores,
+/// the most expensive (largest K) first, and sum the `width` accumulators per budget.
+/// The tasks are independent, so the sums do not depend on the scheduling.
+fn over_cores(
+    params: &Params,
+    n: usize,
+    width: usize,
+    chunk: impl Fn(usize, std::ops::Range<usize>) -> Vec<[f64; 3]> + Sync,
+) -> Vec<Vec<[f64; 3]>> {
     const CHUNK: usize = 10;
     let mut tasks: Vec<(usize, std::ops::Range<usize>)> = Vec::new();
     for b in 0..params.budgets.len() {
@@ -153,13 +181,13 @@ pub fn analyse(methods: &[String], means: &[Vec<f64>], p: &[f64], z: &[Vec<f64>]
     tasks.sort_by_key(|(b, _)| std::cmp::Reverse(params.budgets[*b].min(n)));
     let threads = std::thread::available_parallelism().map(|x| x.get()).unwrap_or(1).min(tasks.len()).max(1);
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let results = std::sync::Mutex::new(vec![vec![[0.0; 3]; nw * NS * nm]; params.budgets.len()]);
+    let results = std::sync::Mutex::new(vec![vec![[0.0; 3]; width]; params.budgets.len()]);
     std::thread::scope(|sc| {
         for _ in 0..threads {
             sc.spawn(|| loop {
                 let j = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 let Some((b, reps)) = tasks.get(j) else { break };
-                let acc = run_chunk(params.budgets[*b], reps.clone());
+                let acc = chunk(params.budgets[*b], reps.clone());
                 let mut all = results.lock().unwrap();
                 for (t, a) in all[*b].iter_mut().zip(acc) {
                     for q in 0..3 {
@@ -169,8 +197,12 @@ pub fn analyse(methods: &[String], means: &[Vec<f64>], p: &[f64], z: &[Vec<f64>]
             });
         }
     });
-    let results = results.into_inner().unwrap();
+    results.into_inner().unwrap()
+}
 
+/// One row per (budget, weighting, selection, method) from the summed deviations.
+fn summarize_rows(methods: &[String], truths: &[Vec<f64>], results: &[Vec<[f64; 3]>], params: &Params) -> Vec<SensRow> {
+    let nm = methods.len();
     let mut rows = Vec::new();
     let r = params.reps as f64;
     for (bi, &k) in params.budgets.iter().enumerate() {
@@ -206,7 +238,13 @@ mod tests {
 
     #[test]
     fn full_budget_has_zero_error_and_reweightings_renormalize() {
-        let score = Score { metric: "x".into(), direction: Direction::Higher, normalization: Normalization::None, failure: 0.2, description: String::new() };
+        let score = Score {
+            metric: "x".into(),
+            direction: Direction::Higher,
+            normalization: Normalization::None,
+            failure: 0.2,
+            description: String::new(),
+        };
         let n = 12;
         let p = vec![1.0 / n as f64; n];
         let z: Vec<Vec<f64>> = (0..n).map(|i| vec![i as f64, (i % 3) as f64]).collect();

@@ -135,7 +135,16 @@ pub struct MethodSummary {
     pub runs: usize,
 }
 
-pub fn summarize(method: &str, p: &[f64], seeds: &[Vec<f64>], means: &[f64], score: &Score, reps: usize, level: f64, seed: u64) -> MethodSummary {
+pub fn summarize(
+    method: &str,
+    p: &[f64],
+    seeds: &[Vec<f64>],
+    means: &[f64],
+    score: &Score,
+    reps: usize,
+    level: f64,
+    seed: u64,
+) -> MethodSummary {
     let (ci_low, ci_high) = bootstrap_ci(p, seeds, reps, level, seed);
     MethodSummary {
         method: method.to_string(),
@@ -219,10 +228,8 @@ mod tests {
         let trials = 400;
         let mut covered = 0;
         for t in 0..trials {
-            let seeds: Vec<Vec<f64>> = mu
-                .iter()
-                .map(|m| (0..10).map(|_| Normal::new(*m, 1.0).unwrap().sample(&mut rng)).collect())
-                .collect();
+            let seeds: Vec<Vec<f64>> =
+                mu.iter().map(|m| (0..10).map(|_| Normal::new(*m, 1.0).unwrap().sample(&mut rng)).collect()).collect();
             let (lo, hi) = bootstrap_ci(&p, &seeds, 1000, 0.95, t as u64);
             covered += (lo <= truth && truth <= hi) as usize;
         }

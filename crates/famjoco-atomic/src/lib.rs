@@ -69,7 +69,9 @@ mod tests {
         let t = temp_path(Path::new("/x/records/p0001-sac-s0.json"));
         let name = t.file_name().unwrap().to_str().unwrap();
         assert!(is_temp_name(name), "{name}");
-        for other in [".notes.tmp", ".a.tmp1", ".x.famjoco-tmp.", ".x.famjoco-tmp.12a", "x.famjoco-tmp.1", ".famjoco-tmp.1", "p0001-sac-s0.json"] {
+        for other in
+            [".notes.tmp", ".a.tmp1", ".x.famjoco-tmp.", ".x.famjoco-tmp.12a", "x.famjoco-tmp.1", ".famjoco-tmp.1", "p0001-sac-s0.json"]
+        {
             assert!(!is_temp_name(other), "{other}");
         }
     }

@@ -37,6 +37,13 @@ pub enum FamilyError {
     UnknownPoint { file: String, family: String, id: String, max: usize },
 }
 
+impl FamilyError {
+    /// Whether the error is in the user's input (exit status 2): always, a family file is the user's.
+    pub fn is_usage(&self) -> bool {
+        true
+    }
+}
+
 /// The most points a family may have. Every command enumerates the points (ids,
 /// importance, standardized features), so a family is refused above this before
 /// anything is allocated: three ranges of 1 000 values would otherwise ask for 10⁹.
@@ -150,6 +157,23 @@ fn one() -> f64 {
     1.0
 }
 
+impl Target {
+    /// What the target changes, in words (`famjoco show`).
+    pub fn describe(&self) -> String {
+        match self {
+            Target::Gravity { signed: false } => "gravity magnitude along -z (<option gravity>)".to_string(),
+            Target::Gravity { signed: true } => "gravity z, signed (<option gravity>)".to_string(),
+            Target::BodyMass { body } => format!("mass of body `{body}` (its geoms' mass)"),
+            Target::Friction { geoms: None } => "sliding friction of every geom".to_string(),
+            Target::Friction { geoms: Some(g) } => format!("sliding friction of geoms {}", g.join(", ")),
+            Target::GeomRadius { geom } => format!("radius of geom `{geom}`"),
+            Target::GeomLength { geom, factor } if *factor == 1.0 => format!("length of geom `{geom}`"),
+            Target::GeomLength { geom, factor } => format!("length of geom `{geom}` / {factor}"),
+            Target::ActuatorGear { actuator } => format!("gear of actuator `{actuator}`"),
+        }
+    }
+}
+
 /// A value is an absolute physical value unless the feature declares `scale`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -164,7 +188,9 @@ pub enum Mode {
 enum PointsSpec {
     #[default]
     Grid,
-    List { contexts: Vec<Vec<f64>> },
+    List {
+        contexts: Vec<Vec<f64>>,
+    },
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -369,17 +395,132 @@ pub struct Family {
     pub score: Score,
 }
 
+/// The fields that need no features or points: name, sizes, score, point count.
+fn check_top_level(raw: &FamilyFile) -> Result<(), String> {
+    check_name(&raw.name).map_err(|m| format!("field `name` = {:?}: {m}", raw.name))?;
+    if raw.features.is_empty() {
+        return Err("field `features` is empty: a family needs at least one context feature".into());
+    }
+    if raw.episode_steps == 0 {
+        return Err("field `episode_steps` = 0: must be at least 1".into());
+    }
+    if raw.frame_skip == 0 {
+        return Err("field `frame_skip` = 0: must be at least 1".into());
+    }
+    if raw.task != TaskKind::External && !raw.task.metrics().contains(&raw.score.metric.as_str()) {
+        return Err(format!(
+            "field `score.metric` = \"{}\": task `{}` reports {}",
+            raw.score.metric,
+            raw.task.name(),
+            raw.task.metrics().join(", ")
+        ));
+    }
+    match raw.score.normalization {
+        Normalization::Linear { low, high } if !(high - low).is_normal() || !low.is_finite() || !high.is_finite() => {
+            return Err(format!("field `score.normalization`: low = {low} and high = {high} must be finite and differ"))
+        }
+        Normalization::Ratio { baseline } if baseline == 0.0 || !baseline.is_finite() => {
+            return Err(format!("field `score.normalization.baseline` = {baseline}: must be finite and non-zero"))
+        }
+        _ => {}
+    }
+    if !raw.score.failure.is_finite() {
+        return Err(format!("field `score.failure` = {}: must be finite", raw.score.failure));
+    }
+    match &raw.points {
+        PointsSpec::Grid => grid_size(&raw.features).map(|_| ()),
+        PointsSpec::List { contexts } if contexts.len() > MAX_POINTS => {
+            Err(format!("points.contexts has {} rows, more than {MAX_POINTS} (the most a family may have)", contexts.len()))
+        }
+        PointsSpec::List { .. } => Ok(()),
+    }
+}
+
+/// Feature `k` of the file, checked: its name, its values (listed or a range; a list
+/// family may leave them to its contexts), each value's physical range, the target.
+fn feature(raw: &FamilyFile, k: usize) -> Result<Feature, String> {
+    let f = &raw.features[k];
+    let at = format!("features[{k}] (`{}`)", f.name);
+    if f.name.trim().is_empty() {
+        return Err(format!("features[{k}].name is empty"));
+    }
+    if raw.features[..k].iter().any(|g| g.name == f.name) {
+        return Err(format!("{at}: duplicate feature name `{}`", f.name));
+    }
+    let values = match (&f.values, &f.range, &raw.points) {
+        (Some(_), Some(_), _) => return Err(format!("{at}: give `values` or `range`, not both")),
+        (Some(v), None, _) => v.clone(),
+        (None, Some(r), _) if r.num > MAX_POINTS => return Err(format!("{at}.range.num = {}: more than {MAX_POINTS} values", r.num)),
+        (None, Some(r), _) => range_values(r).map_err(|m| format!("{at}.range: {m}"))?,
+        (None, None, PointsSpec::Grid) => return Err(format!("{at}: a grid family needs `values` or `range` for every feature")),
+        (None, None, PointsSpec::List { .. }) => Vec::new(),
+    };
+    if let Some(v) = values.iter().find(|v| !v.is_finite()) {
+        return Err(format!("{at}.values: {v} is not a finite number"));
+    }
+    for &v in &values {
+        check_physical(&f.target, f.mode, v).map_err(|m| format!("{at}.values: {m}"))?;
+    }
+    if matches!(raw.points, PointsSpec::Grid) && values.is_empty() {
+        return Err(format!("{at}.values is empty"));
+    }
+    if let Target::GeomLength { factor, .. } = f.target {
+        if !(factor > 0.0 && factor.is_finite()) {
+            return Err(format!("{at}.target.factor = {factor}: must be positive"));
+        }
+    }
+    Ok(Feature {
+        name: f.name.clone(),
+        unit: f.unit.clone(),
+        description: f.description.clone(),
+        values,
+        target: f.target.clone(),
+        mode: f.mode,
+        log_scale: f.log_scale,
+    })
+}
+
+/// A list family's contexts, checked (width, finite, distinct, physical), and each
+/// feature's values: the declared ones must cover the contexts, else they are taken
+/// from the contexts.
+fn list_contexts(contexts: &[Vec<f64>], raw: &[FeatureSpec], features: &mut [Feature]) -> Result<Vec<Vec<f64>>, String> {
+    let mut seen: std::collections::HashMap<Vec<u64>, usize> = std::collections::HashMap::with_capacity(contexts.len());
+    for (i, c) in contexts.iter().enumerate() {
+        if c.len() != features.len() {
+            return Err(format!("points.contexts[{i}] has {} values, the family has {} features", c.len(), features.len()));
+        }
+        if let Some(v) = c.iter().find(|v| !v.is_finite()) {
+            return Err(format!("points.contexts[{i}]: {v} is not a finite number"));
+        }
+        // -0.0 and 0.0 are one context.
+        let key: Vec<u64> = c.iter().map(|v| (v + 0.0).to_bits()).collect();
+        if let Some(j) = seen.insert(key, i) {
+            return Err(format!("points.contexts[{i}] repeats points.contexts[{j}] {c:?}"));
+        }
+        for (k, (&v, fs)) in c.iter().zip(raw).enumerate() {
+            check_physical(&fs.target, fs.mode, v).map_err(|m| format!("points.contexts[{i}][{k}] (`{}`): {m}", fs.name))?;
+        }
+    }
+    for (k, f) in features.iter_mut().enumerate() {
+        let mut vals: Vec<f64> = contexts.iter().map(|c| c[k]).collect();
+        vals.sort_by(f64::total_cmp);
+        vals.dedup();
+        if f.values.is_empty() {
+            f.values = vals;
+        } else if let Some(v) = vals.iter().find(|v| !f.values.contains(v)) {
+            return Err(format!("points.contexts uses {} = {v}, not among its declared values", f.name));
+        }
+    }
+    Ok(contexts.to_vec())
+}
+
 impl Family {
     /// A shipped family by name.
     pub fn shipped(name: &str) -> Result<Family, FamilyError> {
-        let text = SHIPPED_FAMILIES
-            .iter()
-            .find(|(n, _)| *n == name)
-            .map(|(_, t)| *t)
-            .ok_or_else(|| FamilyError::Unknown {
-                name: name.to_string(),
-                known: SHIPPED_FAMILIES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
-            })?;
+        let text = SHIPPED_FAMILIES.iter().find(|(n, _)| *n == name).map(|(_, t)| *t).ok_or_else(|| FamilyError::Unknown {
+            name: name.to_string(),
+            known: SHIPPED_FAMILIES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
+        })?;
         Family::parse(text, &format!("families/{name}.toml"), None)
     }
 
@@ -402,131 +543,15 @@ impl Family {
             bad(format!("{}{}", at.unwrap_or_default(), e.message().trim().replace('\n', "; ")))
         })?;
 
-        check_name(&raw.name).map_err(|m| bad(format!("field `name` = {:?}: {m}", raw.name)))?;
-        if raw.features.is_empty() {
-            return Err(bad("field `features` is empty: a family needs at least one context feature".into()));
-        }
-        if raw.episode_steps == 0 {
-            return Err(bad("field `episode_steps` = 0: must be at least 1".into()));
-        }
-        if raw.frame_skip == 0 {
-            return Err(bad("field `frame_skip` = 0: must be at least 1".into()));
-        }
-        let model_xml = if raw.task == TaskKind::External { String::new() } else { resolve_model(&raw.model, dir).map_err(bad)? };
-        if raw.task != TaskKind::External && !raw.task.metrics().contains(&raw.score.metric.as_str()) {
-            return Err(bad(format!(
-                "field `score.metric` = \"{}\": task `{}` reports {}",
-                raw.score.metric,
-                raw.task.name(),
-                raw.task.metrics().join(", ")
-            )));
-        }
-        match raw.score.normalization {
-            Normalization::Linear { low, high } if !(high - low).is_normal() || !low.is_finite() || !high.is_finite() => {
-                return Err(bad(format!("field `score.normalization`: low = {low} and high = {high} must be finite and differ")))
-            }
-            Normalization::Ratio { baseline } if baseline == 0.0 || !baseline.is_finite() => {
-                return Err(bad(format!("field `score.normalization.baseline` = {baseline}: must be finite and non-zero")))
-            }
-            _ => {}
-        }
-        if !raw.score.failure.is_finite() {
-            return Err(bad(format!("field `score.failure` = {}: must be finite", raw.score.failure)));
-        }
-
-        if matches!(raw.points, PointsSpec::Grid) {
-            grid_size(&raw.features).map_err(&bad)?;
-        }
-        if let PointsSpec::List { contexts } = &raw.points {
-            if contexts.len() > MAX_POINTS {
-                return Err(bad(format!("points.contexts has {} rows, more than {MAX_POINTS} (the most a family may have)", contexts.len())));
-            }
-        }
-
-        // Features.
+        check_top_level(&raw).map_err(&bad)?;
+        let model_xml = if raw.task == TaskKind::External { String::new() } else { resolve_model(&raw.model, dir).map_err(&bad)? };
         let mut features = Vec::with_capacity(raw.features.len());
-        for (k, f) in raw.features.iter().enumerate() {
-            let at = format!("features[{k}] (`{}`)", f.name);
-            if f.name.trim().is_empty() {
-                return Err(bad(format!("features[{k}].name is empty")));
-            }
-            if raw.features[..k].iter().any(|g| g.name == f.name) {
-                return Err(bad(format!("{at}: duplicate feature name `{}`", f.name)));
-            }
-            let values = match (&f.values, &f.range, &raw.points) {
-                (Some(_), Some(_), _) => return Err(bad(format!("{at}: give `values` or `range`, not both"))),
-                (Some(v), None, _) => v.clone(),
-                (None, Some(r), _) if r.num > MAX_POINTS => return Err(bad(format!("{at}.range.num = {}: more than {MAX_POINTS} values", r.num))),
-                (None, Some(r), _) => range_values(r).map_err(|m| bad(format!("{at}.range: {m}")))?,
-                (None, None, PointsSpec::Grid) => {
-                    return Err(bad(format!("{at}: a grid family needs `values` or `range` for every feature")))
-                }
-                (None, None, PointsSpec::List { .. }) => Vec::new(),
-            };
-            if let Some(v) = values.iter().find(|v| !v.is_finite()) {
-                return Err(bad(format!("{at}.values: {v} is not a finite number")));
-            }
-            for &v in &values {
-                check_physical(&f.target, f.mode, v).map_err(|m| bad(format!("{at}.values: {m}")))?;
-            }
-            if matches!(raw.points, PointsSpec::Grid) && values.is_empty() {
-                return Err(bad(format!("{at}.values is empty")));
-            }
-            if let Target::GeomLength { factor, .. } = f.target {
-                if !(factor > 0.0 && factor.is_finite()) {
-                    return Err(bad(format!("{at}.target.factor = {factor}: must be positive")));
-                }
-            }
-            features.push(Feature {
-                name: f.name.clone(),
-                unit: f.unit.clone(),
-                description: f.description.clone(),
-                values,
-                target: f.target.clone(),
-                mode: f.mode,
-                log_scale: f.log_scale,
-            });
+        for k in 0..raw.features.len() {
+            features.push(feature(&raw, k).map_err(&bad)?);
         }
-
-        // Points.
         let contexts: Vec<Vec<f64>> = match &raw.points {
             PointsSpec::Grid => grid(&features),
-            PointsSpec::List { contexts } => {
-                let mut seen: std::collections::HashMap<Vec<u64>, usize> = std::collections::HashMap::with_capacity(contexts.len());
-                for (i, c) in contexts.iter().enumerate() {
-                    if c.len() != features.len() {
-                        return Err(bad(format!(
-                            "points.contexts[{i}] has {} values, the family has {} features",
-                            c.len(),
-                            features.len()
-                        )));
-                    }
-                    if let Some(v) = c.iter().find(|v| !v.is_finite()) {
-                        return Err(bad(format!("points.contexts[{i}]: {v} is not a finite number")));
-                    }
-                    // -0.0 and 0.0 are one context.
-                    let key: Vec<u64> = c.iter().map(|v| (v + 0.0).to_bits()).collect();
-                    if let Some(j) = seen.insert(key, i) {
-                        return Err(bad(format!("points.contexts[{i}] repeats points.contexts[{j}] {c:?}")));
-                    }
-                    for (k, (&v, fs)) in c.iter().zip(&raw.features).enumerate() {
-                        check_physical(&fs.target, fs.mode, v).map_err(|m| bad(format!("points.contexts[{i}][{k}] (`{}`): {m}", fs.name)))?;
-                    }
-                }
-                for (k, f) in features.iter_mut().enumerate() {
-                    let mut vals: Vec<f64> = contexts.iter().map(|c| c[k]).collect();
-                    vals.sort_by(f64::total_cmp);
-                    vals.dedup();
-                    if !f.values.is_empty() {
-                        if let Some(v) = vals.iter().find(|v| !f.values.contains(v)) {
-                            return Err(bad(format!("points.contexts uses {} = {v}, not among its declared values", f.name)));
-                        }
-                    } else {
-                        f.values = vals;
-                    }
-                }
-                contexts.clone()
-            }
+            PointsSpec::List { contexts } => list_contexts(contexts, &raw.features, &mut features).map_err(&bad)?,
         };
         if contexts.is_empty() {
             return Err(bad("the family has no points".into()));
@@ -540,12 +565,8 @@ impl Family {
         }
 
         let importance = importance(&raw.importance, &features, &contexts, &raw.points).map_err(bad)?;
-        let points: Vec<Point> = contexts
-            .into_iter()
-            .zip(importance)
-            .enumerate()
-            .map(|(id, (context, importance))| Point { id, context, importance })
-            .collect();
+        let points: Vec<Point> =
+            contexts.into_iter().zip(importance).enumerate().map(|(id, (context, importance))| Point { id, context, importance }).collect();
 
         let mut special = Special::default();
         for (key, spec, slot) in [
@@ -606,12 +627,7 @@ impl Family {
 
     /// "mass=1 kg, length=4 m" for a context.
     pub fn describe(&self, context: &[f64]) -> String {
-        self.features
-            .iter()
-            .zip(context)
-            .map(|(f, v)| format!("{}={}", f.name, v))
-            .collect::<Vec<_>>()
-            .join(", ")
+        self.features.iter().zip(context).map(|(f, v)| format!("{}={}", f.name, v)).collect::<Vec<_>>().join(", ")
     }
 
     /// Standardized (z-scored, log first where declared) feature matrix, one row per
@@ -658,7 +674,11 @@ fn resolve_model(name: &str, dir: Option<&Path>) -> Result<String, String> {
         Ok(bytes) => String::from_utf8(bytes).map_err(|_| format!("{field}: {} is not UTF-8 text (an MJCF file is XML)", p.display())),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => match (bare, shipped()) {
             (true, Some(t)) => Ok(t),
-            (true, None) => Err(format!("{field}: no such file next to the family file ({}) and no shipped model of that name (shipped: {})", p.display(), list())),
+            (true, None) => Err(format!(
+                "{field}: no such file next to the family file ({}) and no shipped model of that name (shipped: {})",
+                p.display(),
+                list()
+            )),
             (false, _) => Err(format!("{field}: {} does not exist", p.display())),
         },
         Err(e) => Err(format!("{field}: cannot read {}: {e}", p.display())),
@@ -682,7 +702,11 @@ fn check_physical(target: &Target, mode: Mode, v: f64) -> Result<(), String> {
     if ok {
         Ok(())
     } else {
-        Err(format!("{} is not physical: {rule}{}", num(v), if scale && !matches!(target, Target::Gravity { .. }) { " (as a scale of the base value)" } else { "" }))
+        Err(format!(
+            "{} is not physical: {rule}{}",
+            num(v),
+            if scale && !matches!(target, Target::Gravity { .. }) { " (as a scale of the base value)" } else { "" }
+        ))
     }
 }
 
@@ -714,7 +738,10 @@ fn too_many(features: &[FeatureSpec]) -> String {
         .iter()
         .map(|f| format!("{} ({})", f.name, f.values.as_ref().map(|v| v.len()).or(f.range.as_ref().map(|r| r.num)).unwrap_or(1)))
         .collect();
-    format!("the grid of {} has more than {MAX_POINTS} points (the most a family may have): use fewer values, or a list family", sizes.join(" × "))
+    format!(
+        "the grid of {} has more than {MAX_POINTS} points (the most a family may have): use fewer values, or a list family",
+        sizes.join(" × ")
+    )
 }
 
 fn range_values(r: &RangeSpec) -> Result<Vec<f64>, String> {
@@ -732,13 +759,7 @@ fn range_values(r: &RangeSpec) -> Result<Vec<f64>, String> {
     }
     let t = |i: usize| i as f64 / (r.num - 1) as f64;
     Ok((0..r.num)
-        .map(|i| {
-            if r.log {
-                (r.min.ln() + t(i) * (r.max.ln() - r.min.ln())).exp()
-            } else {
-                r.min + t(i) * (r.max - r.min)
-            }
-        })
+        .map(|i| if r.log { (r.min.ln() + t(i) * (r.max.ln() - r.min.ln())).exp() } else { r.min + t(i) * (r.max - r.min) })
         .collect())
 }
 
@@ -760,12 +781,7 @@ fn grid(features: &[Feature]) -> Vec<Vec<f64>> {
     out
 }
 
-fn importance(
-    spec: &ImportanceSpec,
-    features: &[Feature],
-    contexts: &[Vec<f64>],
-    points: &PointsSpec,
-) -> Result<Vec<f64>, String> {
+fn importance(spec: &ImportanceSpec, features: &[Feature], contexts: &[Vec<f64>], points: &PointsSpec) -> Result<Vec<f64>, String> {
     let n = contexts.len();
     match spec {
         ImportanceSpec::Uniform => Ok(vec![1.0 / n as f64; n]),
@@ -864,19 +880,12 @@ impl Standardizer {
     }
 }
 
-fn resolve_special(
-    key: &str,
-    spec: &SpecialSpecPoint,
-    features: &[Feature],
-    points: &[Point],
-) -> Result<SpecialPoint, String> {
+fn resolve_special(key: &str, spec: &SpecialSpecPoint, features: &[Feature], points: &[Point]) -> Result<SpecialPoint, String> {
     let declared: Vec<f64> = match spec {
-        SpecialSpecPoint::Keyword(k) if k == "mean" => (0..features.len())
-            .map(|j| points.iter().map(|p| p.importance * p.context[j]).sum())
-            .collect(),
-        SpecialSpecPoint::Keyword(k) => {
-            return Err(format!("special.{key} = \"{k}\": expected \"mean\" or a table of feature values"))
+        SpecialSpecPoint::Keyword(k) if k == "mean" => {
+            (0..features.len()).map(|j| points.iter().map(|p| p.importance * p.context[j]).sum()).collect()
         }
+        SpecialSpecPoint::Keyword(k) => return Err(format!("special.{key} = \"{k}\": expected \"mean\" or a table of feature values")),
         SpecialSpecPoint::Context(map) => {
             for name in map.keys() {
                 if !features.iter().any(|f| &f.name == name) {
@@ -885,11 +894,7 @@ fn resolve_special(
             }
             features
                 .iter()
-                .map(|f| {
-                    map.get(&f.name)
-                        .copied()
-                        .ok_or_else(|| format!("special.{key}: missing feature `{}`", f.name))
-                })
+                .map(|f| map.get(&f.name).copied().ok_or_else(|| format!("special.{key}: missing feature `{}`", f.name)))
                 .collect::<Result<_, _>>()?
         }
     };

@@ -44,9 +44,8 @@ pub enum Edit {
 #[error("{0}")]
 pub struct MjcfError(pub String);
 
-const ACTUATOR_TAGS: &[&[u8]] = &[
-    b"general", b"motor", b"position", b"velocity", b"cylinder", b"muscle", b"intvelocity", b"damper", b"adhesion",
-];
+const ACTUATOR_TAGS: &[&[u8]] =
+    &[b"general", b"motor", b"position", b"velocity", b"cylinder", b"muscle", b"intvelocity", b"damper", b"adhesion"];
 
 fn attr(e: &BytesStart, key: &str) -> Result<Option<String>, MjcfError> {
     for a in e.attributes() {
@@ -82,9 +81,7 @@ fn with_attr(e: &BytesStart, key: &str, value: &str) -> Result<BytesStart<'stati
 }
 
 fn numbers(s: &str, what: &str) -> Result<Vec<f64>, MjcfError> {
-    s.split_whitespace()
-        .map(|t| t.parse::<f64>().map_err(|_| MjcfError(format!("{what}: `{t}` is not a number"))))
-        .collect()
+    s.split_whitespace().map(|t| t.parse::<f64>().map_err(|_| MjcfError(format!("{what}: `{t}` is not a number")))).collect()
 }
 
 fn join(v: &[f64]) -> String {
@@ -107,9 +104,7 @@ pub fn rewrite(xml: &str, edits: &[Edit]) -> Result<String, MjcfError> {
     let mut events: Vec<(Event<'static>, Option<Place>)> = Vec::new();
     let mut stack: Vec<(String, Option<String>)> = Vec::new();
     loop {
-        let ev = reader
-            .read_event()
-            .map_err(|e| MjcfError(format!("malformed XML at byte {}: {e}", reader.error_position())))?;
+        let ev = reader.read_event().map_err(|e| MjcfError(format!("malformed XML at byte {}: {e}", reader.error_position())))?;
         match ev {
             Event::Eof => break,
             Event::Start(ref s) | Event::Empty(ref s) => {
@@ -148,11 +143,7 @@ type Events = Vec<(Event<'static>, Option<Place>)>;
 
 /// Indices of start/empty elements satisfying `pred`.
 fn find(events: &Events, pred: impl Fn(&Place) -> bool) -> Vec<usize> {
-    events
-        .iter()
-        .enumerate()
-        .filter_map(|(i, (_, p))| p.as_ref().filter(|p| pred(p)).map(|_| i))
-        .collect()
+    events.iter().enumerate().filter_map(|(i, (_, p))| p.as_ref().filter(|p| pred(p)).map(|_| i)).collect()
 }
 
 fn start<'a>(ev: &'a Event<'static>) -> &'a BytesStart<'static> {
@@ -195,62 +186,11 @@ fn one_named(events: &Events, tags: &[&[u8]], name: &str, kind: &str) -> Result<
 
 fn apply(events: &mut Events, edit: &Edit) -> Result<(), MjcfError> {
     match edit {
-        Edit::GravityZ(op) => {
-            let hits = find(events, |p| p.tag == "option");
-            if hits.is_empty() {
-                return Err(MjcfError("the base model has no <option> element to carry gravity".into()));
-            }
-            for i in hits {
-                match attr(start(&events[i].0), "gravity")? {
-                    Some(_) => {
-                        set_component(events, i, "gravity", 2, *op, "<option>")?;
-                    }
-                    None => match op {
-                        Op::Set(z) => replace(events, i, "gravity", &join(&[0.0, 0.0, *z]))?,
-                        Op::Scale(f) => replace(events, i, "gravity", &join(&[0.0, 0.0, -9.81 * f]))?,
-                    },
-                }
-            }
-        }
-        Edit::BodyMass { body, op } => {
-            one_named(events, &[b"body"], body, "body")?;
-            let geoms = find(events, |p| p.tag == "geom" && p.parent_tag == "body" && p.parent_name.as_deref() == Some(body));
-            if geoms.is_empty() {
-                return Err(MjcfError(format!("body `{body}` has no geoms to carry its mass")));
-            }
-            let mut masses = Vec::new();
-            for &i in &geoms {
-                let s = start(&events[i].0);
-                let gname = attr(s, "name")?.unwrap_or_else(|| "(unnamed)".into());
-                let m = attr(s, "mass")?.ok_or_else(|| {
-                    MjcfError(format!(
-                        "geom `{gname}` of body `{body}` has no explicit `mass`: a body_mass target needs explicit geom masses in the base model"
-                    ))
-                })?;
-                masses.push(numbers(&m, &format!("geom `{gname}` mass"))?.first().copied().unwrap_or(0.0));
-            }
-            let total: f64 = masses.iter().sum();
-            if total <= 0.0 {
-                return Err(MjcfError(format!("body `{body}`'s geom masses sum to {total}")));
-            }
-            let factor = match *op {
-                Op::Set(v) => v / total,
-                Op::Scale(f) => f,
-            };
-            // Keep the ratio between geoms; the last geom takes the rounding remainder
-            // so the masses sum to the requested value as closely as f64 allows.
-            let target = total * factor;
-            let mut acc = 0.0;
-            for (j, (&i, m)) in geoms.iter().zip(&masses).enumerate() {
-                let new = if j + 1 == geoms.len() { target - acc } else { m * factor };
-                acc += new;
-                replace(events, i, "mass", &format!("{new}"))?;
-            }
-        }
+        Edit::GravityZ(op) => gravity_z(events, *op),
+        Edit::BodyMass { body, op } => body_mass(events, body, *op),
         Edit::Friction { geoms: None, op } => {
-            let hits = find(events, |p| p.tag == "geom");
             let mut n = 0;
-            for i in hits {
+            for i in find(events, |p| p.tag == "geom") {
                 if attr(start(&events[i].0), "friction")?.is_some() {
                     set_component(events, i, "friction", 0, *op, "<geom>")?;
                     n += 1;
@@ -261,44 +201,106 @@ fn apply(events: &mut Events, edit: &Edit) -> Result<(), MjcfError> {
                     "no geom or geom default declares `friction` in the base model: declare it in <default><geom>".into(),
                 ));
             }
+            Ok(())
         }
         Edit::Friction { geoms: Some(names), op } => {
             for g in names {
                 let i = one_named(events, &[b"geom"], g, "geom")?;
                 set_component(events, i, "friction", 0, *op, &format!("geom `{g}`"))?;
             }
+            Ok(())
         }
         Edit::GeomRadius { geom, op } => {
             let i = one_named(events, &[b"geom"], geom, "geom")?;
-            set_component(events, i, "size", 0, *op, &format!("geom `{geom}`"))?;
+            set_component(events, i, "size", 0, *op, &format!("geom `{geom}`")).map(|_| ())
         }
-        Edit::GeomLength { geom, op } => {
-            let i = one_named(events, &[b"geom"], geom, "geom")?;
-            let what = format!("geom `{geom}`");
-            let s = attr(start(&events[i].0), "fromto")?
-                .ok_or_else(|| MjcfError(format!("{what} has no `fromto`: a geom_length target needs one")))?;
-            let v = numbers(&s, &what)?;
-            if v.len() != 6 {
-                return Err(MjcfError(format!("{what}: `fromto` = \"{s}\" needs 6 numbers")));
-            }
-            let d = [v[3] - v[0], v[4] - v[1], v[5] - v[2]];
-            let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-            if len == 0.0 {
-                return Err(MjcfError(format!("{what}: `fromto` has zero length")));
-            }
-            let new_len = op.apply(len);
-            let end: Vec<f64> = (0..3).map(|k| v[k] + d[k] / len * new_len).collect();
-            replace(events, i, "fromto", &join(&[v[0], v[1], v[2], end[0], end[1], end[2]]))?;
-        }
+        Edit::GeomLength { geom, op } => geom_length(events, geom, *op),
         Edit::ActuatorGear { actuator, op } => {
             let i = one_named(events, ACTUATOR_TAGS, actuator, "actuator")?;
             if attr(start(&events[i].0), "gear")?.is_none() {
                 replace(events, i, "gear", "1")?;
             }
-            set_component(events, i, "gear", 0, *op, &format!("actuator `{actuator}`"))?;
+            set_component(events, i, "gear", 0, *op, &format!("actuator `{actuator}`")).map(|_| ())
+        }
+    }
+}
+
+/// The z component of every `<option gravity>` (an option without one gets 0 0 z).
+fn gravity_z(events: &mut Events, op: Op) -> Result<(), MjcfError> {
+    let hits = find(events, |p| p.tag == "option");
+    if hits.is_empty() {
+        return Err(MjcfError("the base model has no <option> element to carry gravity".into()));
+    }
+    for i in hits {
+        match attr(start(&events[i].0), "gravity")? {
+            Some(_) => {
+                set_component(events, i, "gravity", 2, op, "<option>")?;
+            }
+            None => match op {
+                Op::Set(z) => replace(events, i, "gravity", &join(&[0.0, 0.0, z]))?,
+                Op::Scale(f) => replace(events, i, "gravity", &join(&[0.0, 0.0, -9.81 * f]))?,
+            },
         }
     }
     Ok(())
+}
+
+/// A body's total mass, carried by its geoms' explicit masses, their ratios kept.
+fn body_mass(events: &mut Events, body: &str, op: Op) -> Result<(), MjcfError> {
+    one_named(events, &[b"body"], body, "body")?;
+    let geoms = find(events, |p| p.tag == "geom" && p.parent_tag == "body" && p.parent_name.as_deref() == Some(body));
+    if geoms.is_empty() {
+        return Err(MjcfError(format!("body `{body}` has no geoms to carry its mass")));
+    }
+    let mut masses = Vec::new();
+    for &i in &geoms {
+        let s = start(&events[i].0);
+        let gname = attr(s, "name")?.unwrap_or_else(|| "(unnamed)".into());
+        let m = attr(s, "mass")?.ok_or_else(|| {
+            MjcfError(format!(
+                "geom `{gname}` of body `{body}` has no explicit `mass`: a body_mass target needs explicit geom masses in the base model"
+            ))
+        })?;
+        masses.push(numbers(&m, &format!("geom `{gname}` mass"))?.first().copied().unwrap_or(0.0));
+    }
+    let total: f64 = masses.iter().sum();
+    if total <= 0.0 {
+        return Err(MjcfError(format!("body `{body}`'s geom masses sum to {total}")));
+    }
+    let factor = match op {
+        Op::Set(v) => v / total,
+        Op::Scale(f) => f,
+    };
+    // The last geom takes the rounding remainder so the masses sum to the requested
+    // value as closely as f64 allows.
+    let target = total * factor;
+    let mut acc = 0.0;
+    for (j, (&i, m)) in geoms.iter().zip(&masses).enumerate() {
+        let new = if j + 1 == geoms.len() { target - acc } else { m * factor };
+        acc += new;
+        replace(events, i, "mass", &format!("{new}"))?;
+    }
+    Ok(())
+}
+
+/// The length of a `fromto` geom: the start stays, the end moves along the axis.
+fn geom_length(events: &mut Events, geom: &str, op: Op) -> Result<(), MjcfError> {
+    let i = one_named(events, &[b"geom"], geom, "geom")?;
+    let what = format!("geom `{geom}`");
+    let s =
+        attr(start(&events[i].0), "fromto")?.ok_or_else(|| MjcfError(format!("{what} has no `fromto`: a geom_length target needs one")))?;
+    let v = numbers(&s, &what)?;
+    if v.len() != 6 {
+        return Err(MjcfError(format!("{what}: `fromto` = \"{s}\" needs 6 numbers")));
+    }
+    let d = [v[3] - v[0], v[4] - v[1], v[5] - v[2]];
+    let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+    if len == 0.0 {
+        return Err(MjcfError(format!("{what}: `fromto` has zero length")));
+    }
+    let new_len = op.apply(len);
+    let end: Vec<f64> = (0..3).map(|k| v[k] + d[k] / len * new_len).collect();
+    replace(events, i, "fromto", &join(&[v[0], v[1], v[2], end[0], end[1], end[2]]))
 }
 
 #[cfg(test)]

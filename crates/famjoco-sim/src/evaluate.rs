@@ -1,7 +1,7 @@
 //! Running episodes with a policy and turning them into the family's score.
 
-use famjoco_family::Family;
 use crate::tasks::{Env, EpisodeStats};
+use famjoco_family::Family;
 use serde::Serialize;
 
 /// Run `episodes` full episodes; `policy(obs, action)` fills the action.
@@ -28,7 +28,11 @@ pub fn run_episodes(env: &mut Env, episodes: usize, mut policy: impl FnMut(&[f32
 /// such a reset the state is the model's initial one, which on the pendulum is upright,
 /// so a score computed over it could be "perfect" while describing nothing.
 pub fn engine_resets(eps: &[EpisodeStats]) -> u64 {
-    eps.iter().flat_map(|e| &e.warnings).filter(|(k, _)| matches!(k.as_str(), "bad_qpos" | "bad_qvel" | "bad_qacc")).map(|(_, n)| *n as u64).sum()
+    eps.iter()
+        .flat_map(|e| &e.warnings)
+        .filter(|(k, _)| matches!(k.as_str(), "bad_qpos" | "bad_qvel" | "bad_qacc"))
+        .map(|(_, n)| *n as u64)
+        .sum()
 }
 
 /// Means over episodes, and the family's score.
@@ -65,11 +69,7 @@ pub fn summarize(family: &Family, eps: &[EpisodeStats]) -> Evaluation {
     let n = eps.len().max(1);
     let metrics = mean_by_name(eps.iter().map(|e| e.metrics.clone()), n);
     let terms = mean_by_name(eps.iter().map(|e| e.terms.clone()), n);
-    let score_raw = metrics
-        .iter()
-        .find(|(k, _)| *k == family.score.metric)
-        .map(|(_, v)| *v)
-        .unwrap_or(f64::NAN);
+    let score_raw = metrics.iter().find(|(k, _)| *k == family.score.metric).map(|(_, v)| *v).unwrap_or(f64::NAN);
     let score = family.score.normalization.apply(score_raw);
     Evaluation {
         episodes: eps.len(),

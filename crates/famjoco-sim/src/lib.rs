@@ -6,6 +6,7 @@
 //! - [`evaluate`]: evaluation episodes and scores.
 
 pub mod evaluate;
+#[allow(unsafe_code)] // the FFI: every block carries its SAFETY comment
 pub mod mujoco;
 pub mod point_model;
 pub mod tasks;

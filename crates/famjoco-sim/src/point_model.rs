@@ -2,9 +2,9 @@
 //! point's context, compile it, and verify field by field that the compiled model
 //! carries the context (and that nothing else moved).
 
-use famjoco_family::{Family, Mode, Point, Target};
-use famjoco_family::mjcf::{self, Edit, Op};
 use crate::mujoco::{self, GeomType, Model, Obj};
+use famjoco_family::mjcf::{self, Edit, Op};
+use famjoco_family::{Family, Mode, Point, Target};
 use std::sync::Arc;
 
 #[derive(Debug, thiserror::Error)]
@@ -17,11 +17,25 @@ pub enum PointError {
     Rejected { file: String, id: usize, context: String, msg: String },
 }
 
+impl PointError {
+    /// Whether the error is in the user's input (exit status 2): always, the context and model come from the family.
+    pub fn is_usage(&self) -> bool {
+        true
+    }
+}
+
 /// A point MDP's rewritten MJCF and its compiled model.
 pub struct PointModel {
     pub id: usize,
     pub xml: String,
     pub model: Arc<Model>,
+}
+
+impl PointModel {
+    /// An environment of `family`'s task on this point MDP, seeded with `seed`.
+    pub fn env(&self, family: &Family, seed: u64) -> Result<crate::tasks::Env, crate::tasks::TaskError> {
+        crate::tasks::Env::new(family.task, self.model.clone(), family.frame_skip, family.episode_steps, seed)
+    }
 }
 
 /// The edits that put `context` into the base model.
@@ -81,12 +95,8 @@ pub fn mjcf_for(family: &Family, context: &[f64]) -> Result<String, PointError> 
 /// features in `scale` mode and for the untouched-fields check).
 pub fn compile_point(family: &Family, base: &Model, point: &Point) -> Result<PointModel, PointError> {
     let xml = mjcf_for(family, &point.context)?;
-    let rejected = |msg: String| PointError::Rejected {
-        file: family.source.clone(),
-        id: point.id,
-        context: family.describe(&point.context),
-        msg,
-    };
+    let rejected =
+        |msg: String| PointError::Rejected { file: family.source.clone(), id: point.id, context: family.describe(&point.context), msg };
     let model = mujoco::load_xml(&xml).map_err(|e| rejected(e.to_string()))?;
     verify(family, base, &model, &point.context).map_err(|m| rejected(format!("compiled model does not carry the context: {m}")))?;
     check_untouched(family, base, &model).map_err(|m| rejected(format!("compiled model changed outside the context: {m}")))?;
@@ -108,9 +118,7 @@ pub fn verify(family: &Family, base: &Model, m: &Model, context: &[f64]) -> Resu
             Mode::Absolute => absolute,
             Mode::Scale => base_value * v,
         };
-        let mismatch = |field: &str, got: f64, want: f64| {
-            Err(format!("feature `{}` = {v}: {field} is {got}, expected {want}", f.name))
-        };
+        let mismatch = |field: &str, got: f64, want: f64| Err(format!("feature `{}` = {v}: {field} is {got}, expected {want}", f.name));
         match &f.target {
             Target::Gravity { signed } => {
                 let want = expect(base.gravity()[2], if *signed { v } else { -v });

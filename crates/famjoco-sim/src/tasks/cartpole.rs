@@ -61,7 +61,7 @@ impl TaskLogic for Cartpole {
         }
         fell
     }
-    fn metrics(&self, _steps: usize, episode_steps: usize) -> Vec<(&'static str, f64)> {
-        vec![("balanced_fraction", self.balanced as f64 / episode_steps as f64)]
+    fn metrics(&self, _steps: usize, episode_steps: usize) -> Vec<f64> {
+        vec![self.balanced as f64 / episode_steps as f64]
     }
 }

@@ -64,8 +64,8 @@ impl TaskLogic for HalfCheetah {
         terms[1] = -0.1 * action.iter().map(|a| a * a).sum::<f64>();
         false
     }
-    fn metrics(&self, steps: usize, _episode_steps: usize) -> Vec<(&'static str, f64)> {
+    fn metrics(&self, steps: usize, _episode_steps: usize) -> Vec<f64> {
         let v = if steps > 0 { self.distance / (steps as f64 * self.dt) } else { 0.0 };
-        vec![("forward_velocity", v)]
+        vec![v]
     }
 }

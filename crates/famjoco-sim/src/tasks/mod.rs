@@ -10,8 +10,8 @@ pub mod half_cheetah;
 pub mod pendulum;
 pub mod swimmer;
 
-use famjoco_family::TaskKind;
 use crate::mujoco::{Data, Model, NWARNING, WARNING_NAMES};
+use famjoco_family::TaskKind;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use serde::Serialize;
@@ -22,6 +22,13 @@ use std::sync::Arc;
 pub struct TaskError {
     pub task: &'static str,
     pub msg: String,
+}
+
+impl TaskError {
+    /// Whether the error is in the user's input (exit status 2): always, the model comes from the family.
+    pub fn is_usage(&self) -> bool {
+        true
+    }
 }
 
 /// The per-task part of an environment.
@@ -37,8 +44,10 @@ pub trait TaskLogic: Send {
     /// Reward terms of the control step just taken (`action` already clipped);
     /// returns whether the episode terminated (a true end, not a time limit).
     fn reward(&mut self, d: &Data, action: &[f64], step: usize, terms: &mut [f64]) -> bool;
-    /// The episode's task metrics after `steps` control steps of an `episode_steps` limit.
-    fn metrics(&self, steps: usize, episode_steps: usize) -> Vec<(&'static str, f64)>;
+    /// The episode's task metrics after `steps` control steps of an `episode_steps`
+    /// limit, in the order of [`TaskKind::metrics`] after `return` (the names live there
+    /// only, where family files are checked against them).
+    fn metrics(&self, steps: usize, episode_steps: usize) -> Vec<f64>;
 }
 
 /// Outcome of one control step.
@@ -99,26 +108,19 @@ pub struct Env {
 }
 
 impl Env {
-    pub fn new(
-        kind: TaskKind,
-        model: Arc<Model>,
-        frame_skip: usize,
-        episode_steps: usize,
-        seed: u64,
-    ) -> Result<Env, TaskError> {
+    pub fn new(kind: TaskKind, model: Arc<Model>, frame_skip: usize, episode_steps: usize, seed: u64) -> Result<Env, TaskError> {
         let logic: Box<dyn TaskLogic> = match kind {
             TaskKind::Pendulum => Box::new(pendulum::Pendulum::new(&model)?),
             TaskKind::HalfCheetah => Box::new(half_cheetah::HalfCheetah::new(&model, frame_skip)?),
             TaskKind::Swimmer => Box::new(swimmer::Swimmer::new(&model, frame_skip)?),
             TaskKind::Cartpole => Box::new(cartpole::Cartpole::new(&model)?),
-            TaskKind::External => {
-                return Err(TaskError { task: "external", msg: "an external family has no task to run".into() })
-            }
+            TaskKind::External => return Err(TaskError { task: "external", msg: "an external family has no task to run".into() }),
         };
         let nu = model.nu();
         let cr = model.actuator_ctrlrange().to_vec();
         let (low, high): (Vec<f64>, Vec<f64>) = (0..nu).map(|a| (cr[2 * a], cr[2 * a + 1])).unzip();
-        if low.iter().zip(&high).any(|(l, h)| !(l < h)) {
+        // A missing range reads as [0, 0]; NaN bounds are no range either.
+        if low.iter().zip(&high).any(|(l, h)| l.partial_cmp(h) != Some(std::cmp::Ordering::Less)) {
             return Err(TaskError { task: kind.name(), msg: "every actuator needs a ctrlrange".into() });
         }
         let nterms = logic.term_names().len();
@@ -220,9 +222,10 @@ impl Env {
     /// MuJoCo resets its data (and restarts counts) on a bad qacc: count increments.
     fn count_warnings(&mut self) {
         let cur = self.data.warnings();
-        for k in 0..NWARNING {
-            let add = if cur[k] >= self.last_warn[k] { cur[k] - self.last_warn[k] } else { cur[k] };
-            self.warnings[k] += add;
+        for ((w, &now), &last) in self.warnings.iter_mut().zip(&cur).zip(&self.last_warn) {
+            // MuJoCo's counters restart at a reset: a smaller count is a new count.
+            let add = if now >= last { now - last } else { now };
+            *w += add;
             self.warnings_total += add as u64;
         }
         self.last_warn = cur;
@@ -230,25 +233,17 @@ impl Env {
 
     /// The current episode's statistics.
     pub fn episode(&self) -> EpisodeStats {
-        let mut metrics = vec![("return".to_string(), self.ret)];
-        metrics.extend(
-            self.logic
-                .metrics(self.t, self.episode_steps)
-                .into_iter()
-                .map(|(k, v)| (k.to_string(), v)),
-        );
+        let values: Vec<f64> = std::iter::once(self.ret).chain(self.logic.metrics(self.t, self.episode_steps)).collect();
+        let names = self.kind.metrics();
+        assert_eq!(values.len(), names.len(), "task `{}` reports one value per metric name", self.kind.name());
+        let metrics: Vec<(String, f64)> = names.iter().zip(values).map(|(k, v)| (k.to_string(), v)).collect();
         EpisodeStats {
             steps: self.t,
             ret: self.ret,
             terminated: self.terminated,
             terms: self.term_names().iter().zip(&self.terms).map(|(n, v)| (n.to_string(), *v)).collect(),
             metrics,
-            warnings: WARNING_NAMES
-                .iter()
-                .zip(self.warnings)
-                .filter(|(_, n)| *n > 0)
-                .map(|(k, n)| (k.to_string(), n))
-                .collect(),
+            warnings: WARNING_NAMES.iter().zip(self.warnings).filter(|(_, n)| *n > 0).map(|(k, n)| (k.to_string(), n)).collect(),
         }
     }
 }
@@ -271,14 +266,14 @@ pub(crate) fn expect_actuators(model: &Model, task: &'static str, n: usize) -> R
 #[cfg(test)]
 mod tests {
     use super::*;
-    use famjoco_family::Family;
     use crate::point_model::{compile_base, compile_point};
+    use famjoco_family::Family;
 
     fn env(family: &str, point: &str, seed: u64) -> Env {
         let f = Family::shipped(family).unwrap();
         let base = compile_base(&f).unwrap();
         let pm = compile_point(&f, &base, f.point(point).unwrap()).unwrap();
-        Env::new(f.task, pm.model, f.frame_skip, f.episode_steps, seed).unwrap()
+        pm.env(&f, seed).unwrap()
     }
 
     #[test]
@@ -298,6 +293,29 @@ mod tests {
         e.data.qvel_mut()[0] = 0.0;
         e.step(&[2.0], &mut obs);
         assert!((obs[2] as f64 / 0.3 - 1.0).abs() < 0.03, "{}", obs[2]);
+    }
+
+    #[test]
+    fn every_task_reports_one_value_per_metric_name_of_its_kind() {
+        for (name, _) in famjoco_family::SHIPPED_FAMILIES {
+            let f = Family::shipped(name).unwrap();
+            let mut e = env(name, "nominal", 0);
+            let (mut obs, act) = (vec![0f32; e.obs_dim()], vec![0f32; e.act_dim()]);
+            e.reset(&mut obs);
+            for _ in 0..5 {
+                e.step(&act, &mut obs);
+            }
+            let got: Vec<String> = e
+                .episode()
+                .metrics
+                .into_iter()
+                .map(|(k, v)| {
+                    assert!(v.is_finite(), "{name}: {k} = {v}");
+                    k
+                })
+                .collect();
+            assert_eq!(got, f.task.metrics(), "{name}");
+        }
     }
 
     #[test]

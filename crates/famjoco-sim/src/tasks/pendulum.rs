@@ -74,9 +74,9 @@ impl TaskLogic for Pendulum {
         }
         false
     }
-    fn metrics(&self, steps: usize, episode_steps: usize) -> Vec<(&'static str, f64)> {
+    fn metrics(&self, steps: usize, episode_steps: usize) -> Vec<f64> {
         let up_for = steps - self.last_down;
         let swing_up = if steps == episode_steps && up_for >= HOLD_STEPS { self.last_down } else { episode_steps };
-        vec![("swing_up_steps", swing_up as f64)]
+        vec![swing_up as f64]
     }
 }

@@ -74,10 +74,7 @@ impl TaskLogic for Swimmer {
         }
         false
     }
-    fn metrics(&self, _steps: usize, episode_steps: usize) -> Vec<(&'static str, f64)> {
-        vec![
-            ("goal_steps", self.goal_step.unwrap_or(episode_steps) as f64),
-            ("distance", self.x_now - self.x_start),
-        ]
+    fn metrics(&self, _steps: usize, episode_steps: usize) -> Vec<f64> {
+        vec![self.goal_step.unwrap_or(episode_steps) as f64, self.x_now - self.x_start]
     }
 }

@@ -6,10 +6,10 @@
 //! linfa's built-in k-means++ initialisation, timed on the same clusterings here.
 //! Scores are synthetic (seeded): the cost does not depend on their values.
 //!
-//! Run: `cargo bench --bench sensitivity`.
-use famjoco::aggregate::select::cluster;
-use famjoco::aggregate::sensitivity::{analyse, default_budgets, Params};
-use famjoco::family::Family;
+//! Run: `cargo bench -p famjoco-aggregate --bench sensitivity` (no torch or MuJoCo needed).
+use famjoco_aggregate::select::cluster;
+use famjoco_aggregate::sensitivity::{analyse, default_budgets, Params};
+use famjoco_family::Family;
 use linfa::traits::Fit;
 use linfa::DatasetBase;
 use linfa_clustering::KMeans;

@@ -1,0 +1,234 @@
+//! One function per subcommand: load, call, render.
+
+use super::args::TableArgs;
+use super::{FixedPolicy, Format, RolloutCmd, RunCmd, SelectCmd, SensitivityCmd};
+use crate::agents::Method;
+use crate::aggregate::profile::dominance_pairs;
+use crate::aggregate::select::{select as choose, SelectionFile};
+use crate::aggregate::{charts, profile as profiles, report as headline, sensitivity as sens};
+use crate::evaluate::{run_episodes, summarize};
+use crate::export::{self, json, text};
+use crate::family::{Family, SHIPPED_FAMILIES};
+use crate::point_model::{compile_base, compile_point, PointModel};
+use crate::Error;
+use rand::{Rng, SeedableRng};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+type Out<'a> = std::io::StdoutLock<'a>;
+
+fn compile(f: &Family, point: &str) -> Result<PointModel, Error> {
+    let p = f.point(point)?;
+    Ok(compile_point(f, &compile_base(f)?, p)?)
+}
+
+fn file_list(files: &[PathBuf]) -> String {
+    files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+}
+
+pub fn families(out: &mut Out) -> Result<(), Error> {
+    let all = SHIPPED_FAMILIES.iter().map(|(name, _)| Family::shipped(name)).collect::<Result<Vec<_>, _>>()?;
+    Ok(text::families(out, &all)?)
+}
+
+pub fn show(out: &mut Out, f: &Family, as_json: bool) -> Result<(), Error> {
+    if as_json {
+        json::write(out, &json::show(f))
+    } else {
+        Ok(text::show(out, f)?)
+    }
+}
+
+pub fn points(out: &mut Out, f: &Family, as_csv: bool) -> Result<(), Error> {
+    if as_csv {
+        Ok(out.write_all(export::csv::points(f).as_bytes())?)
+    } else {
+        Ok(text::points(out, f)?)
+    }
+}
+
+pub fn mjcf(out: &mut Out, f: &Family, point: &str) -> Result<(), Error> {
+    let pm = compile(f, point)?;
+    out.write_all(pm.xml.as_bytes())?;
+    if !pm.xml.ends_with('\n') {
+        writeln!(out)?;
+    }
+    Ok(())
+}
+
+pub fn check(out: &mut Out, f: &Family) -> Result<(), Error> {
+    let base = compile_base(f)?;
+    let bar = crate::progress(f.points.len() as u64, "compile + verify");
+    for p in &f.points {
+        compile_point(f, &base, p)?;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    writeln!(out, "{}: all {} points compile and carry their contexts", f.name, f.points.len())?;
+    Ok(())
+}
+
+pub fn rollout(out: &mut Out, r: &RolloutCmd) -> Result<(), Error> {
+    let f = r.family.load()?;
+    let p = f.point(&r.point)?.clone();
+    let mut env = compile(&f, &r.point)?.env(&f, r.seed)?;
+    let (low, high) = (env.action_bounds().0.to_vec(), env.action_bounds().1.to_vec());
+    let mut rng = rand::rngs::StdRng::seed_from_u64(r.seed ^ 0x9e37_79b9_7f4a_7c15);
+    let eps = run_episodes(&mut env, r.episodes, |_, a| match r.policy {
+        FixedPolicy::Zero => a.iter_mut().for_each(|x| *x = 0.0),
+        FixedPolicy::Random => {
+            for (k, x) in a.iter_mut().enumerate() {
+                *x = rng.gen_range(low[k]..high[k]) as f32;
+            }
+        }
+    });
+    let ev = summarize(&f, &eps);
+    if r.json {
+        let policy = match r.policy {
+            FixedPolicy::Zero => "zero",
+            FixedPolicy::Random => "random",
+        };
+        let v = serde_json::json!({
+            "family": f.name, "point": p.id, "context": json::context(&f, &p.context),
+            "policy": policy, "seed": r.seed, "episodes": eps, "summary": ev,
+        });
+        json::write(out, &v)
+    } else {
+        Ok(text::rollout(out, &f, &p, &eps, &ev)?)
+    }
+}
+
+pub fn select(out: &mut Out, s: &SelectCmd) -> Result<(), Error> {
+    let f = s.family.load()?;
+    let k = s.budget / s.seeds_per_point;
+    if k == 0 {
+        return Err(Error::Usage(format!(
+            "--budget {} with --seeds-per-point {} leaves no point to train (K = 0)",
+            s.budget, s.seeds_per_point
+        )));
+    }
+    let p: Vec<f64> = f.points.iter().map(|x| x.importance).collect();
+    let chosen = choose(s.method, &f, &p, k, s.seed, s.restarts);
+    let file = SelectionFile::new(&f, s.method, s.budget, s.seeds_per_point, s.seed, &chosen);
+    crate::atomic::write(&s.out, file.to_text().as_bytes()).map_err(|e| Error::io(&s.out, e))?;
+    writeln!(out, "{}: {} of {} points (K = {k}) written to {}", f.name, file.points.len(), f.points.len(), s.out.display())?;
+    Ok(())
+}
+
+pub fn aggregate(out: &mut Out, table: &TableArgs, format: Format, reps: usize, level: f64) -> Result<(), Error> {
+    let l = table.load()?;
+    let h = headline::headline(&l.table, &l.estimate, reps, level, table.seed)?;
+    match format {
+        Format::Md => write!(out, "{}", headline::markdown(&h))?,
+        Format::Csv => write!(out, "{}", headline::csv(&h))?,
+        Format::Json => json::write(out, &h)?,
+    }
+    Ok(())
+}
+
+pub fn sensitivity(out: &mut Out, s: &SensitivityCmd) -> Result<(), Error> {
+    let l = s.table.load()?;
+    let t = &l.table;
+    let (rows, n_scored) = sens::of_table(t, s.budgets.clone(), s.reps, s.restarts, s.table.seed)?;
+    match s.format {
+        Format::Md => write!(out, "{}", export::markdown::sensitivity(&rows, &t.importance))?,
+        Format::Csv => write!(out, "{}", export::csv::sensitivity(&rows))?,
+        Format::Json => json::write(out, &rows)?,
+    }
+    if let Some(stem) = &s.chart {
+        let files = charts::sensitivity_chart(stem, &t.family.name, n_scored, t.family.score.direction, &t.methods, &rows)?;
+        writeln!(out, "chart: {}", file_list(&files))?;
+    }
+    Ok(())
+}
+
+pub fn profile(out: &mut Out, table: &TableArgs, reps: usize, dir: Option<&Path>) -> Result<(), Error> {
+    let l = table.load()?;
+    let (t, f) = (&l.table, &l.table.family);
+    let pr = profiles::of_table(t, reps, table.seed)?;
+    text::profiles(out, f, &pr.profiles)?;
+    let pairs = dominance_pairs(&t.methods, &pr.p, &pr.means, f.score.direction);
+    if pairs.is_empty() {
+        writeln!(out, "no method stochastically dominates another")?;
+    }
+    for (a, b) in pairs {
+        writeln!(out, "{a} stochastically dominates {b}")?;
+    }
+    if let Some(dir) = dir {
+        let s = &f.score;
+        let mut files = charts::profile_chart(&dir.join("profile"), &f.name, &s.metric, s.direction, &pr.profiles)?;
+        files.extend(charts::histogram_chart(
+            &dir.join("histogram"),
+            &f.name,
+            &s.metric,
+            s.direction,
+            s.failure,
+            &t.methods,
+            &pr.histograms,
+        )?);
+        writeln!(out, "charts: {}", file_list(&files))?;
+    }
+    Ok(())
+}
+
+pub fn report(out: &mut Out, table: &TableArgs, dir: &Path, reps: usize, sensitivity_reps: usize) -> Result<(), Error> {
+    let l = table.load()?;
+    // Sensitivity needs full-family scores; a selection has no ground truth.
+    let spec = export::report::ReportSpec {
+        estimate: &l.estimate,
+        reps,
+        sensitivity_reps: table.selection.is_none().then_some(sensitivity_reps),
+        seed: table.seed,
+    };
+    let md = export::report::write(dir, &l.table, &spec)?;
+    writeln!(out, "report written to {}", md.display())?;
+    Ok(())
+}
+
+pub fn run(out: &mut Out, r: RunCmd) -> Result<(), Error> {
+    let family = r.family.load()?;
+    let args = crate::run::RunArgs {
+        out: r.out.unwrap_or_else(|| PathBuf::from("results").join(&family.name)),
+        family,
+        methods: r.methods,
+        points: match r.selection {
+            Some(p) => crate::run::Points::Selection(p),
+            None => crate::run::Points::Ids(r.points),
+        },
+        seeds: r.seeds,
+        steps: r.steps,
+        eval_episodes: r.eval_episodes,
+        threads: r.threads,
+        device: r.device,
+        hyper_file: r.hyper,
+        sets: r.sets,
+        retry_failed: r.retry_failed,
+        rerun: r.rerun,
+    };
+    let workers = r.workers.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    let outcome = crate::run::run(&args, &crate::run::Local { workers })?;
+    text::run_table(out, &args.family, &outcome)?;
+    if let Some(problems) = outcome.problems() {
+        return Err(Error::Incomplete(problems));
+    }
+    writeln!(out, "results: {}", args.out.display())?;
+    Ok(())
+}
+
+pub fn replay(out: &mut Out, results: &Path, point: &str, method: Method, seed: u64, episodes: usize, file: &Path) -> Result<(), Error> {
+    let r = crate::run::replay::replay(results, point, method, seed, episodes, file)?;
+    let rets: Vec<String> = r.returns.iter().map(|x| format!("{x:.1}")).collect();
+    let recorded = r.recorded_score.map(|s| format!("{s:.4}")).unwrap_or_else(|| "none".into());
+    writeln!(out, "{}: returns [{}], score {:.4} (recorded at the end of training: {recorded})", r.key, rets.join(", "), r.score)?;
+    writeln!(out, "recording: {} (open with `rerun {}`, viewer {})", file.display(), file.display(), crate::recording::RERUN_VERSION)?;
+    Ok(())
+}
+
+pub fn family_view(out: &mut Out, results: &Path, x: &str, y: &str, file: &Path) -> Result<(), Error> {
+    let by = crate::run::replay::family_view(results, x, y, file)?;
+    for (m, pts) in &by {
+        writeln!(out, "{m}: {} points", pts.len())?;
+    }
+    writeln!(out, "recording: {} (open with `rerun {}`, viewer {})", file.display(), file.display(), crate::recording::RERUN_VERSION)?;
+    Ok(())
+}

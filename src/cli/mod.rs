@@ -1,0 +1,277 @@
+//! The `famjoco` command line: the arguments of every subcommand, and one function per
+//! subcommand ([`commands`]) that loads its inputs, calls the crate that does the work
+//! and hands the result to an [`crate::export`] writer.
+
+pub mod args;
+pub mod commands;
+
+use crate::agents::{Device, Method};
+use crate::aggregate::select::SelMethod;
+use crate::Error;
+use args::{at_least_one, at_least_one_u64, level, recording_mode, sel_method, FamilyArg, TableArgs};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(name = "famjoco", version, about = "Evaluate deep-RL methods over families of MuJoCo MDPs")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// List the shipped families with their point counts.
+    Families,
+    /// Features, special points and score definition of a family.
+    Show {
+        #[command(flatten)]
+        family: FamilyArg,
+        #[arg(long)]
+        json: bool,
+    },
+    /// One row per point MDP: id, context, importance.
+    Points {
+        #[command(flatten)]
+        family: FamilyArg,
+        #[arg(long)]
+        csv: bool,
+    },
+    /// Print the rewritten MJCF of one point (loadable by any MuJoCo).
+    Mjcf {
+        #[command(flatten)]
+        family: FamilyArg,
+        /// Point id, or nominal / generic / simplified.
+        #[arg(long)]
+        point: String,
+    },
+    /// Compile every point of a family and verify the compiled models carry their contexts.
+    Check {
+        #[command(flatten)]
+        family: FamilyArg,
+    },
+    /// Roll out a fixed policy on one point and report returns and task scores.
+    Rollout(RolloutCmd),
+    /// Choose points for a budget before training (SPEC §3) and write the selection.
+    Select(SelectCmd),
+    /// Overall performance per method and the point-MDP-vs-family headline (SPEC §2, §6).
+    Aggregate {
+        #[command(flatten)]
+        table: TableArgs,
+        #[arg(long, value_enum, default_value = "md")]
+        format: Format,
+        /// Bootstrap repetitions.
+        #[arg(long, default_value_t = 2000, value_parser = at_least_one)]
+        reps: usize,
+        /// Interval level, strictly between 0 and 1.
+        #[arg(long, default_value_t = 0.95, value_parser = level)]
+        level: f64,
+    },
+    /// How well M1/M2/M3 selections estimate E_R across budgets (SPEC §4).
+    Sensitivity(SensitivityCmd),
+    /// Weighted performance profiles, dominance pairs and score histograms (SPEC §5).
+    Profile {
+        #[command(flatten)]
+        table: TableArgs,
+        /// Bootstrap repetitions for the bands.
+        #[arg(long, default_value_t = 500, value_parser = at_least_one)]
+        reps: usize,
+        /// Write profile.{svg,png} and histogram.{svg,png} here.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+    },
+    /// Train and evaluate methods on the points of a family (one model per point MDP,
+    /// method and seed), resumably, and print the scores.
+    Run(RunCmd),
+    /// Re-run a job's saved policy on its point MDP and record the rollout (no retraining).
+    Replay {
+        /// A `famjoco run` results directory.
+        results: PathBuf,
+        /// Point id, or nominal / generic / simplified.
+        #[arg(long)]
+        point: String,
+        #[arg(long)]
+        method: Method,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Episodes to run; the last one is recorded in 3D.
+        #[arg(long, default_value_t = 1, value_parser = at_least_one)]
+        episodes: usize,
+        #[arg(long, value_name = "FILE.rrd")]
+        out: PathBuf,
+    },
+    /// One recording of the per-point scores over two context features, per method.
+    FamilyView {
+        /// A `famjoco run` results directory.
+        results: PathBuf,
+        /// Feature on the horizontal axis.
+        #[arg(long)]
+        x: String,
+        /// Feature on the vertical axis.
+        #[arg(long)]
+        y: String,
+        #[arg(long, value_name = "FILE.rrd")]
+        out: PathBuf,
+    },
+    /// (internal) One job of `famjoco run`, in its own process.
+    #[command(hide = true)]
+    Job { spec: PathBuf },
+    /// Write a Markdown report with all tables and charts (SVG and PNG) to DIR.
+    Report {
+        #[command(flatten)]
+        table: TableArgs,
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Bootstrap repetitions.
+        #[arg(long, default_value_t = 2000, value_parser = at_least_one)]
+        reps: usize,
+        /// Repetitions of the sensitivity analysis in the report.
+        #[arg(long, default_value_t = 50, value_parser = at_least_one)]
+        sensitivity_reps: usize,
+    },
+}
+
+#[derive(Args)]
+pub struct RolloutCmd {
+    #[command(flatten)]
+    family: FamilyArg,
+    #[arg(long)]
+    point: String,
+    #[arg(long, value_enum, default_value = "random")]
+    policy: FixedPolicy,
+    #[arg(long, default_value_t = 5, value_parser = at_least_one)]
+    episodes: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+pub struct SelectCmd {
+    #[command(flatten)]
+    family: FamilyArg,
+    /// Number of models that may be trained (N).
+    #[arg(long)]
+    budget: usize,
+    /// Seeds per point (n); K = floor(N / n) points are chosen.
+    #[arg(long, default_value_t = 1, value_parser = at_least_one)]
+    seeds_per_point: usize,
+    #[arg(long, value_parser = sel_method())]
+    method: SelMethod,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// k-means restarts (M3).
+    #[arg(long, default_value_t = 10, value_parser = at_least_one)]
+    restarts: usize,
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+pub struct SensitivityCmd {
+    #[command(flatten)]
+    table: TableArgs,
+    /// Budgets K (points); default 5, 10, 20, 50, 100, 200, … and |U|.
+    #[arg(long, value_delimiter = ',', value_parser = at_least_one)]
+    budgets: Option<Vec<usize>>,
+    /// Repetitions per budget and method.
+    #[arg(long, default_value_t = 100, value_parser = at_least_one)]
+    reps: usize,
+    /// k-means restarts (M3).
+    #[arg(long, default_value_t = 3, value_parser = at_least_one)]
+    restarts: usize,
+    #[arg(long, value_enum, default_value = "md")]
+    format: Format,
+    /// Also draw the chart to FILE.svg and FILE.png.
+    #[arg(long, value_name = "FILE")]
+    chart: Option<PathBuf>,
+}
+
+#[derive(Args)]
+pub struct RunCmd {
+    #[command(flatten)]
+    family: FamilyArg,
+    /// Comma-separated methods: sac, td3, ppo, trpo.
+    #[arg(long, value_delimiter = ',', default_value = "sac")]
+    methods: Vec<Method>,
+    /// `all`, or point ids and special names (nominal, generic, simplified), comma-separated.
+    #[arg(long, default_value = "all", conflicts_with = "selection")]
+    points: String,
+    /// Run the points of a selection written by `famjoco select` (its weights are used
+    /// for the estimate).
+    #[arg(long, value_name = "FILE")]
+    selection: Option<PathBuf>,
+    /// Seeds per (point, method): 0, 1, …, N−1.
+    #[arg(long, default_value_t = 1, value_parser = at_least_one_u64)]
+    seeds: u64,
+    /// Training budget per job, in environment steps.
+    #[arg(long, default_value_t = 1_000_000, value_parser = at_least_one_u64)]
+    steps: u64,
+    /// Deterministic evaluation episodes of the final policy.
+    #[arg(long, default_value_t = 10, value_parser = at_least_one)]
+    eval_episodes: usize,
+    /// Jobs in parallel (default: one per core).
+    #[arg(long, value_parser = at_least_one)]
+    workers: Option<usize>,
+    /// Torch threads per job.
+    #[arg(long, default_value_t = 1, value_parser = at_least_one)]
+    threads: usize,
+    /// Results directory (default: results/FAMILY).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// cpu, cuda or cuda:N.
+    #[arg(long, default_value = "cpu")]
+    device: Device,
+    /// Hyper-parameter file: TOML tables [sac], [td3], [ppo], [trpo].
+    #[arg(long, value_name = "FILE")]
+    hyper: Option<PathBuf>,
+    /// Override one hyper-parameter: METHOD.KEY=VALUE (TOML value), repeatable.
+    #[arg(long = "set", value_name = "METHOD.KEY=VALUE")]
+    sets: Vec<String>,
+    /// Redo jobs whose record says `failed` or `diverged`.
+    #[arg(long)]
+    retry_failed: bool,
+    /// Per-job rerun recording: save (jobs/KEY/recording.rrd), spawn (a live viewer), off.
+    #[arg(long, default_value = "save", value_parser = recording_mode())]
+    rerun: crate::recording::Mode,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum Format {
+    Md,
+    Csv,
+    Json,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum FixedPolicy {
+    Zero,
+    Random,
+}
+
+/// Parse the command line and run the subcommand.
+pub fn run() -> Result<(), Error> {
+    let cli = Cli::parse();
+    let stdout = std::io::stdout();
+    let out = &mut stdout.lock();
+    match cli.cmd {
+        Cmd::Families => commands::families(out),
+        Cmd::Show { family, json } => commands::show(out, &family.load()?, json),
+        Cmd::Points { family, csv } => commands::points(out, &family.load()?, csv),
+        Cmd::Mjcf { family, point } => commands::mjcf(out, &family.load()?, &point),
+        Cmd::Check { family } => commands::check(out, &family.load()?),
+        Cmd::Rollout(r) => commands::rollout(out, &r),
+        Cmd::Select(s) => commands::select(out, &s),
+        Cmd::Aggregate { table, format, reps, level } => commands::aggregate(out, &table, format, reps, level),
+        Cmd::Sensitivity(s) => commands::sensitivity(out, &s),
+        Cmd::Profile { table, reps, out: dir } => commands::profile(out, &table, reps, dir.as_deref()),
+        Cmd::Report { table, out: dir, reps, sensitivity_reps } => commands::report(out, &table, &dir, reps, sensitivity_reps),
+        Cmd::Run(r) => commands::run(out, r),
+        Cmd::Job { spec } => crate::run::job::run_job(&spec),
+        Cmd::Replay { results, point, method, seed, episodes, out: file } => {
+            commands::replay(out, &results, &point, method, seed, episodes, &file)
+        }
+        Cmd::FamilyView { results, x, y, out: file } => commands::family_view(out, &results, &x, &y, &file),
+    }
+}

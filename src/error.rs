@@ -1,0 +1,128 @@
+//! The one error type of the command line, and its one classification into exit
+//! statuses: 2 for the user's input (a family, point, model, table, selection, method,
+//! hyper-parameter or flag), 1 for everything else (I/O, an engine error, failed or
+//! unfinished jobs). Each crate's error says itself whether it is the user's
+//! (`is_usage`); sources are kept as `#[source]` chains, printed by `main` as
+//! `error: outer: inner: …`.
+
+use crate::agents::AgentError;
+use crate::aggregate::charts::ChartError;
+use crate::aggregate::select::SelectionError;
+use crate::aggregate::TableError;
+use crate::family::FamilyError;
+use crate::point_model::PointError;
+use crate::recording::RecordingError;
+use crate::tasks::TaskError;
+use std::path::Path;
+
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error(transparent)]
+    Family(#[from] FamilyError),
+    #[error(transparent)]
+    Point(#[from] PointError),
+    #[error(transparent)]
+    Task(#[from] TaskError),
+    #[error(transparent)]
+    Table(#[from] TableError),
+    #[error(transparent)]
+    Selection(#[from] SelectionError),
+    #[error(transparent)]
+    Chart(#[from] ChartError),
+    #[error(transparent)]
+    Agent(#[from] AgentError),
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
+    /// A flag, file or setting the user gave that cannot be used (exit status 2).
+    #[error("{0}")]
+    Usage(String),
+    /// Reading or writing a file famjoco owns.
+    #[error("{path}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// Writing the command's output (stdout).
+    #[error("cannot write the output")]
+    Output(#[from] std::io::Error),
+    /// Some jobs of a run did not finish or failed; everything else is saved.
+    #[error("{0}")]
+    Incomplete(String),
+}
+
+impl Error {
+    pub fn io(path: &Path, source: std::io::Error) -> Error {
+        Error::Io { path: path.display().to_string(), source }
+    }
+
+    /// Whether the error is in the user's input.
+    pub fn is_usage(&self) -> bool {
+        match self {
+            Error::Family(e) => e.is_usage(),
+            Error::Point(e) => e.is_usage(),
+            Error::Task(e) => e.is_usage(),
+            Error::Table(e) => e.is_usage(),
+            Error::Selection(e) => e.is_usage(),
+            Error::Agent(e) => e.is_usage(),
+            Error::Recording(e) => e.is_usage(),
+            Error::Usage(_) => true,
+            Error::Chart(_) | Error::Io { .. } | Error::Output(_) | Error::Incomplete(_) => false,
+        }
+    }
+
+    /// The process exit status for this error.
+    pub fn exit_code(&self) -> u8 {
+        if self.is_usage() {
+            2
+        } else {
+            1
+        }
+    }
+
+    /// A write to a closed stdout (`famjoco points … | head -1`): not an error.
+    pub fn is_broken_pipe(&self) -> bool {
+        matches!(self, Error::Output(io) if io.kind() == std::io::ErrorKind::BrokenPipe)
+    }
+}
+
+impl From<serde_json::Error> for Error {
+    /// serde_json fails only on I/O when writing the output.
+    fn from(e: serde_json::Error) -> Error {
+        Error::Output(e.into())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_users_input_exits_2_and_everything_else_1() {
+        assert_eq!(Error::Usage("x".into()).exit_code(), 2);
+        assert_eq!(Error::Agent(AgentError::UnknownMethod("dqn".into())).exit_code(), 2);
+        assert_eq!(Error::Agent(AgentError::Diverged("nan".into())).exit_code(), 1);
+        assert_eq!(Error::Recording(RecordingError::NotBuilt("f.rrd".into())).exit_code(), 2);
+        assert_eq!(Error::io(Path::new("f"), std::io::Error::other("disk")).exit_code(), 1);
+        assert_eq!(Error::Incomplete("1 job failed".into()).exit_code(), 1);
+    }
+
+    /// A writer whose reader went away.
+    struct Closed;
+    impl std::io::Write for Closed {
+        fn write(&mut self, _: &[u8]) -> std::io::Result<usize> {
+            Err(std::io::ErrorKind::BrokenPipe.into())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn only_a_closed_stdout_is_a_broken_pipe() {
+        assert!(Error::Output(std::io::ErrorKind::BrokenPipe.into()).is_broken_pipe());
+        let json = serde_json::to_writer(Closed, &1).unwrap_err();
+        assert!(Error::from(json).is_broken_pipe());
+        assert!(!Error::io(Path::new("f"), std::io::ErrorKind::BrokenPipe.into()).is_broken_pipe());
+    }
+}

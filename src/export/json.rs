@@ -1,0 +1,33 @@
+//! JSON exports.
+
+use crate::family::Family;
+use serde_json::{json, Map, Value};
+
+/// A context by feature name.
+pub fn context(f: &Family, c: &[f64]) -> Map<String, Value> {
+    f.features.iter().zip(c).map(|(x, v)| (x.name.clone(), json!(v))).collect()
+}
+
+/// `famjoco show --json`: the family's definition.
+pub fn show(f: &Family) -> Value {
+    let special: Map<String, Value> = f
+        .special
+        .iter()
+        .map(|(k, s)| {
+            (k.to_string(), json!({ "id": s.id, "context": context(f, &f.points[s.id].context), "declared": context(f, &s.declared) }))
+        })
+        .collect();
+    json!({
+        "name": f.name, "description": f.description, "source": f.source, "model": f.model,
+        "task": f.task, "episode_steps": f.episode_steps, "frame_skip": f.frame_skip,
+        "points": f.points.len(), "features": f.features, "special": special, "score": f.score,
+        "importance_sum": f.points.iter().map(|p| p.importance).sum::<f64>(),
+    })
+}
+
+/// Pretty JSON and a newline.
+pub fn write(out: &mut impl std::io::Write, v: &impl serde::Serialize) -> Result<(), crate::Error> {
+    serde_json::to_writer_pretty(&mut *out, v)?;
+    writeln!(out)?;
+    Ok(())
+}

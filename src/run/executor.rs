@@ -1,0 +1,164 @@
+//! Executors run the planned jobs, each job in its own `famjoco job SPEC` process; the
+//! run hands them the jobs whose specs are saved and gets back how each ended. The
+//! results directory, records, locks and resume are the same whatever the executor.
+//! [`Local`] runs worker processes on this machine.
+
+use super::job::RUN_PID_ENV;
+use super::record::{JobRecord, JobSpec};
+use super::results_dir::ResultsDir;
+use crate::aggregate::results::Layout;
+use crate::Error;
+use indicatif::ProgressBar;
+use std::collections::VecDeque;
+use std::io::{BufRead, BufReader, Read};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+/// How a job ended.
+#[derive(Debug)]
+pub enum Ended {
+    /// It wrote its record.
+    Record(Box<JobRecord>),
+    /// Its process failed (it could not start, exited with an error, or wrote no
+    /// record): the run records a `failed` job with this reason.
+    Failed(String),
+    /// It was killed before it finished: no record, a rerun redoes it.
+    Killed,
+}
+
+/// Runs jobs. `jobs` are the specs of the jobs still to do (saved in their job
+/// directories), `progress` is told about env-steps and each job's end.
+pub trait Executor {
+    /// Where the jobs run, for the run's opening line (`on 2 worker(s)`).
+    fn describe(&self, jobs: usize) -> String;
+    fn execute(&self, dir: &ResultsDir, jobs: Vec<JobSpec>, progress: &Progress) -> Result<Vec<(JobSpec, Ended)>, Error>;
+}
+
+/// The run's progress bar over all env-steps to do, with the jobs finished so far.
+pub struct Progress {
+    bar: ProgressBar,
+    total: usize,
+    finished: AtomicU64,
+    started: Instant,
+}
+
+impl Progress {
+    /// `todo` jobs of `steps` env-steps each; `already` of `total` jobs were finished.
+    pub fn new(todo: usize, steps: u64, total: usize, already: usize) -> Progress {
+        let bar = ProgressBar::new(todo as u64 * steps);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {human_pos}/{human_len} env-steps ({per_sec}, ETA {eta})")
+                .expect("static template")
+                .progress_chars("=> "),
+        );
+        bar.set_message(format!("jobs {already}/{total}"));
+        Progress { bar, total, finished: AtomicU64::new(already as u64), started: Instant::now() }
+    }
+    pub fn steps(&self, n: u64) {
+        self.bar.inc(n);
+    }
+    /// A job ended: count it and print one line above the bar.
+    pub fn ended(&self, key: &str, ended: &Ended) {
+        let k = self.finished.fetch_add(1, Ordering::SeqCst) + 1;
+        self.bar.set_message(format!("jobs {k}/{}", self.total));
+        let line = match ended {
+            Ended::Record(r) => r.describe(),
+            Ended::Failed(why) => format!("failed: {why}"),
+            Ended::Killed => "killed before it finished (no record; a rerun redoes it)".into(),
+        };
+        let t = self.started.elapsed().as_secs_f64();
+        self.bar.suspend(|| eprintln!("[{k}/{}] {key}: {line} ({t:.0} s into the run)", self.total));
+    }
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+/// Job processes on this machine, `workers` at a time.
+pub struct Local {
+    pub workers: usize,
+}
+
+impl Executor for Local {
+    fn describe(&self, jobs: usize) -> String {
+        format!("on {} worker(s)", self.workers.min(jobs))
+    }
+
+    fn execute(&self, dir: &ResultsDir, jobs: Vec<JobSpec>, progress: &Progress) -> Result<Vec<(JobSpec, Ended)>, Error> {
+        if jobs.is_empty() {
+            return Ok(Vec::new());
+        }
+        let exe = std::env::current_exe().map_err(|e| Error::Usage(format!("cannot find the famjoco executable: {e}")))?;
+        let n = jobs.len();
+        let queue = Mutex::new(VecDeque::from(jobs));
+        let results = Mutex::new(Vec::new());
+        std::thread::scope(|s| {
+            for _ in 0..self.workers.min(n) {
+                s.spawn(|| loop {
+                    let Some(spec) = queue.lock().unwrap().pop_front() else { break };
+                    let ended = run_process(&exe, dir.layout(), &spec, progress);
+                    progress.ended(&spec.key(), &ended);
+                    results.lock().unwrap().push((spec, ended));
+                });
+            }
+        });
+        Ok(results.into_inner().unwrap())
+    }
+}
+
+/// One job process: progress from its stdout (`progress STEPS` lines), its stderr kept
+/// in the job's log, its record read back when it exits.
+fn run_process(exe: &Path, layout: &Layout, spec: &JobSpec, progress: &Progress) -> Ended {
+    let key = spec.key();
+    let _ = std::fs::remove_file(&spec.record); // only reached for unfinished or retried jobs
+    let spawned = Command::new(exe)
+        .arg("job")
+        .arg(layout.job_spec(&key))
+        .env(RUN_PID_ENV, std::process::id().to_string())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn();
+    let mut child = match spawned {
+        Ok(c) => c,
+        Err(e) => return Ended::Failed(format!("cannot start the job process: {e}")),
+    };
+    let _stdin = child.stdin.take(); // held open: closing it tells the job we are gone
+    let mut err = child.stderr.take().expect("piped stderr");
+    let stderr_reader = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = err.read_to_string(&mut s);
+        s
+    });
+    let mut reported = 0u64;
+    for line in BufReader::new(child.stdout.take().expect("piped stdout")).lines().map_while(Result::ok) {
+        if let Some(v) = line.strip_prefix("progress ").and_then(|v| v.trim().parse::<u64>().ok()) {
+            if v > reported {
+                progress.steps(v - reported);
+                reported = v;
+            }
+        }
+    }
+    let status = child.wait();
+    let stderr = stderr_reader.join().unwrap_or_default();
+    let _ = std::fs::write(layout.job_log(&key), &stderr);
+    progress.steps(spec.settings.steps.saturating_sub(reported));
+    match status {
+        Ok(st) if st.success() => match std::fs::read_to_string(&spec.record).ok().and_then(|t| serde_json::from_str::<JobRecord>(&t).ok())
+        {
+            Some(r) => Ended::Record(Box::new(r)),
+            None => Ended::Failed("the job exited without writing its record".into()),
+        },
+        Ok(st) => match st.code() {
+            Some(code) => {
+                let last = stderr.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("no message").trim();
+                Ended::Failed(format!("exit status {code}: {last}"))
+            }
+            None => Ended::Killed, // killed by a signal: unfinished, not failed
+        },
+        Err(e) => Ended::Failed(format!("cannot wait for the job process: {e}")),
+    }
+}
