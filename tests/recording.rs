@@ -50,6 +50,12 @@ impl Rrd {
         out.sort_by_key(|(t, _)| *t);
         out
     }
+    /// Every famjoco timeline the entity's samples are on (static data is on none;
+    /// rerun's own wall-clock `log_time` is on every sample and left out).
+    fn timelines(&self, entity: &str) -> BTreeSet<String> {
+        let ours = |t: &String| t != "log_time" && t != "log_tick";
+        self.of(entity).flat_map(|c| c.timelines().keys().map(|t| t.to_string()).filter(ours).collect::<Vec<_>>()).collect()
+    }
     fn text(&self, entity: &str) -> String {
         for c in self.of(entity) {
             if let Some(desc) = c.component_descriptors().find(|d| d.component.as_str().ends_with("text")) {
@@ -126,6 +132,15 @@ fn a_job_recording_holds_curves_context_and_the_moving_model() {
     ] {
         assert!(ents.contains(e), "{e} missing from {ents:?}");
     }
+    // Each series is on its own timeline only: training and the final evaluation's
+    // scalars on `env_step`, the evaluation rollout on `eval_frame`.
+    let on = |t: &str| BTreeSet::from([t.to_string()]);
+    for e in ["train/episode_return", "train/loss/policy", "train/steps_per_second", "eval/return", "eval/score"] {
+        assert_eq!(rrd.timelines(e), on("env_step"), "{e}");
+    }
+    for e in ["eval/reward", "world/geoms/1_pole"] {
+        assert_eq!(rrd.timelines(e), on("eval_frame"), "{e}");
+    }
     // One sample per training episode, per rollout, per 1 000 steps, per evaluation step.
     assert_eq!(rrd.scalars("train/episode_return", "env_step").len() as u64, r["train_episodes"].as_u64().unwrap());
     assert_eq!(rrd.scalars("train/loss/policy", "env_step").len() as u64, STEPS / ROLLOUT);
@@ -154,6 +169,12 @@ fn a_job_recording_holds_curves_context_and_the_moving_model() {
     env.reset(&mut obs);
     let poses = rrd.translations("world/geoms/1_pole", "eval_frame");
     assert_eq!(poses.len(), 201, "frames 0..=200");
+    // Frame 0 is the state after the reset, with its forward kinematics: the pole's
+    // centre is half its length from the pivot, not at the origin.
+    let p0 = poses[0].1;
+    let r0 = (p0[0] * p0[0] + p0[1] * p0[1] + p0[2] * p0[2]).sqrt() as f64;
+    let half = f.points[0].context[f.features.iter().position(|x| x.name == "length").unwrap()] / 2.0;
+    assert!((r0 - half).abs() < 1e-4, "frame 0 pole centre {p0:?} at {r0} m from the pivot, want {half}");
     for (k, &(t, got)) in poses.iter().enumerate().take(61) {
         if k > 0 {
             policy.act(&obs, &mut act);
@@ -178,16 +199,20 @@ fn replay_and_family_view_record_without_retraining() {
     let r = run_one(&out);
     let o = out.to_str().unwrap();
     let file = dir.path().join("replay.rrd");
-    famjoco()
-        .args(["replay", o, "--point", "0", "--method", "ppo", "--episodes", "2", "--out", file.to_str().unwrap()])
-        .assert()
-        .success()
-        .stdout(
-            predicate::str::contains("p0000-ppo-s0: returns [".to_string())
-                .and(predicate::str::contains(format!("{:.4}", r["score"].as_f64().unwrap()))),
-        );
+    famjoco().args(["replay", o, "--point", "0", "--method", "ppo", "--out", file.to_str().unwrap()]).assert().success().stdout(
+        predicate::str::contains("p0000-ppo-s0: returns [".to_string())
+            .and(predicate::str::contains(format!("{:.4}", r["score"].as_f64().unwrap()))),
+    );
+    // By default the replay records the episode the job recorded (the last of its
+    // evaluation episodes), frame for frame, and carries its return and score.
     let rrd = Rrd::read(&file);
-    assert_eq!(rrd.translations("world/geoms/1_pole", "eval_frame").len(), 201);
+    let job = Rrd::read(&out.join("jobs/p0000-ppo-s0/recording.rrd"));
+    let frames = rrd.translations("world/geoms/1_pole", "eval_frame");
+    assert_eq!(frames.len(), 201);
+    assert_eq!(frames, job.translations("world/geoms/1_pole", "eval_frame"));
+    let steps = STEPS as i64;
+    assert_eq!(rrd.scalars("eval/score", "env_step"), vec![(steps, r["score"].as_f64().unwrap())]);
+    assert_eq!(rrd.scalars("eval/return", "env_step"), vec![(steps, r["mean_return"].as_f64().unwrap())]);
     // The same policy from the same seed: the replay's score is the recorded one.
     let view = dir.path().join("family.rrd");
     famjoco()

@@ -215,7 +215,15 @@ pub fn run(out: &mut Out, r: RunCmd) -> Result<(), Error> {
     Ok(())
 }
 
-pub fn replay(out: &mut Out, results: &Path, point: &str, method: Method, seed: u64, episodes: usize, file: &Path) -> Result<(), Error> {
+pub fn replay(
+    out: &mut Out,
+    results: &Path,
+    point: &str,
+    method: Method,
+    seed: u64,
+    episodes: Option<usize>,
+    file: &Path,
+) -> Result<(), Error> {
     let r = crate::run::replay::replay(results, point, method, seed, episodes, file)?;
     let rets: Vec<String> = r.returns.iter().map(|x| format!("{x:.1}")).collect();
     let recorded = r.recorded_score.map(|s| format!("{s:.4}")).unwrap_or_else(|| "none".into());

@@ -94,9 +94,11 @@ enum Cmd {
         method: Method,
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// Episodes to run; the last one is recorded in 3D.
-        #[arg(long, default_value_t = 1, value_parser = at_least_one)]
-        episodes: usize,
+        /// Evaluation episodes to run from the job's evaluation seed; the last one is
+        /// recorded in 3D. Default: the job's own number, so the recorded episode is the
+        /// one the job recorded.
+        #[arg(long, value_parser = at_least_one)]
+        episodes: Option<usize>,
         #[arg(long, value_name = "FILE.rrd")]
         out: PathBuf,
     },

@@ -6,6 +6,9 @@ use crate::mujoco::{Data, GeomType, Model, Obj};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion};
 use std::path::{Path, PathBuf};
 
+/// How long a file recording gathers rows before writing them as chunks.
+const FILE_FLUSH_TICK: std::time::Duration = std::time::Duration::from_secs(30);
+
 pub struct Recording {
     rec: Option<rerun::RecordingStream>,
     /// (temporary path being written, final path) in save mode.
@@ -29,6 +32,9 @@ impl Recording {
                 Ok(Recording { rec: Some(rec), files: None, geoms: Vec::new() })
             }
             Mode::Save => {
+                // A file is read after the job: batch rows into large chunks (a chunk per
+                // 200 ms, the default, costs ~1 KB of metadata per scalar at training rates).
+                let builder = builder.batcher_config(rerun::log::ChunkBatcherConfig { flush_tick: FILE_FLUSH_TICK, ..Default::default() });
                 let io = |msg: String| RecordingError::Io { path: path.display().to_string(), msg };
                 let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
                 std::fs::create_dir_all(dir).map_err(|e| io(e.to_string()))?;
@@ -65,6 +71,9 @@ impl Recording {
     /// One scalar sample of `key` at `t` on `timeline`.
     pub fn scalar(&self, timeline: &'static str, t: u64, key: &str, v: f64) {
         let Some(rec) = &self.rec else { return };
+        // Times are sticky per stream: clear them, so a sample carries only its own
+        // timeline (an evaluation reward no `env_step`, a loss no `eval_frame`).
+        rec.reset_time();
         rec.set_time_sequence(timeline, t as i64);
         let _ = rec.log(key, &rerun::Scalars::single(v));
     }
@@ -118,6 +127,7 @@ impl Recording {
     /// Every geom's world pose at evaluation frame `k`.
     pub fn frame(&self, k: u64, data: &Data) {
         let Some(rec) = &self.rec else { return };
+        rec.reset_time();
         rec.set_time_sequence("eval_frame", k as i64);
         let (pos, mat) = (data.geom_xpos(), data.geom_xmat());
         for (g, path) in self.geoms.iter().enumerate() {

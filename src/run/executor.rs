@@ -144,7 +144,7 @@ fn run_process(exe: &Path, layout: &Layout, spec: &JobSpec, progress: &Progress)
     }
     let status = child.wait();
     let stderr = stderr_reader.join().unwrap_or_default();
-    let _ = std::fs::write(layout.job_log(&key), &stderr);
+    let _ = crate::atomic::write(&layout.job_log(&key), stderr.as_bytes()); // best effort: the record says what happened
     progress.steps(spec.settings.steps.saturating_sub(reported));
     match status {
         Ok(st) if st.success() => match std::fs::read_to_string(&spec.record).ok().and_then(|t| serde_json::from_str::<JobRecord>(&t).ok())

@@ -31,21 +31,52 @@ pub struct Replayed {
     pub recorded_score: Option<f64>,
 }
 
-pub fn replay(results: &Path, point: &str, method: Method, seed: u64, episodes: usize, out: &Path) -> Result<Replayed, Error> {
+/// Re-run job (`point`, `method`, `seed`)'s saved policy for `episodes` evaluation
+/// episodes (default: the job's own number, so the recorded last episode is the one the
+/// job recorded) and record the last one, with its return and score.
+pub fn replay(results: &Path, point: &str, method: Method, seed: u64, episodes: Option<usize>, out: &Path) -> Result<Replayed, Error> {
     let l = Layout::new(results);
     let family = results_family(&l)?;
     let p = family.point(point)?.clone();
     let key = job_key(p.id, method.name(), seed);
-    let rp = l.record(&key);
+    let (r, policy) = load_job(&l, &key, (p.id, method, seed))?;
+    let base = compile_base(&family)?;
+    let pm = compile_point(&family, &base, &p)?;
+    let mut env = pm.env(&family, eval_seed(seed))?;
+    if policy.obs_dim() != env.obs_dim() || policy.act_dim() != env.act_dim() {
+        return Err(Error::Usage(format!(
+            "{}: the policy takes {} observations and gives {} actions, the task has {} and {}",
+            l.job_policy(&key).display(),
+            policy.obs_dim(),
+            policy.act_dim(),
+            env.obs_dim(),
+            env.act_dim()
+        )));
+    }
+    let mut rec = Recording::open(Mode::Save, out, &format!("{} {key} replay", family.name))?;
+    rec.context(&family, &p, Some(method.name()), Some(seed));
+    let eps = evaluate_recorded(&mut env, episodes.unwrap_or(r.settings.eval_episodes), &policy, &mut rec, &pm.model);
+    let ev = summarize(&family, &eps);
+    // Where the job's own recording has them: at the end of training.
+    rec.scalar("env_step", r.settings.steps, "eval/return", ev.mean_return);
+    rec.scalar("env_step", r.settings.steps, "eval/score", ev.score);
+    rec.finish()?;
+    Ok(Replayed { key, returns: eps.iter().map(|e| e.ret).collect(), score: ev.score, recorded_score: r.score })
+}
+
+/// Job `key`'s record and saved policy, checked: the record is the job's, and the
+/// policy file is the one the job saved (its digest is in the record).
+fn load_job(l: &Layout, key: &str, job: (usize, Method, u64)) -> Result<(JobRecord, Policy), Error> {
+    let rp = l.record(key);
     let text = std::fs::read_to_string(&rp).map_err(|_| {
         Error::Usage(format!(
             "{}: no such job in {} (was it run? `famjoco run` writes one record per finished job)",
             rp.display(),
-            results.display()
+            l.root().display()
         ))
     })?;
     let r: JobRecord = serde_json::from_str(&text).map_err(|e| Error::Usage(format!("{}: not a job record: {e}", rp.display())))?;
-    let policy_path = l.job_policy(&key);
+    let policy_path = l.job_policy(key);
     if r.policy.is_none() || !policy_path.exists() {
         return Err(Error::Usage(format!(
             "job {key} has no saved model ({} is missing; the job's status is `{}`)",
@@ -54,7 +85,7 @@ pub fn replay(results: &Path, point: &str, method: Method, seed: u64, episodes: 
         )));
     }
     // The policy must be the one this job saved: its digest is in the record.
-    if (r.point, r.method, r.seed) != (p.id, method, seed) {
+    if (r.point, r.method, r.seed) != job {
         return Err(Error::Usage(format!("{}: holds job {} instead of {key}", rp.display(), r.key())));
     }
     if let Some(want) = &r.policy_digest {
@@ -67,25 +98,7 @@ pub fn replay(results: &Path, point: &str, method: Method, seed: u64, episodes: 
         }
     }
     let policy = Policy::load(&policy_path)?;
-    let base = compile_base(&family)?;
-    let pm = compile_point(&family, &base, &p)?;
-    let mut env = pm.env(&family, eval_seed(seed))?;
-    if policy.obs_dim() != env.obs_dim() || policy.act_dim() != env.act_dim() {
-        return Err(Error::Usage(format!(
-            "{}: the policy takes {} observations and gives {} actions, the task has {} and {}",
-            policy_path.display(),
-            policy.obs_dim(),
-            policy.act_dim(),
-            env.obs_dim(),
-            env.act_dim()
-        )));
-    }
-    let mut rec = Recording::open(Mode::Save, out, &format!("{} {key} replay", family.name))?;
-    rec.context(&family, &p, Some(method.name()), Some(seed));
-    let eps = evaluate_recorded(&mut env, episodes, &policy, &mut rec, &pm.model);
-    let ev = summarize(&family, &eps);
-    rec.finish()?;
-    Ok(Replayed { key, returns: eps.iter().map(|e| e.ret).collect(), score: ev.score, recorded_score: r.score })
+    Ok((r, policy))
 }
 
 /// Per method, the mean normalized score of each point over its `ok` seeds.

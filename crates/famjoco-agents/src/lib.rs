@@ -283,6 +283,11 @@ pub struct TrainSpec {
 
 /// Train `hyper`'s method on `env` for `spec.steps` environment steps.
 pub fn train(hyper: &Hyper, env: &mut Env, spec: TrainSpec, obs: &mut dyn Observer) -> Result<Trained, AgentError> {
+    // Nothing trains unchecked, however the hyper-parameters were made.
+    hyper.validate().map_err(|e| AgentError::Config {
+        source_name: "hyper-parameters".into(),
+        msg: format!("{} hyper-parameters: {e}", hyper.method()),
+    })?;
     tch::manual_seed(spec.seed as i64);
     match hyper {
         Hyper::Sac(c) => sac::train(c, env, spec, obs),

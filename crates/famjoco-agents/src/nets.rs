@@ -100,10 +100,6 @@ impl Mlp {
     }
 }
 
-/// A set of parameters re-homed into one contiguous buffer: every parameter's data
-/// becomes a view of `flat`. Optimizer steps, gradient norms and polyak averaging are
-/// then a handful of tensor operations in all, instead of a handful per layer (with
-/// 64-unit networks the per-operation overhead, not arithmetic, bounds an update).
 /// Twin Q networks Q1(s, a), Q2(s, a) for SAC's and TD3's clipped double-Q: ReLU MLPs
 /// with PyTorch's default initialization, in one VarStore so a target copies and
 /// polyak-averages the pair as a whole.
@@ -139,6 +135,10 @@ impl TwinQ {
     }
 }
 
+/// A set of parameters re-homed into one contiguous buffer: every parameter's data
+/// becomes a view of `flat`. Optimizer steps, gradient norms and polyak averaging are
+/// then a handful of tensor operations in all, instead of a handful per layer (with
+/// 64-unit networks the per-operation overhead, not arithmetic, bounds an update).
 pub struct FlatParams {
     pub params: Vec<Tensor>,
     pub flat: Tensor,

@@ -166,7 +166,6 @@ impl ScoreTable {
         })
     }
 
-    /// Keep only the named methods, in that order; each must have rows.
     /// Estimate from a selection instead of the whole family: the importance becomes
     /// the selection's weights (SPEC §3). Returns a description of the estimate.
     pub fn use_selection(&mut self, sel: &select::SelectionFile, path: &Path) -> String {
@@ -185,6 +184,7 @@ impl ScoreTable {
         )
     }
 
+    /// Keep only the named methods, in that order; each must have rows.
     pub fn restrict(&mut self, methods: &[String]) -> Result<(), TableError> {
         let mut scores = Vec::new();
         let mut raw = Vec::new();

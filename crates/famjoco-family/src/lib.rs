@@ -157,7 +157,43 @@ fn one() -> f64 {
     1.0
 }
 
+/// Everything that differs between target kinds, in one place: what a value means
+/// (the MJCF edit), which values are physical, and how the target reads in words.
+/// (How a compiled model is checked to carry a value is in `famjoco-sim`'s
+/// `point_model`, next to the model's fields.)
 impl Target {
+    /// The MJCF edit that puts value `v` of this target into a model.
+    pub fn edit(&self, mode: Mode, v: f64) -> mjcf::Edit {
+        use mjcf::{Edit, Op};
+        let op = |x: f64| match mode {
+            Mode::Absolute => Op::Set(x),
+            // A scale multiplies the base value, whatever the sign or factor convention.
+            Mode::Scale => Op::Scale(v),
+        };
+        match self {
+            Target::Gravity { signed } => Edit::GravityZ(op(if *signed { v } else { -v })),
+            Target::BodyMass { body } => Edit::BodyMass { body: body.clone(), op: op(v) },
+            Target::Friction { geoms } => Edit::Friction { geoms: geoms.clone(), op: op(v) },
+            Target::GeomRadius { geom } => Edit::GeomRadius { geom: geom.clone(), op: op(v) },
+            Target::GeomLength { geom, factor } => Edit::GeomLength { geom: geom.clone(), op: op(v * factor) },
+            Target::ActuatorGear { actuator } => Edit::ActuatorGear { actuator: actuator.clone(), op: op(v) },
+        }
+    }
+
+    /// Whether `v` (a scale of the base value when `scale`) is physical, and the rule.
+    pub fn physical(&self, scale: bool, v: f64) -> (bool, &'static str) {
+        match self {
+            Target::BodyMass { .. } => (v > 0.0, "a mass must be > 0"),
+            Target::Friction { .. } => (v >= 0.0, "a friction coefficient must be >= 0"),
+            Target::GeomRadius { .. } => (v > 0.0, "a radius must be > 0"),
+            Target::GeomLength { .. } => (v > 0.0, "a length must be > 0"),
+            Target::ActuatorGear { .. } => (v != 0.0, "a gear must be non-zero"),
+            Target::Gravity { .. } if scale => (v.abs() <= 100.0, "a gravity scale must be within [-100, 100]"),
+            Target::Gravity { signed: true } => (v.abs() <= MAX_GRAVITY, "gravity z must be within [-1000, 1000] m/s²"),
+            Target::Gravity { signed: false } => ((0.0..=MAX_GRAVITY).contains(&v), "a gravity magnitude must be within [0, 1000] m/s²"),
+        }
+    }
+
     /// What the target changes, in words (`famjoco show`).
     pub fn describe(&self) -> String {
         match self {
@@ -689,16 +725,7 @@ fn resolve_model(name: &str, dir: Option<&Path>) -> Result<String, String> {
 /// negative friction, a gravity that blows up the integrator) are refused per target.
 fn check_physical(target: &Target, mode: Mode, v: f64) -> Result<(), String> {
     let scale = mode == Mode::Scale;
-    let (ok, rule) = match target {
-        Target::BodyMass { .. } => (v > 0.0, "a mass must be > 0"),
-        Target::Friction { .. } => (v >= 0.0, "a friction coefficient must be >= 0"),
-        Target::GeomRadius { .. } => (v > 0.0, "a radius must be > 0"),
-        Target::GeomLength { .. } => (v > 0.0, "a length must be > 0"),
-        Target::ActuatorGear { .. } => (v != 0.0, "a gear must be non-zero"),
-        Target::Gravity { .. } if scale => (v.abs() <= 100.0, "a gravity scale must be within [-100, 100]"),
-        Target::Gravity { signed: true } => (v.abs() <= MAX_GRAVITY, "gravity z must be within [-1000, 1000] m/s²"),
-        Target::Gravity { signed: false } => ((0.0..=MAX_GRAVITY).contains(&v), "a gravity magnitude must be within [0, 1000] m/s²"),
-    };
+    let (ok, rule) = target.physical(scale, v);
     if ok {
         Ok(())
     } else {

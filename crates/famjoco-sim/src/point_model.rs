@@ -3,7 +3,7 @@
 //! carries the context (and that nothing else moved).
 
 use crate::mujoco::{self, GeomType, Model, Obj};
-use famjoco_family::mjcf::{self, Edit, Op};
+use famjoco_family::mjcf::{self, Edit};
 use famjoco_family::{Family, Mode, Point, Target};
 use std::sync::Arc;
 
@@ -40,25 +40,7 @@ impl PointModel {
 
 /// The edits that put `context` into the base model.
 pub fn edits(family: &Family, context: &[f64]) -> Vec<Edit> {
-    family
-        .features
-        .iter()
-        .zip(context)
-        .map(|(f, &v)| {
-            let op = |x: f64| match f.mode {
-                Mode::Absolute => Op::Set(x),
-                Mode::Scale => Op::Scale(v),
-            };
-            match &f.target {
-                Target::Gravity { signed } => Edit::GravityZ(op(if *signed { v } else { -v })),
-                Target::BodyMass { body } => Edit::BodyMass { body: body.clone(), op: op(v) },
-                Target::Friction { geoms } => Edit::Friction { geoms: geoms.clone(), op: op(v) },
-                Target::GeomRadius { geom } => Edit::GeomRadius { geom: geom.clone(), op: op(v) },
-                Target::GeomLength { geom, factor } => Edit::GeomLength { geom: geom.clone(), op: op(v * factor) },
-                Target::ActuatorGear { actuator } => Edit::ActuatorGear { actuator: actuator.clone(), op: op(v) },
-            }
-        })
-        .collect()
+    family.features.iter().zip(context).map(|(f, &v)| f.target.edit(f.mode, v)).collect()
 }
 
 /// Compile the family's unmodified base model.

@@ -183,6 +183,9 @@ impl Env {
     pub fn reset(&mut self, obs: &mut [f32]) {
         self.data.reset();
         self.logic.reset(&mut self.data, &mut self.rng);
+        // Positions, orientations and contacts of the start state (mj_resetData zeroes
+        // them; the first mj_step would compute them only after its first use).
+        self.data.forward();
         self.t = 0;
         self.ret = 0.0;
         self.terms.iter_mut().for_each(|x| *x = 0.0);
