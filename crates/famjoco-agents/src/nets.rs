@@ -37,8 +37,13 @@ impl Act {
 /// Weight initialization of an MLP.
 #[derive(Debug, Clone, Copy)]
 pub enum MlpInit {
-    /// PyTorch's default (Kaiming-uniform weights, uniform biases), as SB3 uses for SAC/TD3.
-    Torch,
+    /// tch's `Linear` default: weights Kaiming-uniform U(±√(6/fan_in)), biases
+    /// U(±1/√fan_in). Not PyTorch's `nn.Linear` default (what SB3 and CleanRL use), whose
+    /// weights are U(±1/√fan_in), 2.45× narrower. Switching is measured, not assumed:
+    /// with PyTorch's, TD3 on the nominal pendulum at 15 000 steps returned −742.6,
+    /// −405.2, −125.7 for seeds 0, 1, 2 (with this init: −135 to −205), so the change
+    /// waits for a side-by-side comparison with SB3.
+    TchDefault,
     /// Orthogonal weights with gain √2 on hidden layers and `out_gain` on the output,
     /// zero biases (SB3 / CleanRL on-policy networks).
     Orthogonal { out_gain: f64 },
@@ -59,7 +64,7 @@ impl Mlp {
         let layers = (0..n)
             .map(|i| {
                 let cfg = match init {
-                    MlpInit::Torch => nn::LinearConfig::default(),
+                    MlpInit::TchDefault => nn::LinearConfig::default(),
                     MlpInit::Orthogonal { out_gain } => {
                         let gain = if i + 1 == n { out_gain } else { std::f64::consts::SQRT_2 };
                         nn::LinearConfig { ws_init: Init::Orthogonal { gain }, bs_init: Some(Init::Const(0.0)), bias: true }
@@ -101,7 +106,7 @@ impl Mlp {
 }
 
 /// Twin Q networks Q1(s, a), Q2(s, a) for SAC's and TD3's clipped double-Q: ReLU MLPs
-/// with PyTorch's default initialization, in one VarStore so a target copies and
+/// with [`MlpInit::TchDefault`] initialization, in one VarStore so a target copies and
 /// polyak-averages the pair as a whole.
 pub struct TwinQ {
     pub vs: nn::VarStore,
@@ -115,8 +120,8 @@ impl TwinQ {
         let mut sizes = vec![od + ad];
         sizes.extend(hidden);
         sizes.push(1);
-        let q1 = Mlp::new(&(vs.root() / "q1"), &sizes, Act::Relu, false, MlpInit::Torch);
-        let q2 = Mlp::new(&(vs.root() / "q2"), &sizes, Act::Relu, false, MlpInit::Torch);
+        let q1 = Mlp::new(&(vs.root() / "q1"), &sizes, Act::Relu, false, MlpInit::TchDefault);
+        let q2 = Mlp::new(&(vs.root() / "q2"), &sizes, Act::Relu, false, MlpInit::TchDefault);
         TwinQ { vs, q1, q2 }
     }
     /// Both Q values of a batch.
@@ -381,7 +386,7 @@ mod tests {
     #[test]
     fn mlp_applies_activation_between_layers_only() {
         let vs = nn::VarStore::new(Device::Cpu);
-        let m = Mlp::new(&vs.root(), &[3, 4, 2], Act::Relu, false, MlpInit::Torch);
+        let m = Mlp::new(&vs.root(), &[3, 4, 2], Act::Relu, false, MlpInit::TchDefault);
         let x = Tensor::from_slice(&[0.5f32, -1.0, 2.0]).view([1, 3]);
         let by_hand = m.layers[1].forward(&m.layers[0].forward(&x).relu());
         assert!(m.forward(&x).allclose(&by_hand, 1e-6, 1e-6, false));

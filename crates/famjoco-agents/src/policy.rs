@@ -198,7 +198,7 @@ mod tests {
     #[test]
     fn host_forward_matches_torch_and_survives_a_save() {
         let vs = nn::VarStore::new(Device::Cpu);
-        let m = Mlp::new(&vs.root(), &[3, 5, 2], Act::Tanh, false, MlpInit::Torch);
+        let m = Mlp::new(&vs.root(), &[3, 5, 2], Act::Tanh, false, MlpInit::TchDefault);
         let mut p = Policy::from_export(m.export(), Act::Tanh, Output::Clipped, &[-1.0, -2.0], &[1.0, 2.0]);
         p.obs_norm = Some((vec![0.1, 0.2, 0.3], vec![4.0, 1.0, 0.25], 5.0));
         let x = [0.3f32, -0.7, 1.1];

@@ -109,7 +109,7 @@ impl Actor {
         sizes.extend(&c.hidden);
         let h = *c.hidden.last().unwrap();
         Actor {
-            trunk: Mlp::new(&(p / "trunk"), &sizes, Act::Relu, true, MlpInit::Torch),
+            trunk: Mlp::new(&(p / "trunk"), &sizes, Act::Relu, true, MlpInit::TchDefault),
             mean: nn::linear(p / "mean", h, ad, Default::default()),
             log_std: nn::linear(p / "log_std", h, ad, Default::default()),
             log_std_min: c.log_std_min,

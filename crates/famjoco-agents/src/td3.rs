@@ -94,7 +94,7 @@ impl Actor {
         let mut sizes = vec![od];
         sizes.extend(&c.hidden);
         sizes.push(ad);
-        let net = Mlp::new(&(vs.root() / "mu"), &sizes, Act::Relu, false, MlpInit::Torch);
+        let net = Mlp::new(&(vs.root() / "mu"), &sizes, Act::Relu, false, MlpInit::TchDefault);
         Actor { vs, net }
     }
     fn mu(&self, obs: &Tensor) -> Tensor {

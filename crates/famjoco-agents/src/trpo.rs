@@ -30,7 +30,8 @@ pub struct Config {
     pub n_steps: usize,
     pub gamma: f64,
     pub gae_lambda: f64,
-    /// KL bound δ of each policy step.
+    /// KL bound δ of each policy step, on the KL averaged over samples and action
+    /// dimensions (SB3-contrib's convention; see [`mean_kl`]).
     pub target_kl: f64,
     /// Conjugate-gradient iterations and the damping added to the Fisher matrix.
     pub cg_iters: usize,
@@ -145,11 +146,15 @@ impl Flat {
     }
 }
 
-/// Mean KL(old ‖ new) of diagonal Gaussians with state-independent log std.
+/// KL(old ‖ new) of diagonal Gaussians with state-independent log std, averaged over
+/// the samples *and the action dimensions*, as SB3-contrib computes it
+/// (`kl_divergence(...).mean()` over a per-dimension `Normal`). The paper bounds the KL
+/// summed over dimensions: on a d-dimensional action space SB3-contrib's (and so
+/// famjoco's) `target_kl` and `cg_damping` equal the paper's form at d × those values.
 fn mean_kl(old_mean: &Tensor, old_log_std: &Tensor, mean: &Tensor, log_std: &Tensor) -> Tensor {
     let var_ratio = (old_log_std * 2.0).exp() / (log_std * 2.0).exp();
     let diff = (old_mean - mean).square() / (log_std * 2.0).exp();
-    ((log_std - old_log_std) + (var_ratio + diff) * 0.5 - 0.5).sum_dim_intlist(-1, false, Kind::Float).mean(Kind::Float)
+    ((log_std - old_log_std) + (var_ratio + diff) * 0.5 - 0.5).mean(Kind::Float)
 }
 
 struct StepStats {
@@ -317,5 +322,12 @@ mod tests {
         let want = 1.0 + 2.0 / (2.0 * 1f64.exp().powi(2)) - 0.5;
         let got = mean_kl(&m0, &Tensor::from_slice(&[0.0f32]), &m1, &Tensor::from_slice(&[1.0f32])).double_value(&[]);
         assert!((got - want).abs() < 1e-5, "{got} vs {want}");
+        // Two dimensions, one unchanged: the mean over dimensions is half the one KL
+        // (SB3-contrib's `.mean()`), not the sum the paper bounds.
+        let m0 = Tensor::from_slice(&[0.0f32, 0.0]).view([1, 2]);
+        let m1 = Tensor::from_slice(&[1.0f32, 0.0]).view([1, 2]);
+        let (ls0, ls1) = (Tensor::from_slice(&[0.0f32, 0.3]), Tensor::from_slice(&[1.0f32, 0.3]));
+        let got = mean_kl(&m0, &ls0, &m1, &ls1).double_value(&[]);
+        assert!((got - want / 2.0).abs() < 1e-5, "{got} vs {}", want / 2.0);
     }
 }
