@@ -11,7 +11,7 @@ use famjoco::run::job::eval_seed;
 use predicates::prelude::*;
 use re_chunk::Chunk;
 use re_log_encoding::rrd::DecoderApp;
-use re_log_types::{LogMsg, TimelineName};
+use re_log_types::{LogMsg, StoreKind, TimelineName};
 use std::collections::BTreeSet;
 use std::path::Path;
 
@@ -19,18 +19,35 @@ fn famjoco() -> Command {
     Command::cargo_bin("famjoco").unwrap()
 }
 
-struct Rrd(Vec<Chunk>);
+/// A recording's data chunks, and its blueprint's (the layout it opens on).
+struct Rrd(Vec<Chunk>, Vec<Chunk>);
 
 impl Rrd {
     fn read(path: &Path) -> Rrd {
         let f = std::io::BufReader::new(std::fs::File::open(path).unwrap());
-        let mut chunks = Vec::new();
+        let (mut chunks, mut blueprint) = (Vec::new(), Vec::new());
         for msg in DecoderApp::decode_lazy(f) {
-            if let LogMsg::ArrowMsg(_, m) = msg.unwrap() {
-                chunks.push(Chunk::from_arrow_msg(&m).unwrap());
+            if let LogMsg::ArrowMsg(store, m) = msg.unwrap() {
+                let c = Chunk::from_arrow_msg(&m).unwrap();
+                match store.kind() {
+                    StoreKind::Blueprint => blueprint.push(c),
+                    _ => chunks.push(c),
+                }
             }
         }
-        Rrd(chunks)
+        Rrd(chunks, blueprint)
+    }
+    /// The names of the blueprint's views.
+    fn views(&self) -> BTreeSet<String> {
+        let mut names = BTreeSet::new();
+        for c in self.1.iter().filter(|c| c.entity_path().to_string().trim_start_matches('/').starts_with("view/")) {
+            if let Some(desc) = c.component_descriptors().find(|d| d.component.as_str().ends_with("display_name")) {
+                for s in c.iter_slices::<String>(desc.component) {
+                    names.extend(s.iter().map(|x| x.to_string()));
+                }
+            }
+        }
+        names
     }
     fn entities(&self) -> BTreeSet<String> {
         self.0.iter().map(|c| c.entity_path().to_string().trim_start_matches('/').to_string()).collect()
@@ -56,15 +73,18 @@ impl Rrd {
         let ours = |t: &String| t != "log_time" && t != "log_tick";
         self.of(entity).flat_map(|c| c.timelines().keys().map(|t| t.to_string()).filter(ours).collect::<Vec<_>>()).collect()
     }
+    /// The entity's text as the viewer shows it: the last one logged (static data is
+    /// overwritten by a later static log).
     fn text(&self, entity: &str) -> String {
+        let mut last = None;
         for c in self.of(entity) {
             if let Some(desc) = c.component_descriptors().find(|d| d.component.as_str().ends_with("text")) {
-                if let Some(s) = c.iter_slices::<String>(desc.component).next() {
-                    return s.first().map(|x| x.to_string()).unwrap_or_default();
+                for s in c.iter_slices::<String>(desc.component) {
+                    last = s.first().map(|x| x.to_string()).or(last);
                 }
             }
         }
-        panic!("no text at {entity}");
+        last.unwrap_or_else(|| panic!("no text at {entity}"))
     }
     fn translations(&self, entity: &str, timeline: &'static str) -> Vec<(i64, [f32; 3])> {
         let mut out = Vec::new();
@@ -141,6 +161,13 @@ fn a_job_recording_holds_curves_context_and_the_moving_model() {
     for e in ["eval/reward", "world/geoms/1_pole"] {
         assert_eq!(rrd.timelines(e), on("eval_frame"), "{e}");
     }
+    // The layout it opens on: the curves, the context with the score, the 3D rollout.
+    let views = rrd.views();
+    for v in ["returns: training episodes, final evaluation", "losses", "statistics", "context and score", "final evaluation episode"] {
+        assert!(views.contains(v), "view `{v}` missing from the blueprint's {views:?}");
+    }
+    let summary = rrd.text("info/summary");
+    assert!(summary.contains(&format!("score {:.4}", r["score"].as_f64().unwrap())), "{summary}");
     // One sample per training episode, per rollout, per 1 000 steps, per evaluation step.
     assert_eq!(rrd.scalars("train/episode_return", "env_step").len() as u64, r["train_episodes"].as_u64().unwrap());
     assert_eq!(rrd.scalars("train/loss/policy", "env_step").len() as u64, STEPS / ROLLOUT);

@@ -15,11 +15,13 @@ pub struct Recording {
     files: Option<(PathBuf, PathBuf)>,
     /// The geoms' entity paths, once the model was logged.
     geoms: Vec<String>,
+    /// `info/summary` as logged, so the final score can be added to it.
+    summary: String,
 }
 
 impl Recording {
     pub fn disabled() -> Recording {
-        Recording { rec: None, files: None, geoms: Vec::new() }
+        Recording { rec: None, files: None, geoms: Vec::new(), summary: String::new() }
     }
 
     /// A recording named `name`; in save mode written to `path`.
@@ -29,7 +31,7 @@ impl Recording {
             Mode::Off => Ok(Recording::disabled()),
             Mode::Spawn => {
                 let rec = builder.spawn().map_err(|e| RecordingError::Spawn(e.to_string()))?;
-                Ok(Recording { rec: Some(rec), files: None, geoms: Vec::new() })
+                Ok(Recording { rec: Some(rec), files: None, geoms: Vec::new(), summary: String::new() })
             }
             Mode::Save => {
                 // A file is read after the job: batch rows into large chunks (a chunk per
@@ -40,7 +42,7 @@ impl Recording {
                 std::fs::create_dir_all(dir).map_err(|e| io(e.to_string()))?;
                 let tmp = crate::atomic::temp_path(path);
                 let rec = builder.save(&tmp).map_err(|e| io(e.to_string()))?;
-                Ok(Recording { rec: Some(rec), files: Some((tmp, path.to_path_buf())), geoms: Vec::new() })
+                Ok(Recording { rec: Some(rec), files: Some((tmp, path.to_path_buf())), geoms: Vec::new(), summary: String::new() })
             }
         }
     }
@@ -50,7 +52,7 @@ impl Recording {
     }
 
     /// The family, point and (for a job) method and seed, as static data.
-    pub fn context(&self, family: &Family, point: &Point, method: Option<&str>, seed: Option<u64>) {
+    pub fn context(&mut self, family: &Family, point: &Point, method: Option<&str>, seed: Option<u64>) {
         let Some(rec) = &self.rec else { return };
         let ctx: serde_json::Map<String, serde_json::Value> =
             family.features.iter().zip(&point.context).map(|(f, v)| (f.name.clone(), serde_json::json!(v))).collect();
@@ -64,7 +66,8 @@ impl Recording {
             md += &format!("| {} | {v} | {} |\n", f.name, f.unit);
         }
         md += &format!("\nscore: `{}` ({})\n", family.score.metric, family.score.direction.word());
-        let _ = rec.log_static("info/summary", &rerun::TextDocument::from_markdown(md));
+        let _ = rec.log_static("info/summary", &rerun::TextDocument::from_markdown(md.clone()));
+        self.summary = md;
         let _ = rec.log_static("info/context", &rerun::TextDocument::new(json.to_string()));
     }
 
@@ -76,6 +79,45 @@ impl Recording {
         rec.reset_time();
         rec.set_time_sequence(timeline, t as i64);
         let _ = rec.log(key, &rerun::Scalars::single(v));
+    }
+
+    /// Add the outcome (the final score) to `info/summary`.
+    pub fn outcome(&self, markdown: &str) {
+        let Some(rec) = &self.rec else { return };
+        let md = format!("{}\n{markdown}\n", self.summary);
+        let _ = rec.log_static("info/summary", &rerun::TextDocument::from_markdown(md));
+    }
+
+    /// The layout a job's recording opens on, sent as its blueprint (active and the
+    /// default, so a layout changed on one job does not carry over to the next): the
+    /// return curves (training episodes and the final evaluation), the losses, the
+    /// algorithm's other statistics (training speed stays in the streams: its scale would
+    /// flatten them); the context with the final score, the evaluation episode in 3D and
+    /// its rewards (on the `eval_frame` timeline). The time panel follows the end of `env_step`
+    /// (the viewer opens on the finished training, not replaying it from step 0).
+    pub fn job_layout(&self) {
+        use rerun::blueprint::components::PlayState;
+        use rerun::blueprint::{
+            Blueprint, BlueprintActivation, Horizontal, Spatial3DView, TextDocumentView, TimePanel, TimeSeriesView, Vertical,
+        };
+        let Some(rec) = &self.rec else { return };
+        let curves = Vertical::new([
+            TimeSeriesView::new("returns: training episodes, final evaluation")
+                .with_contents(["/train/episode_return", "/eval/return"])
+                .into(),
+            TimeSeriesView::new("losses").with_origin("/train/loss").into(),
+            TimeSeriesView::new("statistics")
+                .with_contents(["/train/**", "- /train/loss/**", "- /train/episode_return", "- /train/steps_per_second"])
+                .into(),
+        ]);
+        let point = Vertical::new([
+            TextDocumentView::new("context and score").with_origin("/info/summary").into(),
+            Spatial3DView::new("final evaluation episode").with_origin("/world").into(),
+            TimeSeriesView::new("evaluation reward per frame").with_origin("/eval/reward").into(),
+        ]);
+        let time = TimePanel::new().with_timeline("env_step").with_play_state(PlayState::Following);
+        let bp = Blueprint::new(Horizontal::new([curves.into(), point.into()])).with_time_panel(time);
+        let _ = bp.send(rec, BlueprintActivation { make_active: true, make_default: true });
     }
 
     /// Every geom of the model, with its type, size and colour (static). Meshes and

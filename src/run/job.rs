@@ -181,6 +181,7 @@ pub fn run_job(spec_path: &Path) -> Result<(), Error> {
     let key = spec.key();
     let mut recording = Recording::open(spec.rerun, &j.layout.job_recording(&key), &format!("{} {key}", j.family.name))?;
     recording.context(&j.family, &j.point, Some(spec.method.name()), Some(spec.seed));
+    recording.job_layout();
 
     let t0 = Instant::now();
     let mut observer = JobObserver {
@@ -246,6 +247,16 @@ fn evaluate(j: &Loaded, t: &Trained, recording: &mut Recording, rec: &mut JobRec
     recording.scalar("env_step", steps, "eval/return", ev.mean_return);
     recording.scalar("env_step", steps, "eval/score", ev.score);
     recording.scalar("env_step", steps, "eval/score_raw", ev.score_raw);
+    let f = &j.family;
+    recording.outcome(&format!(
+        "**final evaluation** ({} episodes): score {:.4} (`{}` = {:.4}, {}), mean return {:.1}",
+        eps.len(),
+        ev.score,
+        f.score.metric,
+        ev.score_raw,
+        f.score.direction.word(),
+        ev.mean_return
+    ));
     let resets = crate::evaluate::engine_resets(&eps);
     if resets > 0 {
         rec.status = JobStatus::Unstable;
