@@ -158,16 +158,24 @@ fn a_job_recording_holds_curves_context_and_the_moving_model() {
     for e in ["train/episode_return", "train/loss/policy", "train/steps_per_second", "eval/return", "eval/score"] {
         assert_eq!(rrd.timelines(e), on("env_step"), "{e}");
     }
-    for e in ["eval/reward", "world/geoms/1_pole"] {
-        assert_eq!(rrd.timelines(e), on("eval_frame"), "{e}");
+    assert_eq!(rrd.timelines("eval/reward"), on("eval_frame"));
+    // The geoms: every evaluation frame, and the start pose once at the end of training
+    // (so the training timeline shows the body), each sample on one timeline only.
+    let pole_train = rrd.translations("world/geoms/1_pole", "env_step");
+    assert_eq!(pole_train.len(), 1);
+    assert_eq!(pole_train[0], (STEPS as i64, rrd.translations("world/geoms/1_pole", "eval_frame")[0].1));
+    for c in rrd.of("world/geoms/1_pole") {
+        let ours: Vec<_> = c.timelines().keys().filter(|t| t.as_str() != "log_time" && t.as_str() != "log_tick").collect();
+        assert!(ours.len() <= 1, "a pose sample on several timelines: {ours:?}");
     }
     // The layout it opens on: the curves, the context with the score, the 3D rollout.
     let views = rrd.views();
-    for v in ["returns: training episodes, final evaluation", "losses", "statistics", "context and score", "final evaluation episode"] {
+    for v in ["returns: training episodes, final evaluation", "losses", "statistics", "context", "final score", "final evaluation episode"]
+    {
         assert!(views.contains(v), "view `{v}` missing from the blueprint's {views:?}");
     }
-    let summary = rrd.text("info/summary");
-    assert!(summary.contains(&format!("score {:.4}", r["score"].as_f64().unwrap())), "{summary}");
+    let result = rrd.text("info/result");
+    assert!(result.contains(&format!("score {:.4}", r["score"].as_f64().unwrap())), "{result}");
     // One sample per training episode, per rollout, per 1 000 steps, per evaluation step.
     assert_eq!(rrd.scalars("train/episode_return", "env_step").len() as u64, r["train_episodes"].as_u64().unwrap());
     assert_eq!(rrd.scalars("train/loss/policy", "env_step").len() as u64, STEPS / ROLLOUT);

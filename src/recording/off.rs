@@ -28,12 +28,13 @@ impl Recording {
     pub fn is_on(&self) -> bool {
         false
     }
-    pub fn context(&mut self, _family: &Family, _point: &Point, _method: Option<&str>, _seed: Option<u64>) {}
+    pub fn context(&self, _family: &Family, _point: &Point, _method: Option<&str>, _seed: Option<u64>) {}
     pub fn outcome(&self, _markdown: &str) {}
     pub fn job_layout(&self) {}
     pub fn scalar(&self, _timeline: &'static str, _t: u64, _key: &str, _v: f64) {}
     pub fn model(&mut self, _model: &Model) {}
     pub fn frame(&self, _k: u64, _data: &Data) {}
+    pub fn pose(&self, _timeline: &'static str, _t: u64, _data: &Data) {}
     pub fn family_view(&self, _family: &Family, _method: &str, _x: usize, _y: usize, _scores: &[(usize, f64)]) {}
     pub fn finish(self) -> Result<Option<PathBuf>, RecordingError> {
         Ok(None)

@@ -15,13 +15,35 @@ pub struct Recording {
     files: Option<(PathBuf, PathBuf)>,
     /// The geoms' entity paths, once the model was logged.
     geoms: Vec<String>,
-    /// `info/summary` as logged, so the final score can be added to it.
-    summary: String,
+    /// The plane geoms (floors), drawn as a tile that follows the body.
+    planes: Vec<usize>,
+}
+
+/// Half-width of the floor tile, m.
+const FLOOR_HALF: f32 = 2.0;
+/// Grid spacing of the floor tile, m; the tile moves in whole steps of it, so its lines
+/// stand still in the world while it follows the body.
+const FLOOR_STEP: f32 = 0.5;
+
+/// A floor tile: grid lines every [`FLOOR_STEP`] over ±`hx` × ±`hy`.
+fn floor_tile(hx: f32, hy: f32, color: rerun::Color) -> rerun::LineStrips3D {
+    let nx = (hx / FLOOR_STEP).floor() as i32;
+    let ny = (hy / FLOOR_STEP).floor() as i32;
+    let mut strips: Vec<Vec<[f32; 3]>> = Vec::new();
+    for i in -nx..=nx {
+        let x = i as f32 * FLOOR_STEP;
+        strips.push(vec![[x, -hy, 0.0], [x, hy, 0.0]]);
+    }
+    for j in -ny..=ny {
+        let y = j as f32 * FLOOR_STEP;
+        strips.push(vec![[-hx, y, 0.0], [hx, y, 0.0]]);
+    }
+    rerun::LineStrips3D::new(strips).with_colors([color]).with_radii([0.005])
 }
 
 impl Recording {
     pub fn disabled() -> Recording {
-        Recording { rec: None, files: None, geoms: Vec::new(), summary: String::new() }
+        Recording { rec: None, files: None, geoms: Vec::new(), planes: Vec::new() }
     }
 
     /// A recording named `name`; in save mode written to `path`.
@@ -31,7 +53,7 @@ impl Recording {
             Mode::Off => Ok(Recording::disabled()),
             Mode::Spawn => {
                 let rec = builder.spawn().map_err(|e| RecordingError::Spawn(e.to_string()))?;
-                Ok(Recording { rec: Some(rec), files: None, geoms: Vec::new(), summary: String::new() })
+                Ok(Recording { rec: Some(rec), files: None, geoms: Vec::new(), planes: Vec::new() })
             }
             Mode::Save => {
                 // A file is read after the job: batch rows into large chunks (a chunk per
@@ -42,7 +64,7 @@ impl Recording {
                 std::fs::create_dir_all(dir).map_err(|e| io(e.to_string()))?;
                 let tmp = crate::atomic::temp_path(path);
                 let rec = builder.save(&tmp).map_err(|e| io(e.to_string()))?;
-                Ok(Recording { rec: Some(rec), files: Some((tmp, path.to_path_buf())), geoms: Vec::new(), summary: String::new() })
+                Ok(Recording { rec: Some(rec), files: Some((tmp, path.to_path_buf())), geoms: Vec::new(), planes: Vec::new() })
             }
         }
     }
@@ -52,7 +74,7 @@ impl Recording {
     }
 
     /// The family, point and (for a job) method and seed, as static data.
-    pub fn context(&mut self, family: &Family, point: &Point, method: Option<&str>, seed: Option<u64>) {
+    pub fn context(&self, family: &Family, point: &Point, method: Option<&str>, seed: Option<u64>) {
         let Some(rec) = &self.rec else { return };
         let ctx: serde_json::Map<String, serde_json::Value> =
             family.features.iter().zip(&point.context).map(|(f, v)| (f.name.clone(), serde_json::json!(v))).collect();
@@ -66,8 +88,7 @@ impl Recording {
             md += &format!("| {} | {v} | {} |\n", f.name, f.unit);
         }
         md += &format!("\nscore: `{}` ({})\n", family.score.metric, family.score.direction.word());
-        let _ = rec.log_static("info/summary", &rerun::TextDocument::from_markdown(md.clone()));
-        self.summary = md;
+        let _ = rec.log_static("info/summary", &rerun::TextDocument::from_markdown(md));
         let _ = rec.log_static("info/context", &rerun::TextDocument::new(json.to_string()));
     }
 
@@ -81,18 +102,17 @@ impl Recording {
         let _ = rec.log(key, &rerun::Scalars::single(v));
     }
 
-    /// Add the outcome (the final score) to `info/summary`.
+    /// The outcome (the final score), as `info/result` (static Markdown).
     pub fn outcome(&self, markdown: &str) {
         let Some(rec) = &self.rec else { return };
-        let md = format!("{}\n{markdown}\n", self.summary);
-        let _ = rec.log_static("info/summary", &rerun::TextDocument::from_markdown(md));
+        let _ = rec.log_static("info/result", &rerun::TextDocument::from_markdown(markdown));
     }
 
     /// The layout a job's recording opens on, sent as its blueprint (active and the
     /// default, so a layout changed on one job does not carry over to the next): the
     /// return curves (training episodes and the final evaluation), the losses, the
     /// algorithm's other statistics (training speed stays in the streams: its scale would
-    /// flatten them); the context with the final score, the evaluation episode in 3D and
+    /// flatten them); the context and the final score, the evaluation episode in 3D and
     /// its rewards (on the `eval_frame` timeline). The time panel follows the end of `env_step`
     /// (the viewer opens on the finished training, not replaying it from step 0).
     pub fn job_layout(&self) {
@@ -111,7 +131,11 @@ impl Recording {
                 .into(),
         ]);
         let point = Vertical::new([
-            TextDocumentView::new("context and score").with_origin("/info/summary").into(),
+            Horizontal::new([
+                TextDocumentView::new("context").with_origin("/info/summary").into(),
+                TextDocumentView::new("final score").with_origin("/info/result").into(),
+            ])
+            .into(),
             Spatial3DView::new("final evaluation episode").with_origin("/world").into(),
             TimeSeriesView::new("evaluation reward per frame").with_origin("/eval/reward").into(),
         ]);
@@ -128,6 +152,7 @@ impl Recording {
         let size = model.geom_size();
         let rgba = model.geom_rgba();
         self.geoms.clear();
+        self.planes.clear();
         for g in 0..model.ngeom() {
             let name = model.name(Obj::Geom, g);
             let path = format!("world/geoms/{g}_{}", if name.is_empty() { "geom" } else { &name });
@@ -153,10 +178,14 @@ impl Recording {
                     rec.log_static(path.as_str(), &rerun::Ellipsoids3D::from_half_sizes([[s0, s1, s2]]).with_colors([color]))
                 }
                 GeomType::Box => rec.log_static(path.as_str(), &rerun::Boxes3D::from_half_sizes([[s0, s1, s2]]).with_colors([color])),
-                // An infinite plane (size 0) is drawn 20 m wide.
+                // A floor is drawn as a bounded tile under the body (see `frame`), not at
+                // its MJCF size: an 80 m slab would make the camera frame the floor and the
+                // body a speck, and a body that runs would leave any fixed tile.
                 GeomType::Plane => {
-                    let (hx, hy) = (if s0 > 0.0 { s0 } else { 10.0 }, if s1 > 0.0 { s1 } else { 10.0 });
-                    rec.log_static(path.as_str(), &rerun::Boxes3D::from_half_sizes([[hx, hy, 0.001]]).with_colors([color]))
+                    let (hx, hy) =
+                        (if s0 > 0.0 { s0.min(FLOOR_HALF) } else { FLOOR_HALF }, if s1 > 0.0 { s1.min(FLOOR_HALF) } else { FLOOR_HALF });
+                    self.planes.push(g);
+                    rec.log_static(path.as_str(), &floor_tile(hx, hy, color))
                 }
                 GeomType::Mesh | GeomType::Hfield => {
                     rec.log_static(path.as_str(), &rerun::Boxes3D::from_half_sizes([[0.05, 0.05, 0.05]]).with_colors([color]))
@@ -168,12 +197,28 @@ impl Recording {
 
     /// Every geom's world pose at evaluation frame `k`.
     pub fn frame(&self, k: u64, data: &Data) {
+        self.pose("eval_frame", k, data);
+    }
+
+    /// Every geom's world pose, at `t` on `timeline`. `frame` uses `eval_frame`; a job
+    /// also logs the start pose once on `env_step` at the end of training, so the 3D
+    /// view shows the body, not geoms stacked at the origin, on the training timeline.
+    pub fn pose(&self, timeline: &'static str, t: u64, data: &Data) {
         let Some(rec) = &self.rec else { return };
         rec.reset_time();
-        rec.set_time_sequence("eval_frame", k as i64);
+        rec.set_time_sequence(timeline, t as i64);
         let (pos, mat) = (data.geom_xpos(), data.geom_xmat());
+        // Where the body is: the mean position of the geoms that are not floors.
+        let body: Vec<usize> = (0..self.geoms.len()).filter(|g| !self.planes.contains(g)).collect();
+        let centre = |k: usize| body.iter().map(|&g| pos[3 * g + k]).sum::<f64>() / body.len().max(1) as f64;
+        let snap = |v: f64| (v as f32 / FLOOR_STEP).round() * FLOOR_STEP;
         for (g, path) in self.geoms.iter().enumerate() {
-            let p = [pos[3 * g] as f32, pos[3 * g + 1] as f32, pos[3 * g + 2] as f32];
+            let mut p = [pos[3 * g] as f32, pos[3 * g + 1] as f32, pos[3 * g + 2] as f32];
+            if self.planes.contains(&g) {
+                // The tile follows the body over the plane, in whole grid steps.
+                p[0] += snap(centre(0));
+                p[1] += snap(centre(1));
+            }
             let q = quaternion(&mat[9 * g..9 * g + 9]);
             let _ = rec.log(path.as_str(), &rerun::Transform3D::from_translation_rotation(p, rerun::Quaternion::from_xyzw(q)));
         }

@@ -62,13 +62,15 @@ impl Observer for JobObserver<'_> {
 }
 
 /// Run `k` deterministic evaluation episodes; the last one is recorded frame by frame
-/// (frame 0 is the state after the reset, frame t the state after t control steps).
+/// (frame 0 is the state after the reset, frame t the state after t control steps), and
+/// its start pose also at `trained` on `env_step` (the end of training).
 pub fn evaluate_recorded(
     env: &mut Env,
     k: usize,
     policy: &crate::agents::policy::Policy,
     rec: &mut Recording,
     model: &crate::mujoco::Model,
+    trained: u64,
 ) -> Vec<crate::tasks::EpisodeStats> {
     let mut eps = run_episodes(env, k.saturating_sub(1), |o, a| policy.act(o, a));
     rec.model(model);
@@ -76,6 +78,7 @@ pub fn evaluate_recorded(
     let mut act = vec![0f32; env.act_dim()];
     env.reset(&mut obs);
     rec.frame(0, env.data());
+    rec.pose("env_step", trained, env.data());
     let mut t = 0u64;
     loop {
         policy.act(&obs, &mut act);
@@ -237,7 +240,7 @@ fn save_artifacts(j: &Loaded, t: &Trained, rec: &mut JobRecord) -> Result<(), Er
 fn evaluate(j: &Loaded, t: &Trained, recording: &mut Recording, rec: &mut JobRecord) -> Result<(), Error> {
     let t1 = Instant::now();
     let mut eval_env = j.model.env(&j.family, eval_seed(j.spec.seed))?;
-    let eps = evaluate_recorded(&mut eval_env, j.spec.settings.eval_episodes, &t.policy, recording, &j.model.model);
+    let eps = evaluate_recorded(&mut eval_env, j.spec.settings.eval_episodes, &t.policy, recording, &j.model.model, j.spec.settings.steps);
     rec.eval_seconds = t1.elapsed().as_secs_f64();
     let ev = summarize(&j.family, &eps);
     rec.warnings_eval = ev.warnings;

@@ -55,7 +55,7 @@ pub fn replay(results: &Path, point: &str, method: Method, seed: u64, episodes: 
     }
     let mut rec = Recording::open(Mode::Save, out, &format!("{} {key} replay", family.name))?;
     rec.context(&family, &p, Some(method.name()), Some(seed));
-    let eps = evaluate_recorded(&mut env, episodes.unwrap_or(r.settings.eval_episodes), &policy, &mut rec, &pm.model);
+    let eps = evaluate_recorded(&mut env, episodes.unwrap_or(r.settings.eval_episodes), &policy, &mut rec, &pm.model, r.settings.steps);
     let ev = summarize(&family, &eps);
     // Where the job's own recording has them: at the end of training.
     rec.scalar("env_step", r.settings.steps, "eval/return", ev.mean_return);
