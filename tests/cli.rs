@@ -49,10 +49,11 @@ fn show_json_has_features_special_points_and_score() {
     assert_eq!(v["special"]["simplified"]["id"], 0);
     assert_eq!(v["score"]["direction"], "lower");
     let v: serde_json::Value = serde_json::from_str(&stdout(&["show", "half_cheetah", "--json"])).unwrap();
-    // g = -9.81 and friction 0.4 are not members: the nearest member stands in.
+    // The thesis's point MDP, the Brax half-cheetah, is point 62 (a member).
+    assert_eq!(v["special"]["nominal"]["id"], 62);
     assert_eq!(v["special"]["nominal"]["context"]["gravity"], -9.8);
-    assert_eq!(v["special"]["nominal"]["context"]["friction"], 0.3);
-    assert_eq!(v["special"]["nominal"]["declared"]["friction"], 0.4);
+    assert_eq!(v["special"]["nominal"]["context"]["friction"], 0.6);
+    assert_eq!(v["special"]["nominal"]["declared"]["friction"], 0.6);
 }
 
 #[test]
