@@ -86,13 +86,6 @@ impl Error {
     }
 }
 
-impl From<serde_json::Error> for Error {
-    /// serde_json fails only on I/O when writing the output.
-    fn from(e: serde_json::Error) -> Error {
-        Error::Output(e.into())
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -122,7 +115,7 @@ mod tests {
     fn only_a_closed_stdout_is_a_broken_pipe() {
         assert!(Error::Output(std::io::ErrorKind::BrokenPipe.into()).is_broken_pipe());
         let json = serde_json::to_writer(Closed, &1).unwrap_err();
-        assert!(Error::from(json).is_broken_pipe());
+        assert!(Error::Output(json.into()).is_broken_pipe());
         assert!(!Error::io(Path::new("f"), std::io::ErrorKind::BrokenPipe.into()).is_broken_pipe());
     }
 }

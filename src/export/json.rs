@@ -27,7 +27,8 @@ pub fn show(f: &Family) -> Value {
 
 /// Pretty JSON and a newline.
 pub fn write(out: &mut impl std::io::Write, v: &impl serde::Serialize) -> Result<(), crate::Error> {
-    serde_json::to_writer_pretty(&mut *out, v)?;
+    // Serializing famjoco's own values cannot fail; writing them can (a closed stdout).
+    serde_json::to_writer_pretty(&mut *out, v).map_err(|e| crate::Error::Output(e.into()))?;
     writeln!(out)?;
     Ok(())
 }
