@@ -13,8 +13,9 @@ pub use famjoco_aggregate as aggregate;
 pub use famjoco_atomic as atomic;
 pub use famjoco_family as family;
 pub use famjoco_family::mjcf;
-pub use famjoco_sim::{evaluate, mujoco, point_model, tasks};
+pub use famjoco_sim::{evaluate, mujoco, oracle, point_model, tasks};
 
+pub mod calibrate;
 pub mod cli;
 pub mod error;
 pub mod export;
@@ -33,4 +34,12 @@ pub fn progress(n: u64, what: &str) -> indicatif::ProgressBar {
     );
     bar.set_message(what.to_string());
     bar
+}
+
+/// "0.1.0 (commit 1a2b3c4d5e6f)": the version, and the git commit when built from a checkout.
+pub fn version_string() -> String {
+    match option_env!("FAMJOCO_GIT_COMMIT") {
+        Some(c) => format!("{} (commit {c})", env!("CARGO_PKG_VERSION")),
+        None => env!("CARGO_PKG_VERSION").to_string(),
+    }
 }

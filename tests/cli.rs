@@ -58,7 +58,7 @@ fn show_json_has_features_special_points_and_score() {
 
 #[test]
 fn points_csv_one_row_per_point() {
-    let out = stdout(&["points", "cartpole", "--csv"]);
+    let out = stdout(&["points", "cartpole", "--csv", "--no-oracle"]);
     let mut rows = csv::Reader::from_reader(out.as_bytes());
     let head = rows.headers().unwrap().clone();
     assert_eq!(
@@ -74,10 +74,33 @@ fn points_csv_one_row_per_point() {
 }
 
 #[test]
+fn points_prints_the_derived_limits_and_the_oracle_score_of_every_point() {
+    let out = stdout(&["points", "pendulum5"]);
+    let head = out.lines().next().unwrap();
+    assert!(head.contains("torque_limit (N m)") && head.contains("max_speed (rad/s)") && head.contains("oracle score"), "{out}");
+    assert!(out.contains("oracle (3 episodes per point, seed 0): 5 of 5 points solved in every episode"), "{out}");
+    let csv = stdout(&["points", "pendulum5", "--csv"]);
+    let mut rows = csv::Reader::from_reader(csv.as_bytes());
+    let head = rows.headers().unwrap().clone();
+    let col = |name: &str| head.iter().position(|h| h == name).unwrap();
+    let recs: Vec<_> = rows.records().map(|r| r.unwrap()).collect();
+    let scores: Vec<f64> = recs.iter().map(|r| r[col("oracle_score")].parse().unwrap()).collect();
+    for r in &recs {
+        assert_eq!(&r[col("oracle_solved")], "3/3", "{r:?}");
+    }
+    assert!(scores.iter().all(|s| *s > 0.0 && *s < 1.0), "{scores:?}");
+    // Point 4 (3 kg, 10 m): torque 2·3·10² = 600 N·m.
+    assert_eq!(&recs[4][col("torque_limit")], "600");
+    // The oracle is a policy of `rollout` too, and swings the classic pendulum up.
+    let text = stdout(&["rollout", "pendulum5", "--point", "nominal", "--policy", "oracle", "--episodes", "2"]);
+    assert!(!text.contains("swing_up_steps=200.000"), "{text}");
+}
+
+#[test]
 fn user_family_file_works_like_a_shipped_one() {
     let f = fixture("tiny_pendulum.toml");
     let f = f.to_str().unwrap();
-    let out = stdout(&["points", "--family-file", f, "--csv"]);
+    let out = stdout(&["points", "--family-file", f, "--csv", "--no-oracle"]);
     assert!(out.contains("0,0.5,0.25,nominal\n1,2,0.75,\n"), "{out}");
     let out = stdout(&["mjcf", "--family-file", f, "--point", "1"]);
     assert!(out.contains(r#"mass="2""#), "{out}");

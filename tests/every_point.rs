@@ -46,11 +46,15 @@ fn pendulum_every_point() {
             assert!(close(2.0 * m.geom_size()[3 * geom(m, "pole") + 1], len));
             assert_eq!(m.geom_size()[3 * geom(m, "pole")], base.geom_size()[3 * geom(base, "pole")]);
             assert_eq!(m.actuator_gear()[0], 1.0);
-            assert_eq!(m.actuator_ctrlrange(), &[-2.0, 2.0]);
-            // A uniform rod about its end: I = m l^2 / 3 (+ the capsule's small radius terms).
+            // The derived limits: 2·max(1, m l²) N·m and 8·max(1, √((g/10)/l)) rad/s.
+            let torque = 2.0 * (mass * len * len).max(1.0);
+            assert!(close(m.actuator_ctrlrange()[1], torque) && close(m.actuator_ctrlrange()[0], -torque));
+            let speed = m.numeric(m.id(Obj::Numeric, "max_speed").unwrap())[0];
+            assert!(close(speed, 8.0 * ((g / 10.0) / len).sqrt().max(1.0)), "max_speed {speed}");
+            // A uniform thin rod about its end: I = m l^2 / 3 (+ the cylinder's m r²/4).
             let iy = m.body_inertia()[3 * body(m, "pole") + 1];
             let com = len / 2.0;
-            assert!((iy + mass * com * com) / (mass * len * len / 3.0) - 1.0 < 0.05);
+            assert!(((iy + mass * com * com) / (mass * len * len / 3.0) - 1.0).abs() < 1e-3);
             n += 1;
         });
         assert!(n == 180 || n == 5);

@@ -406,7 +406,9 @@ fn a_context_whose_physics_blows_up_is_marked_unstable_never_scored() {
     let d = tempfile::tempdir().unwrap();
     let stiff = std::fs::read_to_string(repo("models/pendulum.xml"))
         .unwrap()
-        .replace(r#"<joint name="hinge" type="hinge""#, r#"<joint name="hinge" type="hinge" stiffness="1e9""#);
+        .replace(r#"<joint name="hinge" type="hinge""#, r#"<joint name="hinge" type="hinge" stiffness="1e9""#)
+        // No velocity clip: the task's clip would otherwise tame the blow-up.
+        .replace(r#"<numeric name="max_speed" data="8"/>"#, r#"<numeric name="max_speed" data="1e30"/>"#);
     std::fs::write(d.path().join("stiff.xml"), stiff).unwrap();
     let fam = d.path().join("f.toml");
     std::fs::write(
@@ -540,7 +542,9 @@ fn a_missing_hyper_file_is_a_usage_error() {
 
 #[test]
 fn a_closed_stdout_ends_quietly_with_status_0() {
-    for args in [&["points", "cartpole"][..], &["points", "cartpole", "--csv"], &["show", "cartpole", "--json"]] {
+    for args in
+        [&["points", "cartpole", "--no-oracle"][..], &["points", "cartpole", "--csv", "--no-oracle"], &["show", "cartpole", "--json"]]
+    {
         let bin = assert_cmd::cargo::cargo_bin("famjoco");
         // `true` exits without reading, long before famjoco (which loads libtorch) writes.
         let cmd = format!("{} {} | true; echo \"${{PIPESTATUS[0]}}\"", bin.display(), args.join(" "));

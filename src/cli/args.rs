@@ -26,6 +26,18 @@ impl FamilyArg {
         }
         Ok(Family::load(self.family.as_deref(), self.family_file.as_deref())?)
     }
+    /// The family file given with --family-file, if any.
+    pub fn file(&self) -> Option<&std::path::Path> {
+        self.family_file.as_deref()
+    }
+    /// The arguments as typed: `half_cheetah` or `--family-file PATH`.
+    pub fn as_args(&self) -> String {
+        match (&self.family, &self.family_file) {
+            (_, Some(p)) => format!("--family-file {}", p.display()),
+            (Some(n), None) => n.clone(),
+            (None, None) => String::new(),
+        }
+    }
 }
 
 /// Where scores come from: a results dir or a CSV table, and its family.

@@ -1,17 +1,17 @@
 //! One function per subcommand: load, call, render.
 
 use super::args::TableArgs;
-use super::{FixedPolicy, Format, RolloutCmd, RunCmd, SelectCmd, SensitivityCmd};
+use super::{CalibrateCmd, FixedPolicy, Format, RolloutCmd, RunCmd, SelectCmd, SensitivityCmd};
 use crate::agents::Method;
 use crate::aggregate::profile::dominance_pairs;
 use crate::aggregate::select::{select as choose, SelectionFile};
 use crate::aggregate::{charts, profile as profiles, report as headline, sensitivity as sens};
-use crate::evaluate::{run_episodes, summarize};
+use crate::evaluate::{run_episodes, summarize, RandomPolicy};
 use crate::export::{self, json, text};
 use crate::family::{Family, SHIPPED_FAMILIES};
+use crate::oracle::{run_oracle, score_point, OracleScore, ORACLE_EPISODES};
 use crate::point_model::{compile_base, compile_point, PointModel};
 use crate::Error;
-use rand::{Rng, SeedableRng};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -39,12 +39,27 @@ pub fn show(out: &mut Out, f: &Family, as_json: bool) -> Result<(), Error> {
     }
 }
 
-pub fn points(out: &mut Out, f: &Family, as_csv: bool) -> Result<(), Error> {
+pub fn points(out: &mut Out, f: &Family, as_csv: bool, with_oracle: bool) -> Result<(), Error> {
+    let oracle = if with_oracle && f.task != crate::family::TaskKind::External { Some(oracle_scores(f)?) } else { None };
     if as_csv {
-        Ok(out.write_all(export::csv::points(f).as_bytes())?)
+        Ok(out.write_all(export::csv::points(f, oracle.as_deref()).as_bytes())?)
     } else {
-        Ok(text::points(out, f)?)
+        Ok(text::points(out, f, oracle.as_deref())?)
     }
+}
+
+/// The oracle's score on every point (seed 0, [`ORACLE_EPISODES`] episodes each).
+fn oracle_scores(f: &Family) -> Result<Vec<OracleScore>, Error> {
+    let base = compile_base(f)?;
+    let bar = crate::progress(f.points.len() as u64, "oracle");
+    let mut out = Vec::with_capacity(f.points.len());
+    for p in &f.points {
+        let pm = compile_point(f, &base, p)?;
+        out.push(score_point(f, &pm, ORACLE_EPISODES, 0)?);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(out)
 }
 
 pub fn mjcf(out: &mut Out, f: &Family, point: &str) -> Result<(), Error> {
@@ -72,21 +87,18 @@ pub fn rollout(out: &mut Out, r: &RolloutCmd) -> Result<(), Error> {
     let f = r.family.load()?;
     let p = f.point(&r.point)?.clone();
     let mut env = compile(&f, &r.point)?.env(&f, r.seed)?;
-    let (low, high) = (env.action_bounds().0.to_vec(), env.action_bounds().1.to_vec());
-    let mut rng = rand::rngs::StdRng::seed_from_u64(r.seed ^ 0x9e37_79b9_7f4a_7c15);
-    let eps = run_episodes(&mut env, r.episodes, |_, a| match r.policy {
-        FixedPolicy::Zero => a.iter_mut().for_each(|x| *x = 0.0),
-        FixedPolicy::Random => {
-            for (k, x) in a.iter_mut().enumerate() {
-                *x = rng.gen_range(low[k]..high[k]) as f32;
-            }
-        }
-    });
+    let mut random = RandomPolicy::new(&env, r.seed);
+    let eps = match r.policy {
+        FixedPolicy::Zero => run_episodes(&mut env, r.episodes, |_, a| a.iter_mut().for_each(|x| *x = 0.0)),
+        FixedPolicy::Random => run_episodes(&mut env, r.episodes, |_, a| random.act(a)),
+        FixedPolicy::Oracle => run_oracle(&mut env, r.episodes)?,
+    };
     let ev = summarize(&f, &eps);
     if r.json {
         let policy = match r.policy {
             FixedPolicy::Zero => "zero",
             FixedPolicy::Random => "random",
+            FixedPolicy::Oracle => "oracle",
         };
         let v = serde_json::json!({
             "family": f.name, "point": p.id, "context": json::context(&f, &p.context),
@@ -96,6 +108,53 @@ pub fn rollout(out: &mut Out, r: &RolloutCmd) -> Result<(), Error> {
     } else {
         Ok(text::rollout(out, &f, &p, &eps, &ev)?)
     }
+}
+
+pub fn calibrate(out: &mut Out, c: &CalibrateCmd) -> Result<(), Error> {
+    use crate::calibrate::{measure, rewrite, Request, Which};
+    let f = c.family.load()?;
+    if c.write && c.family.file().is_none() {
+        return Err(Error::Usage(format!(
+            "--write needs --family-file PATH (the file to record the anchor in; the shipped one is families/{}.toml in a checkout)",
+            f.name
+        )));
+    }
+    let mut command = format!(
+        "famjoco calibrate {} --anchor {} --point {} --episodes {} --seeds {}",
+        c.family.as_args(),
+        match c.anchor {
+            Which::Low => "low",
+            Which::High => "high",
+        },
+        c.point,
+        c.episodes,
+        c.seeds
+    );
+    if c.anchor == Which::High {
+        command.push_str(&format!(" --method {} --steps {}", c.method, c.steps));
+    }
+    let default_out = PathBuf::from("results").join("calibrate").join(format!("{}-{}-{}", f.name, c.method, c.steps));
+    let r = Request {
+        family: &f,
+        write: c.family.file(),
+        which: c.anchor,
+        point: &c.point,
+        episodes: c.episodes,
+        seeds: c.seeds,
+        method: c.method,
+        steps: c.steps,
+        out: c.out.clone().unwrap_or(default_out),
+        command,
+    };
+    let a = measure(&r)?;
+    writeln!(out, "{}: {} anchor = {}", f.name, if c.anchor == Which::Low { "low" } else { "high" }, text::anchor_line(&a))?;
+    if let Some(path) = r.write {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let new = rewrite(&f, &text, c.anchor, &a, path.parent())?;
+        crate::atomic::write(path, new.as_bytes()).map_err(|e| Error::io(path, e))?;
+        writeln!(out, "written to {} (score.normalization and score.anchors)", path.display())?;
+    }
+    Ok(())
 }
 
 pub fn select(out: &mut Out, s: &SelectCmd) -> Result<(), Error> {

@@ -30,12 +30,20 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Measure a normalization anchor on famjoco's own model at one point (the random
+    /// policy: `--anchor low`; a method trained with its defaults: `--anchor high`);
+    /// with --write, record it with its provenance in the --family-file.
+    Calibrate(CalibrateCmd),
     /// One row per point MDP: id, context, importance.
     Points {
         #[command(flatten)]
         family: FamilyArg,
         #[arg(long)]
         csv: bool,
+        /// Skip the oracle column (the model-based controller's score on every point,
+        /// 3 episodes each: a few seconds on the larger families).
+        #[arg(long)]
+        no_oracle: bool,
     },
     /// Print the rewritten MJCF of one point (loadable by any MuJoCo).
     Mjcf {
@@ -131,6 +139,36 @@ enum Cmd {
         #[arg(long, default_value_t = 50, value_parser = at_least_one)]
         sensitivity_reps: usize,
     },
+}
+
+#[derive(Args)]
+pub struct CalibrateCmd {
+    #[command(flatten)]
+    family: FamilyArg,
+    #[arg(long, value_enum)]
+    anchor: crate::calibrate::Which,
+    /// Point id, or nominal / generic / simplified.
+    #[arg(long, default_value = "nominal")]
+    point: String,
+    /// Episodes per seed (random policy), or evaluation episodes per trained seed.
+    #[arg(long, default_value_t = 50, value_parser = at_least_one)]
+    episodes: usize,
+    /// Seeds 0, 1, …, N−1.
+    #[arg(long, default_value_t = 2, value_parser = at_least_one_u64)]
+    seeds: u64,
+    /// The reference method of `--anchor high`.
+    #[arg(long, default_value = "ppo")]
+    method: Method,
+    /// Training env-steps per seed of `--anchor high`.
+    #[arg(long, default_value_t = 1_000_000, value_parser = at_least_one_u64)]
+    steps: u64,
+    /// Results directory of the `--anchor high` training (resumable; default
+    /// results/calibrate/FAMILY-METHOD-STEPS).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Write the anchor into the --family-file (the normalization and its provenance).
+    #[arg(long)]
+    write: bool,
 }
 
 #[derive(Args)]
@@ -248,8 +286,12 @@ pub enum Format {
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum FixedPolicy {
+    /// Zero action (on a discrete task: choice 0).
     Zero,
+    /// Uniform over the action space (on a discrete task: a uniform choice).
     Random,
+    /// The task's model-based controller (the proof that the point is solvable).
+    Oracle,
 }
 
 /// Parse the command line and run the subcommand.
@@ -260,10 +302,11 @@ pub fn run() -> Result<(), Error> {
     match cli.cmd {
         Cmd::Families => commands::families(out),
         Cmd::Show { family, json } => commands::show(out, &family.load()?, json),
-        Cmd::Points { family, csv } => commands::points(out, &family.load()?, csv),
+        Cmd::Points { family, csv, no_oracle } => commands::points(out, &family.load()?, csv, !no_oracle),
         Cmd::Mjcf { family, point } => commands::mjcf(out, &family.load()?, &point),
         Cmd::Check { family } => commands::check(out, &family.load()?),
         Cmd::Rollout(r) => commands::rollout(out, &r),
+        Cmd::Calibrate(c) => commands::calibrate(out, &c),
         Cmd::Select(s) => commands::select(out, &s),
         Cmd::Aggregate { table, format, reps, level } => commands::aggregate(out, &table, format, reps, level),
         Cmd::Sensitivity(s) => commands::sensitivity(out, &s),

@@ -2,7 +2,8 @@
 
 use crate::aggregate::profile::Profile;
 use crate::evaluate::Evaluation;
-use crate::family::{Family, Mode, Normalization, Point};
+use crate::family::{Anchor, Family, Mode, Normalization, Point};
+use crate::oracle::OracleScore;
 use crate::run::record::{JobRecord, JobStatus};
 use crate::run::Outcome;
 use crate::tasks::EpisodeStats;
@@ -18,21 +19,55 @@ pub fn families(out: &mut impl Write, families: &[Family]) -> Result<()> {
     Ok(())
 }
 
-/// `famjoco points`: id, context, importance, special names.
-pub fn points(out: &mut impl Write, f: &Family) -> Result<()> {
+/// `famjoco points`: id, context, derived features, importance, the oracle's score, special names.
+pub fn points(out: &mut impl Write, f: &Family, oracle: Option<&[OracleScore]>) -> Result<()> {
     write!(out, "{:>5}", "id")?;
     for x in &f.features {
         write!(out, " {:>14}", format!("{} ({})", x.name, x.unit))?;
     }
-    writeln!(out, " {:>11}  special", "importance")?;
+    for d in &f.derived {
+        write!(out, " {:>18}", format!("{} ({})", d.name, d.unit))?;
+    }
+    write!(out, " {:>11}", "importance")?;
+    if oracle.is_some() {
+        write!(out, " {:>22}", "oracle score")?;
+    }
+    writeln!(out, "  special")?;
     for p in &f.points {
         write!(out, "{:>5}", p.id)?;
         for v in &p.context {
             write!(out, " {v:>14}")?;
         }
-        writeln!(out, " {:>11.6}  {}", p.importance, super::csv::special_names(f, p.id))?;
+        for v in f.derived_values(&p.context) {
+            write!(out, " {:>18}", format!("{v:.4}"))?;
+        }
+        write!(out, " {:>11.6}", p.importance)?;
+        if let Some(o) = oracle {
+            write!(out, " {:>22}", o[p.id].label())?;
+        }
+        writeln!(out, "  {}", super::csv::special_names(f, p.id))?;
+    }
+    if let Some(o) = oracle {
+        writeln!(out, "{}", oracle_summary(f, o))?;
     }
     Ok(())
+}
+
+/// "oracle: 180 of 180 points solved in every episode; scores 0.08 … 0.61 (lower is better)".
+pub fn oracle_summary(f: &Family, o: &[OracleScore]) -> String {
+    let solved = o.iter().filter(|s| s.solved == s.episodes).count();
+    let unsolvable = o.iter().filter(|s| s.unsolvable.is_some()).count();
+    let (lo, hi) = o.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), s| (a.min(s.score), b.max(s.score)));
+    let mut line = format!(
+        "oracle ({} episodes per point, seed 0): {solved} of {} points solved in every episode; scores {lo:.3} … {hi:.3} ({})",
+        o.first().map(|s| s.episodes).unwrap_or(0),
+        o.len(),
+        f.score.direction.word()
+    );
+    if unsolvable > 0 {
+        line.push_str(&format!("; {unsolvable} points are provably unsolvable (`famjoco show {}`)", f.name));
+    }
+    line
 }
 
 /// `famjoco show`: features, special points and the score.
@@ -62,9 +97,24 @@ pub fn show(out: &mut impl Write, f: &Family) -> Result<()> {
             if x.description.is_empty() { String::new() } else { format!("; {}", x.description) }
         )?;
     }
+    if !f.derived.is_empty() {
+        writeln!(out, "derived features (set per point from its context):")?;
+        for d in &f.derived {
+            writeln!(
+                out,
+                "  {} [{}] = {} — {}{}",
+                d.name,
+                d.unit,
+                d.formula,
+                d.target.describe(),
+                if d.description.is_empty() { String::new() } else { format!("; {}", d.description) }
+            )?;
+        }
+    }
     writeln!(out, "special points:")?;
     for (k, s) in f.special.iter() {
         writeln!(out, "  {k}: point {} ({}); declared {}", s.id, f.describe(&f.points[s.id].context), f.describe(&s.declared))?;
+        writeln!(out, "    source: {}", s.source)?;
     }
     let norm = match f.score.normalization {
         Normalization::None => "none".to_string(),
@@ -82,7 +132,44 @@ pub fn show(out: &mut impl Write, f: &Family) -> Result<()> {
     if !f.score.description.is_empty() {
         writeln!(out, "  {}", f.score.description)?;
     }
+    match &f.score.anchors {
+        None => writeln!(out, "  anchors: no provenance recorded (`famjoco calibrate {}` measures them)", f.name)?,
+        Some(a) => {
+            writeln!(
+                out,
+                "  anchors (per {}):",
+                match a.scope {
+                    crate::family::AnchorScope::Family => "family",
+                }
+            )?;
+            if let Some(d) = &a.definition {
+                writeln!(out, "    {d}")?;
+            }
+            for (name, x) in [("low", &a.low), ("high", &a.high)] {
+                if let Some(x) = x {
+                    writeln!(out, "    {name} = {}", anchor_line(x))?;
+                }
+            }
+        }
+    }
     Ok(())
+}
+
+/// "-286.1 ± 4.2: random policy, point 62, 2 seeds × 50 episodes; famjoco 0.2.0, 2026-12-15; `famjoco calibrate …`".
+pub fn anchor_line(a: &Anchor) -> String {
+    let trained = a.steps.map(|s| format!(" trained {s} env-steps per seed,")).unwrap_or_default();
+    format!(
+        "{} ± {} (95 %): {} policy,{trained} point {}, {} seed(s) × {} episodes; famjoco {}, {}; reproduce: `{}`",
+        a.value,
+        a.ci95,
+        a.policy,
+        a.point,
+        a.seeds.len(),
+        a.episodes,
+        a.famjoco,
+        a.date,
+        a.command
+    )
 }
 
 /// `famjoco rollout`: every episode, then the mean and the score.

@@ -83,8 +83,15 @@ impl Plan {
         let hyper = hyper::resolve(&methods, a.hyper_file.as_deref(), &a.sets)?;
         let (points, selection) = resolve_points(f, &a.points)?;
         let base = compile_base(f)?;
-        for &p in &points {
-            compile_point(f, &base, &f.points[p])?;
+        for (k, &p) in points.iter().enumerate() {
+            let pm = compile_point(f, &base, &f.points[p])?;
+            if k == 0 {
+                // The action space is the task's, the same on every point.
+                let space = pm.env(f, 0)?.action_space();
+                for &m in &methods {
+                    crate::agents::check_action_space(m, f.task, space)?;
+                }
+            }
         }
         let settings = hyper
             .iter()

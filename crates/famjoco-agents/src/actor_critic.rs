@@ -1,52 +1,151 @@
-//! The on-policy actor-critic PPO and TRPO share (Stable-Baselines3's `MlpPolicy` for
-//! continuous actions): a Gaussian policy with a tanh-MLP mean and a state-independent
-//! log standard deviation, a separate tanh-MLP value, GAE advantages over a rollout,
-//! and the saved policy with its frozen observation normalization.
+//! The on-policy actor-critic PPO and TRPO share (Stable-Baselines3's `MlpPolicy`): a
+//! tanh-MLP policy head — for continuous actions a Gaussian with a state-independent
+//! log standard deviation around the MLP's mean, for discrete actions a categorical
+//! over the MLP's logits (SB3's `CategoricalDistribution`) — a separate tanh-MLP
+//! value, GAE advantages over a rollout, and the saved policy with its frozen
+//! observation normalization.
 
-use super::nets::{self, Act, Mlp, MlpInit};
+use super::nets::{self, gaussian_entropy, gaussian_log_prob, Act, Mlp, MlpInit};
 use super::policy::{Output, Policy};
 use super::rollout::{gae, Collector, Rollout};
+use famjoco_sim::tasks::ActionSpace;
 use tch::nn;
 use tch::{Device, Kind, Tensor};
 
-/// Gaussian policy (tanh MLP mean, state-independent log std) and a separate value MLP.
+/// The action distribution over the policy MLP's output.
+pub enum Head {
+    /// N(output, exp(log_std)²) per action dimension.
+    Gaussian { log_std: Tensor },
+    /// Categorical over `n` logits; the action is the chosen index.
+    Categorical { n: i64 },
+}
+
+/// How the rollout collector samples an action from the host policy's output.
+#[derive(Debug, Clone)]
+pub enum Sampler {
+    /// output + std·ε, stored unclipped (the environment clips).
+    Gaussian { std: Vec<f32> },
+    /// An index drawn from softmax(output).
+    Categorical,
+}
+
+/// A policy (MLP + head) and a separate value MLP.
 pub struct ActorCritic {
     pub vs: nn::VarStore,
     pub pi: Mlp,
-    pub log_std: Tensor,
+    pub head: Head,
     pub vf: Mlp,
 }
 
 impl ActorCritic {
-    pub fn new(device: Device, od: i64, ad: i64, hidden: &[i64], log_std_init: f64) -> ActorCritic {
+    pub fn new(device: Device, od: i64, space: ActionSpace, hidden: &[i64], log_std_init: f64) -> ActorCritic {
         let vs = nn::VarStore::new(device);
         let mut pi_sizes = vec![od];
         pi_sizes.extend(hidden);
         let mut vf_sizes = pi_sizes.clone();
-        pi_sizes.push(ad);
+        let out = match space {
+            ActionSpace::Continuous { dim } => dim as i64,
+            ActionSpace::Discrete { n } => n as i64,
+        };
+        pi_sizes.push(out);
         vf_sizes.push(1);
         // SB3's orthogonal initialization: gain 0.01 on the policy output, 1 on the value.
         let pi = Mlp::new(&(vs.root() / "pi"), &pi_sizes, Act::Tanh, false, MlpInit::Orthogonal { out_gain: 0.01 });
         let vf = Mlp::new(&(vs.root() / "vf"), &vf_sizes, Act::Tanh, false, MlpInit::Orthogonal { out_gain: 1.0 });
-        let log_std = vs.root().var("log_std", &[ad], nn::Init::Const(log_std_init));
-        ActorCritic { vs, pi, log_std, vf }
+        let head = match space {
+            ActionSpace::Continuous { .. } => Head::Gaussian { log_std: vs.root().var("log_std", &[out], nn::Init::Const(log_std_init)) },
+            ActionSpace::Discrete { n } => Head::Categorical { n: n as i64 },
+        };
+        ActorCritic { vs, pi, head, vf }
     }
 
-    /// The policy mean network on the host, for rollouts and the saved policy.
+    /// The policy network on the host, for rollouts and the saved policy.
     pub fn host_policy(&self, low: &[f64], high: &[f64]) -> Policy {
-        Policy::from_export(self.pi.export(), Act::Tanh, Output::Clipped, low, high)
+        match self.head {
+            Head::Gaussian { .. } => Policy::from_export(self.pi.export(), Act::Tanh, Output::Clipped, low, high),
+            Head::Categorical { n } => {
+                // Bounds per logit: the index range (the policy file's shape check).
+                let (lo, hi) = (vec![0.0; n as usize], vec![(n - 1) as f64; n as usize]);
+                Policy::from_export(self.pi.export(), Act::Tanh, Output::Argmax, &lo, &hi)
+            }
+        }
     }
 
-    /// The policy's parameters: mean network, then log std.
+    /// The policy's parameters: the network, then the log std of a Gaussian head.
     pub fn policy_params(&self) -> Vec<Tensor> {
         let mut p = self.pi.params();
-        p.push(self.log_std.shallow_clone());
+        if let Head::Gaussian { log_std } = &self.head {
+            p.push(log_std.shallow_clone());
+        }
         p
     }
 
-    pub fn std(&self) -> Vec<f32> {
-        nets::to_vec(&self.log_std.exp())
+    /// The collector's sampler for the current policy.
+    pub fn sampler(&self) -> Sampler {
+        match &self.head {
+            Head::Gaussian { log_std } => Sampler::Gaussian { std: nets::to_vec(&log_std.exp()) },
+            Head::Categorical { .. } => Sampler::Categorical,
+        }
     }
+
+    /// Log-probability `[n, 1]` of actions under the distribution of `out` (the
+    /// policy MLP's output for the same states).
+    pub fn log_prob(&self, out: &Tensor, act: &Tensor) -> Tensor {
+        match &self.head {
+            Head::Gaussian { log_std } => gaussian_log_prob(out, log_std, act),
+            Head::Categorical { .. } => out.log_softmax(-1, Kind::Float).gather(-1, &act.to_kind(Kind::Int64), false),
+        }
+    }
+
+    /// Mean entropy of the distributions (SB3: a Gaussian's summed over dimensions).
+    pub fn entropy(&self, out: &Tensor) -> Tensor {
+        match &self.head {
+            Head::Gaussian { log_std } => gaussian_entropy(log_std),
+            Head::Categorical { .. } => {
+                let logp = out.log_softmax(-1, Kind::Float);
+                -(logp.exp() * &logp).sum_dim_intlist(-1, false, Kind::Float).mean(Kind::Float)
+            }
+        }
+    }
+
+    /// A detached copy of what the distribution of `out` depends on.
+    pub fn snapshot(&self, out: &Tensor) -> (Tensor, Option<Tensor>) {
+        let ls = match &self.head {
+            Head::Gaussian { log_std } => Some(log_std.detach().copy()),
+            Head::Categorical { .. } => None,
+        };
+        (out.detach().copy(), ls)
+    }
+
+    /// KL(old ‖ new) averaged as SB3-contrib's TRPO does (`kl_divergence(old, new).mean()`):
+    /// over samples and, for a Gaussian, action dimensions; over samples for a categorical.
+    pub fn mean_kl(&self, old: &(Tensor, Option<Tensor>), out: &Tensor) -> Tensor {
+        match (&self.head, &old.1) {
+            (Head::Gaussian { log_std }, Some(old_log_std)) => gaussian_kl(&old.0, old_log_std, out, log_std),
+            _ => categorical_kl(&old.0, out),
+        }
+    }
+
+    /// The mean standard deviation of a Gaussian head (logged as `std`); None for a categorical.
+    pub fn mean_std(&self) -> Option<f64> {
+        match &self.head {
+            Head::Gaussian { log_std } => Some(log_std.exp().mean(Kind::Float).double_value(&[])),
+            Head::Categorical { .. } => None,
+        }
+    }
+}
+
+/// KL(N(m0, e^{2 s0}) ‖ N(m1, e^{2 s1})) per dimension, averaged over samples and dimensions.
+pub fn gaussian_kl(m0: &Tensor, s0: &Tensor, m1: &Tensor, s1: &Tensor) -> Tensor {
+    let var_ratio = (s0 * 2.0).exp() / (s1 * 2.0).exp();
+    let diff = (m0 - m1).square() / (s1 * 2.0).exp();
+    ((s1 - s0) + (var_ratio + diff) * 0.5 - 0.5).mean(Kind::Float)
+}
+
+/// KL(softmax(l0) ‖ softmax(l1)) per sample, averaged over samples.
+pub fn categorical_kl(l0: &Tensor, l1: &Tensor) -> Tensor {
+    let (lp0, lp1) = (l0.log_softmax(-1, Kind::Float), l1.log_softmax(-1, Kind::Float));
+    (lp0.exp() * (&lp0 - lp1)).sum_dim_intlist(-1, false, Kind::Float).mean(Kind::Float)
 }
 
 /// Standardize advantages (per minibatch, as SB3 does).

@@ -20,7 +20,7 @@ pub mod sac;
 pub mod td3;
 pub mod trpo;
 
-use famjoco_sim::tasks::Env;
+use famjoco_sim::tasks::{ActionSpace, Env};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -142,6 +142,9 @@ pub enum AgentError {
     Diverged(String),
     #[error("saved policy {file}: {msg}")]
     Policy { file: String, msg: String },
+    /// A method that cannot act in the task's action space (SAC/TD3 on discrete actions).
+    #[error("method `{method}` needs continuous actions; task `{task}` has {n} discrete actions (use ppo or trpo)")]
+    ActionSpace { method: Method, task: &'static str, n: usize },
     #[error("torch: {0}")]
     Torch(#[from] tch::TchError),
 }
@@ -150,7 +153,7 @@ impl AgentError {
     /// Whether the error is in the user's input (exit status 2): a method name or
     /// hyper-parameters; a divergence, a damaged policy file or torch are not.
     pub fn is_usage(&self) -> bool {
-        matches!(self, AgentError::UnknownMethod(_) | AgentError::Config { .. } | AgentError::Device(_))
+        matches!(self, AgentError::UnknownMethod(_) | AgentError::Config { .. } | AgentError::Device(_) | AgentError::ActionSpace { .. })
     }
 }
 
@@ -281,8 +284,18 @@ pub struct TrainSpec {
     pub device: tch::Device,
 }
 
+/// Whether `method` can act in `task`'s action space (PPO and TRPO handle both; SAC
+/// and TD3 are continuous-action methods).
+pub fn check_action_space(method: Method, task: famjoco_sim::TaskKind, space: ActionSpace) -> Result<(), AgentError> {
+    match (method, space) {
+        (Method::Sac | Method::Td3, ActionSpace::Discrete { n }) => Err(AgentError::ActionSpace { method, task: task.name(), n }),
+        _ => Ok(()),
+    }
+}
+
 /// Train `hyper`'s method on `env` for `spec.steps` environment steps.
 pub fn train(hyper: &Hyper, env: &mut Env, spec: TrainSpec, obs: &mut dyn Observer) -> Result<Trained, AgentError> {
+    check_action_space(hyper.method(), env.kind(), env.action_space())?;
     // Nothing trains unchecked, however the hyper-parameters were made.
     hyper.validate().map_err(|e| AgentError::Config {
         source_name: "hyper-parameters".into(),

@@ -19,6 +19,9 @@ pub enum Output {
     TanhScaled,
     /// The Gaussian mean in action units, clipped to [low, high] (PPO, TRPO).
     Clipped,
+    /// Logits of a discrete action: the action is the index of the largest (PPO, TRPO
+    /// on a discrete task; the environment takes the index as its one action number).
+    Argmax,
 }
 
 #[derive(Debug, Clone)]
@@ -95,10 +98,15 @@ impl Policy {
         let mut x = vec![0f32; obs.len()];
         self.normalize(obs, &mut x);
         let y = self.forward(&x);
+        if self.output == Output::Argmax {
+            action[0] = argmax(y.as_slice()) as f32;
+            return;
+        }
         for k in 0..action.len() {
             action[k] = match self.output {
                 Output::TanhScaled => scale_unit(y[k].tanh(), self.low[k], self.high[k]),
                 Output::Clipped => y[k].clamp(self.low[k], self.high[k]),
+                Output::Argmax => unreachable!("handled above"),
             };
         }
     }
@@ -116,6 +124,7 @@ impl Policy {
         let out_code = match self.output {
             Output::TanhScaled => 0.0,
             Output::Clipped => 1.0,
+            Output::Argmax => 2.0,
         };
         let mut clip = 0.0;
         if let Some((m, v, c)) = &self.obs_norm {
@@ -144,6 +153,7 @@ impl Policy {
         let output = match meta[1] as i64 {
             0 => Output::TanhScaled,
             1 => Output::Clipped,
+            2 => Output::Argmax,
             c => return Err(bad(format!("unknown output code {c}"))),
         };
         let mut layers = Vec::new();
@@ -182,6 +192,17 @@ impl Policy {
         }
         Ok(p)
     }
+}
+
+/// Index of the largest value (the first of ties).
+pub fn argmax(v: &[f32]) -> usize {
+    let mut best = 0;
+    for (i, x) in v.iter().enumerate() {
+        if *x > v[best] {
+            best = i;
+        }
+    }
+    best
 }
 
 /// Map u ∈ [−1, 1] onto [low, high].

@@ -9,7 +9,7 @@
 //! libtorch in minibatches.
 
 use super::actor_critic::{advantages, finish, standardize, ActorCritic};
-use super::nets::{finite, gaussian_entropy, gaussian_log_prob, Adam, FlatParams};
+use super::nets::{finite, Adam, FlatParams};
 use super::normalize::{ObsNorm, RewardNorm};
 use super::param::{self, ParamError};
 use super::rollout::Collector;
@@ -153,12 +153,13 @@ fn update(
             if c.normalize_advantage {
                 ad = standardize(&ad);
             }
-            let logp = gaussian_log_prob(&ac.pi.forward(&o), &ac.log_std, &a);
+            let out = ac.pi.forward(&o);
+            let logp = ac.log_prob(&out, &a);
             let log_ratio = &logp - &lp_old;
             let ratio = log_ratio.exp();
             let pg_loss = clipped_surrogate(&ratio, &ad, c.clip_range);
             let v_loss = ac.vf.forward(&o).mse_loss(&ret_p.narrow(0, s0, len), tch::Reduction::Mean);
-            let entropy = gaussian_entropy(&ac.log_std);
+            let entropy = ac.entropy(&out);
             let loss = &pg_loss - &entropy * c.ent_coef + &v_loss * c.vf_coef;
             opt.minimize(&loss, false, Some(c.max_grad_norm));
 
@@ -183,13 +184,13 @@ fn update(
 // ---------------------------------------------------------------- training loop
 
 pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Observer) -> Result<Trained, AgentError> {
-    let (od, ad) = (env.obs_dim(), env.act_dim());
+    let od = env.obs_dim();
     let (low, high): (Vec<f64>, Vec<f64>) = {
         let (l, h) = env.action_bounds();
         (l.to_vec(), h.to_vec())
     };
     let dev = spec.device;
-    let ac = ActorCritic::new(dev, od as i64, ad as i64, &c.hidden, c.log_std_init);
+    let ac = ActorCritic::new(dev, od as i64, env.action_space(), &c.hidden, c.log_std_init);
     // One optimizer over policy and value (SB3), with SB3's ε = 1e-5.
     let mut params = ac.policy_params();
     params.extend(ac.vf.params());
@@ -204,26 +205,24 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
     while done < spec.steps {
         let n = c.n_steps.min((spec.steps - done) as usize).max(2);
         let host = ac.host_policy(&low, &high);
-        let r = col.collect(env, &host, &ac.std(), n, done, &mut rng, observer)?;
+        let r = col.collect(env, &host, &ac.sampler(), n, done, &mut rng, observer)?;
         done += n as u64;
 
         let (obs, act) = (r.obs_tensor(dev), r.act_tensor(dev));
-        let old_logp = tch::no_grad(|| gaussian_log_prob(&ac.pi.forward(&obs), &ac.log_std, &act));
+        let old_logp = tch::no_grad(|| ac.log_prob(&ac.pi.forward(&obs), &act));
         let (adv, ret) = advantages(&ac, &r, &obs, c.gamma, c.gae_lambda);
         let st = update(c, &ac, &mut opt, &obs, &act, &old_logp, &adv, &ret, &mut rng, done)?;
         updates += st.n as u64;
         let k = st.n.max(1.0);
-        observer.scalars(
-            done,
-            &[
-                ("loss/policy", st.pg / k),
-                ("loss/value", st.vf / k),
-                ("entropy", st.entropy / k),
-                ("approx_kl", st.approx_kl / k),
-                ("clip_fraction", st.clip_fraction / k),
-                ("std", ac.std().iter().map(|&s| s as f64).sum::<f64>() / ad as f64),
-            ],
-        );
+        let mut scalars = vec![
+            ("loss/policy", st.pg / k),
+            ("loss/value", st.vf / k),
+            ("entropy", st.entropy / k),
+            ("approx_kl", st.approx_kl / k),
+            ("clip_fraction", st.clip_fraction / k),
+        ];
+        scalars.extend(ac.mean_std().map(|s| ("std", s)));
+        observer.scalars(done, &scalars);
     }
 
     let (policy, state) = finish(&ac, &col, &low, &high);

@@ -2,6 +2,7 @@
 //! TRPO. An episode end is either a termination (no bootstrap: the next value is 0) or
 //! a truncation by the time limit (bootstrap from the value of the true final state).
 
+use super::actor_critic::Sampler;
 use super::nets::rows;
 use super::normalize::{ObsNorm, RewardNorm};
 use super::policy::Policy;
@@ -117,13 +118,14 @@ impl Collector {
         }
     }
 
-    /// `n` steps with actions mean(obs) + std·ε (stored unclipped, clipped by the
-    /// environment). `step0` is the number of environment steps before this rollout.
+    /// `n` steps with actions sampled from the policy's output: mean(obs) + std·ε
+    /// (stored unclipped, clipped by the environment), or an index drawn from
+    /// softmax(logits). `step0` is the number of environment steps before this rollout.
     pub fn collect(
         &mut self,
         env: &mut Env,
         mean: &Policy,
-        std: &[f32],
+        sampler: &Sampler,
         n: usize,
         step0: u64,
         rng: &mut StdRng,
@@ -134,9 +136,14 @@ impl Collector {
         let mut act = vec![0f32; ad];
         for t in 0..n {
             let m = mean.forward(&self.cur);
-            for k in 0..ad {
-                let e: f32 = rng.sample(StandardNormal);
-                act[k] = m[k] + std[k] * e;
+            match sampler {
+                Sampler::Gaussian { std } => {
+                    for k in 0..ad {
+                        let e: f32 = rng.sample(StandardNormal);
+                        act[k] = m[k] + std[k] * e;
+                    }
+                }
+                Sampler::Categorical => act[0] = sample_categorical(m.as_slice(), rng) as f32,
             }
             let s = env.step(&act, &mut self.raw);
             let step = step0 + t as u64 + 1;
@@ -169,6 +176,20 @@ impl Collector {
         }
         Ok(r)
     }
+}
+
+/// An index drawn from softmax(logits).
+pub fn sample_categorical(logits: &[f32], rng: &mut StdRng) -> usize {
+    let top = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let w: Vec<f64> = logits.iter().map(|&l| ((l - top) as f64).exp()).collect();
+    let mut u = rng.gen::<f64>() * w.iter().sum::<f64>();
+    for (i, x) in w.iter().enumerate() {
+        if u < *x {
+            return i;
+        }
+        u -= x;
+    }
+    w.len() - 1
 }
 
 /// Generalized advantage estimation. `next_values[t]` is the value of the state after

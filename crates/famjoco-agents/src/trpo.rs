@@ -7,7 +7,7 @@
 //! the observation / reward normalization are PPO's.
 
 use super::actor_critic::{advantages, finish, standardize, ActorCritic};
-use super::nets::{finite, gaussian_log_prob, Adam, FlatParams};
+use super::nets::{finite, Adam, FlatParams};
 use super::normalize::{ObsNorm, RewardNorm};
 use super::param::{self, ParamError};
 use super::rollout::Collector;
@@ -146,17 +146,6 @@ impl Flat {
     }
 }
 
-/// KL(old ‖ new) of diagonal Gaussians with state-independent log std, averaged over
-/// the samples *and the action dimensions*, as SB3-contrib computes it
-/// (`kl_divergence(...).mean()` over a per-dimension `Normal`). The paper bounds the KL
-/// summed over dimensions: on a d-dimensional action space SB3-contrib's (and so
-/// famjoco's) `target_kl` and `cg_damping` equal the paper's form at d × those values.
-fn mean_kl(old_mean: &Tensor, old_log_std: &Tensor, mean: &Tensor, log_std: &Tensor) -> Tensor {
-    let var_ratio = (old_log_std * 2.0).exp() / (log_std * 2.0).exp();
-    let diff = (old_mean - mean).square() / (log_std * 2.0).exp();
-    ((log_std - old_log_std) + (var_ratio + diff) * 0.5 - 0.5).mean(Kind::Float)
-}
-
 struct StepStats {
     improve: f64,
     kl: f64,
@@ -172,18 +161,22 @@ fn policy_step(
     adv: &Tensor,
     step: u64,
 ) -> Result<StepStats, AgentError> {
-    let (old_mean, old_log_std, old_logp) = tch::no_grad(|| {
-        let m = ac.pi.forward(obs);
-        let lp = gaussian_log_prob(&m, &ac.log_std, act);
-        (m, ac.log_std.detach().copy(), lp)
+    // The KL is averaged over samples and action dimensions, as SB3-contrib computes it
+    // (`kl_divergence(...).mean()` over a per-dimension `Normal`); the paper bounds the
+    // KL summed over dimensions: on a d-dimensional action space SB3-contrib's (and so
+    // famjoco's) `target_kl` and `cg_damping` equal the paper's form at d × those values.
+    let (old, old_logp) = tch::no_grad(|| {
+        let out = ac.pi.forward(obs);
+        let lp = ac.log_prob(&out, act);
+        (ac.snapshot(&out), lp)
     });
-    let surrogate = |mean: &Tensor| -> Tensor { ((gaussian_log_prob(mean, &ac.log_std, act) - &old_logp).exp() * adv).mean(Kind::Float) };
+    let surrogate = |out: &Tensor| -> Tensor { ((ac.log_prob(out, act) - &old_logp).exp() * adv).mean(Kind::Float) };
     let mean = ac.pi.forward(obs);
     let l0 = surrogate(&mean);
     let l0_v = finite("surrogate", step, &l0)?;
     let g = flat.grad(&l0, false);
     // Fisher-vector products: the Hessian of the mean KL at the old policy.
-    let kl = mean_kl(&old_mean, &old_log_std, &mean, &ac.log_std);
+    let kl = ac.mean_kl(&old, &mean);
     let grad_kl = flat.grad(&kl, true);
     let fvp = |v: &Tensor| -> Tensor { flat.grad(&grad_kl.dot(v), false) + v * c.cg_damping };
     let dir = conjugate_gradient(fvp, &g, c.cg_iters);
@@ -198,7 +191,7 @@ fn policy_step(
         tch::no_grad(|| {
             let m = ac.pi.forward(obs);
             let improve = surrogate(&m).double_value(&[]) - l0_v;
-            (improve, mean_kl(&old_mean, &old_log_std, &m, &ac.log_std).double_value(&[]))
+            (improve, ac.mean_kl(&old, &m).double_value(&[]))
         })
     });
     match found {
@@ -216,13 +209,13 @@ fn policy_step(
 // ---------------------------------------------------------------- training loop
 
 pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Observer) -> Result<Trained, AgentError> {
-    let (od, ad) = (env.obs_dim(), env.act_dim());
+    let od = env.obs_dim();
     let (low, high): (Vec<f64>, Vec<f64>) = {
         let (l, h) = env.action_bounds();
         (l.to_vec(), h.to_vec())
     };
     let dev = spec.device;
-    let ac = ActorCritic::new(dev, od as i64, ad as i64, &c.hidden, c.log_std_init);
+    let ac = ActorCritic::new(dev, od as i64, env.action_space(), &c.hidden, c.log_std_init);
     let flat = Flat(FlatParams::new(ac.policy_params()));
     // The value network has its own optimizer; the policy moves only by the natural step.
     let mut vf_opt = Adam::new(FlatParams::new(ac.vf.params()), c.vf_lr);
@@ -236,7 +229,7 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
     while done < spec.steps {
         let n = c.n_steps.min((spec.steps - done) as usize).max(2);
         let host = ac.host_policy(&low, &high);
-        let r = col.collect(env, &host, &ac.std(), n, done, &mut rng, observer)?;
+        let r = col.collect(env, &host, &ac.sampler(), n, done, &mut rng, observer)?;
         done += n as u64;
 
         let (obs, act) = (r.obs_tensor(dev), r.act_tensor(dev));
@@ -261,16 +254,14 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
             }
         }
         updates += 1;
-        observer.scalars(
-            done,
-            &[
-                ("loss/value", vf_loss_sum / vf_n.max(1.0)),
-                ("surrogate_improvement", st.improve),
-                ("approx_kl", st.kl),
-                ("step_accepted", if st.accepted { 1.0 } else { 0.0 }),
-                ("std", ac.std().iter().map(|&s| s as f64).sum::<f64>() / ad as f64),
-            ],
-        );
+        let mut scalars = vec![
+            ("loss/value", vf_loss_sum / vf_n.max(1.0)),
+            ("surrogate_improvement", st.improve),
+            ("approx_kl", st.kl),
+            ("step_accepted", if st.accepted { 1.0 } else { 0.0 }),
+        ];
+        scalars.extend(ac.mean_std().map(|s| ("std", s)));
+        observer.scalars(done, &scalars);
     }
 
     let (policy, state) = finish(&ac, &col, &low, &high);
@@ -280,6 +271,7 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::actor_critic::gaussian_kl;
 
     #[test]
     fn conjugate_gradient_solves_a_known_spd_system() {
@@ -315,19 +307,32 @@ mod tests {
     fn kl_of_identical_policies_is_zero_and_matches_the_formula() {
         let m = Tensor::from_slice(&[0.0f32, 1.0]).view([1, 2]);
         let ls = Tensor::from_slice(&[0.0f32, 0.5]);
-        assert!(mean_kl(&m, &ls, &m, &ls).double_value(&[]).abs() < 1e-7);
+        assert!(gaussian_kl(&m, &ls, &m, &ls).double_value(&[]).abs() < 1e-7);
         // KL(N(0,1) ‖ N(1, e²)) = 1 + (1 + 1)/(2e²) − ½ (one dimension).
         let m0 = Tensor::from_slice(&[0.0f32]).view([1, 1]);
         let m1 = Tensor::from_slice(&[1.0f32]).view([1, 1]);
         let want = 1.0 + 2.0 / (2.0 * 1f64.exp().powi(2)) - 0.5;
-        let got = mean_kl(&m0, &Tensor::from_slice(&[0.0f32]), &m1, &Tensor::from_slice(&[1.0f32])).double_value(&[]);
+        let got = gaussian_kl(&m0, &Tensor::from_slice(&[0.0f32]), &m1, &Tensor::from_slice(&[1.0f32])).double_value(&[]);
         assert!((got - want).abs() < 1e-5, "{got} vs {want}");
         // Two dimensions, one unchanged: the mean over dimensions is half the one KL
         // (SB3-contrib's `.mean()`), not the sum the paper bounds.
         let m0 = Tensor::from_slice(&[0.0f32, 0.0]).view([1, 2]);
         let m1 = Tensor::from_slice(&[1.0f32, 0.0]).view([1, 2]);
         let (ls0, ls1) = (Tensor::from_slice(&[0.0f32, 0.3]), Tensor::from_slice(&[1.0f32, 0.3]));
-        let got = mean_kl(&m0, &ls0, &m1, &ls1).double_value(&[]);
+        let got = gaussian_kl(&m0, &ls0, &m1, &ls1).double_value(&[]);
         assert!((got - want / 2.0).abs() < 1e-5, "{got} vs {}", want / 2.0);
+    }
+
+    #[test]
+    fn categorical_kl_matches_the_formula() {
+        use crate::actor_critic::categorical_kl;
+        // p = (0.5, 0.5), q = softmax(0, ln 3) = (0.25, 0.75):
+        // KL = 0.5 ln 2 + 0.5 ln(2/3).
+        let l0 = Tensor::from_slice(&[0.0f32, 0.0, 0.0, 0.0]).view([2, 2]);
+        let l1 = Tensor::from_slice(&[0.0f32, 3f32.ln(), 0.0, 0.0]).view([2, 2]);
+        let want = (0.5 * 2f64.ln() + 0.5 * (2.0f64 / 3.0).ln()) / 2.0;
+        let got = categorical_kl(&l0, &l1).double_value(&[]);
+        assert!((got - want).abs() < 1e-6, "{got} vs {want}");
+        assert!(categorical_kl(&l1, &l1).double_value(&[]).abs() < 1e-7);
     }
 }

@@ -244,6 +244,7 @@ mod tests {
             normalization: Normalization::None,
             failure: 0.2,
             description: String::new(),
+            anchors: None,
         };
         let n = 12;
         let p = vec![1.0 / n as f64; n];

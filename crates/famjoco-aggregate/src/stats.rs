@@ -166,7 +166,7 @@ mod tests {
     use famjoco_family::Normalization;
 
     fn score(direction: Direction, failure: f64) -> Score {
-        Score { metric: "x".into(), direction, normalization: Normalization::None, failure, description: String::new() }
+        Score { metric: "x".into(), direction, normalization: Normalization::None, failure, description: String::new(), anchors: None }
     }
 
     #[test]

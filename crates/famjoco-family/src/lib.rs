@@ -13,7 +13,10 @@
 //!
 //! [`mjcf`] rewrites a model's MJCF per context (pure XML).
 
+pub mod formula;
 pub mod mjcf;
+
+pub use formula::Formula;
 
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -90,6 +93,8 @@ struct FamilyFile {
     frame_skip: usize,
     features: Vec<FeatureSpec>,
     #[serde(default)]
+    derived: Vec<DerivedSpec>,
+    #[serde(default)]
     points: PointsSpec,
     #[serde(default)]
     importance: ImportanceSpec,
@@ -112,6 +117,19 @@ struct FeatureSpec {
     mode: Mode,
     #[serde(default)]
     log_scale: bool,
+}
+
+/// A model value computed from the context features by a formula (an actuator limit
+/// that must follow the physics for every point to stay solvable).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DerivedSpec {
+    name: String,
+    unit: String,
+    #[serde(default)]
+    description: String,
+    formula: String,
+    target: Target,
 }
 
 #[derive(Debug, Deserialize)]
@@ -151,6 +169,11 @@ pub enum Target {
     },
     /// First gear component of an actuator (a force or torque magnifier).
     ActuatorGear { actuator: String },
+    /// A symmetric control range [−v, v] of an actuator (a torque or force limit).
+    ActuatorRange { actuator: String },
+    /// The value of a `<custom><numeric>` element: a task parameter carried by the
+    /// compiled model (the pendulum's angular-velocity limit).
+    Numeric { name: String },
 }
 
 fn one() -> f64 {
@@ -177,6 +200,8 @@ impl Target {
             Target::GeomRadius { geom } => Edit::GeomRadius { geom: geom.clone(), op: op(v) },
             Target::GeomLength { geom, factor } => Edit::GeomLength { geom: geom.clone(), op: op(v * factor) },
             Target::ActuatorGear { actuator } => Edit::ActuatorGear { actuator: actuator.clone(), op: op(v) },
+            Target::ActuatorRange { actuator } => Edit::ActuatorRange { actuator: actuator.clone(), op: op(v) },
+            Target::Numeric { name } => Edit::Numeric { name: name.clone(), op: op(v) },
         }
     }
 
@@ -188,6 +213,8 @@ impl Target {
             Target::GeomRadius { .. } => (v > 0.0, "a radius must be > 0"),
             Target::GeomLength { .. } => (v > 0.0, "a length must be > 0"),
             Target::ActuatorGear { .. } => (v != 0.0, "a gear must be non-zero"),
+            Target::ActuatorRange { .. } => (v > 0.0, "a control limit must be > 0"),
+            Target::Numeric { .. } => (v.is_finite(), "a numeric value must be finite"),
             Target::Gravity { .. } if scale => (v.abs() <= 100.0, "a gravity scale must be within [-100, 100]"),
             Target::Gravity { signed: true } => (v.abs() <= MAX_GRAVITY, "gravity z must be within [-1000, 1000] m/s²"),
             Target::Gravity { signed: false } => ((0.0..=MAX_GRAVITY).contains(&v), "a gravity magnitude must be within [0, 1000] m/s²"),
@@ -206,6 +233,8 @@ impl Target {
             Target::GeomLength { geom, factor } if *factor == 1.0 => format!("length of geom `{geom}`"),
             Target::GeomLength { geom, factor } => format!("length of geom `{geom}` / {factor}"),
             Target::ActuatorGear { actuator } => format!("gear of actuator `{actuator}`"),
+            Target::ActuatorRange { actuator } => format!("control range [-v, v] of actuator `{actuator}`"),
+            Target::Numeric { name } => format!("custom numeric `{name}` (a task parameter)"),
         }
     }
 }
@@ -247,6 +276,9 @@ struct SpecialSpec {
     nominal: Option<SpecialSpecPoint>,
     generic: Option<SpecialSpecPoint>,
     simplified: Option<SpecialSpecPoint>,
+    /// Where each special point's definition comes from (`famjoco show` prints it).
+    #[serde(default)]
+    source: BTreeMap<String, String>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -269,6 +301,55 @@ pub struct Score {
     pub failure: f64,
     #[serde(default)]
     pub description: String,
+    /// Where the normalization's numbers come from.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub anchors: Option<Anchors>,
+}
+
+/// The provenance of a family's normalization anchors.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Anchors {
+    /// `family`: one pair of anchors for every point (measured at `point`).
+    pub scope: AnchorScope,
+    /// For a normalization that is a definition (a ratio to the episode length): what
+    /// it is.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub definition: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub low: Option<Anchor>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub high: Option<Anchor>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AnchorScope {
+    Family,
+}
+
+/// One measured anchor: a policy's mean raw score at one point, with how it was measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Anchor {
+    pub value: f64,
+    /// Half-width of the 95 % interval of the mean.
+    pub ci95: f64,
+    /// `random`, or the training method (`ppo`, `sac`, …).
+    pub policy: String,
+    pub point: usize,
+    /// Evaluation episodes per seed.
+    pub episodes: usize,
+    pub seeds: Vec<u64>,
+    /// Training env-steps per seed (a trained policy only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub steps: Option<u64>,
+    /// The command that reproduces the measurement.
+    pub command: String,
+    /// famjoco version (and commit) that measured it.
+    pub famjoco: String,
+    /// UTC date of the measurement.
+    pub date: String,
 }
 
 /// Relative tolerance for comparing normalized scores (failure threshold, ties in
@@ -334,7 +415,10 @@ pub enum TaskKind {
     Pendulum,
     HalfCheetah,
     Swimmer,
+    /// The classic, discrete cart-pole (push left / push right).
     Cartpole,
+    /// The cart-pole with a continuous force in [−1, 1] × the magnifier.
+    CartpoleContinuous,
     /// Scores produced elsewhere (another simulator or library): the family only
     /// describes the points for aggregation; any score metric name is accepted.
     External,
@@ -347,7 +431,7 @@ impl TaskKind {
             TaskKind::Pendulum => &["return", "swing_up_steps"],
             TaskKind::HalfCheetah => &["return", "forward_velocity"],
             TaskKind::Swimmer => &["return", "goal_steps", "distance"],
-            TaskKind::Cartpole => &["return", "balanced_fraction"],
+            TaskKind::Cartpole | TaskKind::CartpoleContinuous => &["return", "balanced_fraction"],
             TaskKind::External => &[],
         }
     }
@@ -357,6 +441,7 @@ impl TaskKind {
             TaskKind::HalfCheetah => "half_cheetah",
             TaskKind::Swimmer => "swimmer",
             TaskKind::Cartpole => "cartpole",
+            TaskKind::CartpoleContinuous => "cartpole_continuous",
             TaskKind::External => "external",
         }
     }
@@ -392,6 +477,9 @@ pub struct SpecialPoint {
     pub id: usize,
     /// The declared (or computed, for `mean`) context; may not be a member.
     pub declared: Vec<f64>,
+    /// Where the definition comes from (the family file's `special.source`, or the
+    /// rule for `mean`).
+    pub source: String,
 }
 
 #[derive(Debug, Clone, Default, Serialize)]
@@ -426,9 +514,26 @@ pub struct Family {
     pub episode_steps: usize,
     pub frame_skip: usize,
     pub features: Vec<Feature>,
+    /// Model values computed from each point's context (after the features' edits).
+    pub derived: Vec<Derived>,
     pub points: Vec<Point>,
     pub special: Special,
     pub score: Score,
+}
+
+/// A derived feature: a formula over the context features and the model value it sets.
+#[derive(Debug, Clone, Serialize)]
+pub struct Derived {
+    pub name: String,
+    pub unit: String,
+    pub description: String,
+    #[serde(serialize_with = "as_text")]
+    pub formula: Formula,
+    pub target: Target,
+}
+
+fn as_text<S: serde::Serializer>(f: &Formula, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(&f.to_string())
 }
 
 /// The fields that need no features or points: name, sizes, score, point count.
@@ -611,9 +716,21 @@ impl Family {
             ("simplified", &raw.special.simplified, &mut special.simplified),
         ] {
             if let Some(spec) = spec {
-                *slot = Some(resolve_special(key, spec, &features, &points).map_err(bad)?);
+                *slot = Some(resolve_special(key, spec, raw.special.source.get(key), &features, &points).map_err(bad)?);
             }
         }
+        for key in raw.special.source.keys() {
+            let declared = match key.as_str() {
+                "nominal" => raw.special.nominal.is_some(),
+                "generic" => raw.special.generic.is_some(),
+                "simplified" => raw.special.simplified.is_some(),
+                _ => return Err(bad(format!("special.source.{key}: not a special point (nominal, generic, simplified)"))),
+            };
+            if !declared {
+                return Err(bad(format!("special.source.{key}: the family declares no {key} point")));
+            }
+        }
+        let derived = derived(&raw, &features, &points).map_err(bad)?;
 
         Ok(Family {
             name: raw.name,
@@ -626,6 +743,7 @@ impl Family {
             episode_steps: raw.episode_steps,
             frame_skip: raw.frame_skip,
             features,
+            derived,
             points,
             special,
             score: raw.score,
@@ -661,6 +779,19 @@ impl Family {
         self.points.get(n).ok_or_else(unknown)
     }
 
+    /// The derived features' values at a context, in declaration order.
+    pub fn derived_values(&self, context: &[f64]) -> Vec<f64> {
+        self.derived.iter().map(|d| d.formula.eval(context)).collect()
+    }
+
+    /// Everything a context sets in the model: (name, target, mode, value) for each
+    /// feature, then each derived feature (always absolute).
+    pub fn settings(&self, context: &[f64]) -> Vec<(&str, &Target, Mode, f64)> {
+        let own = self.features.iter().zip(context).map(|(f, &v)| (f.name.as_str(), &f.target, f.mode, v));
+        let derived = self.derived.iter().zip(self.derived_values(context)).map(|(d, v)| (d.name.as_str(), &d.target, Mode::Absolute, v));
+        own.chain(derived).collect()
+    }
+
     /// "mass=1 kg, length=4 m" for a context.
     pub fn describe(&self, context: &[f64]) -> String {
         self.features.iter().zip(context).map(|(f, v)| format!("{}={}", f.name, v)).collect::<Vec<_>>().join(", ")
@@ -671,6 +802,38 @@ impl Family {
     pub fn standardized(&self) -> Vec<Vec<f64>> {
         standardize(&self.features, &self.points.iter().map(|p| p.context.clone()).collect::<Vec<_>>())
     }
+}
+
+/// The derived features, checked: a unique name, a formula over the features, and a
+/// finite, physical value at every point (the first bad point is named).
+fn derived(raw: &FamilyFile, features: &[Feature], points: &[Point]) -> Result<Vec<Derived>, String> {
+    let names: Vec<&str> = features.iter().map(|f| f.name.as_str()).collect();
+    let mut out: Vec<Derived> = Vec::with_capacity(raw.derived.len());
+    for (k, d) in raw.derived.iter().enumerate() {
+        let at = format!("derived[{k}] (`{}`)", d.name);
+        if d.name.trim().is_empty() {
+            return Err(format!("derived[{k}].name is empty"));
+        }
+        if names.contains(&d.name.as_str()) || out.iter().any(|o| o.name == d.name) {
+            return Err(format!("{at}: duplicate name `{}` (features and derived features share one namespace)", d.name));
+        }
+        let formula = Formula::parse(&d.formula, &names).map_err(|m| format!("{at}.formula = {:?}: {m}", d.formula))?;
+        for p in points {
+            let v = formula.eval(&p.context);
+            if !v.is_finite() {
+                return Err(format!("{at}.formula = {:?} is {v} at point {} ({:?})", d.formula, p.id, p.context));
+            }
+            check_physical(&d.target, Mode::Absolute, v).map_err(|m| format!("{at} at point {} ({:?}): {m}", p.id, p.context))?;
+        }
+        out.push(Derived {
+            name: d.name.clone(),
+            unit: d.unit.clone(),
+            description: d.description.clone(),
+            formula,
+            target: d.target.clone(),
+        });
+    }
+    Ok(out)
 }
 
 fn line_of(text: &str, byte: usize) -> usize {
@@ -907,7 +1070,13 @@ impl Standardizer {
     }
 }
 
-fn resolve_special(key: &str, spec: &SpecialSpecPoint, features: &[Feature], points: &[Point]) -> Result<SpecialPoint, String> {
+fn resolve_special(
+    key: &str,
+    spec: &SpecialSpecPoint,
+    source: Option<&String>,
+    features: &[Feature],
+    points: &[Point],
+) -> Result<SpecialPoint, String> {
     let declared: Vec<f64> = match spec {
         SpecialSpecPoint::Keyword(k) if k == "mean" => {
             (0..features.len()).map(|j| points.iter().map(|p| p.importance * p.context[j]).sum()).collect()
@@ -945,7 +1114,12 @@ fn resolve_special(key: &str, spec: &SpecialSpecPoint, features: &[Feature], poi
             best = (d2, i);
         }
     }
-    Ok(SpecialPoint { id: points[best.1].id, declared })
+    let source = match (source, spec) {
+        (Some(s), _) => s.clone(),
+        (None, SpecialSpecPoint::Keyword(_)) => "the importance-weighted parametric mean of the family's points (SPEC)".to_string(),
+        (None, SpecialSpecPoint::Context(_)) => "declared in the family file (no source given)".to_string(),
+    };
+    Ok(SpecialPoint { id: points[best.1].id, declared, source })
 }
 
 #[cfg(test)]

@@ -38,6 +38,10 @@ pub enum Edit {
     GeomLength { geom: String, op: Op },
     /// First `gear` component of an actuator.
     ActuatorGear { actuator: String, op: Op },
+    /// A symmetric `ctrlrange` [−v, v] of an actuator (a scale multiplies both ends).
+    ActuatorRange { actuator: String, op: Op },
+    /// The `data` of a `<custom><numeric>` element (its first value).
+    Numeric { name: String, op: Op },
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -222,6 +226,24 @@ fn apply(events: &mut Events, edit: &Edit) -> Result<(), MjcfError> {
             }
             set_component(events, i, "gear", 0, *op, &format!("actuator `{actuator}`")).map(|_| ())
         }
+        Edit::ActuatorRange { actuator, op } => {
+            let i = one_named(events, ACTUATOR_TAGS, actuator, "actuator")?;
+            let what = format!("actuator `{actuator}`");
+            let range = match (op, attr(start(&events[i].0), "ctrlrange")?) {
+                (Op::Set(v), _) => [-v, *v],
+                (Op::Scale(f), Some(s)) => match numbers(&s, &what)?.as_slice() {
+                    [lo, hi] => [lo * f, hi * f],
+                    _ => return Err(MjcfError(format!("{what}: `ctrlrange` = \"{s}\" needs 2 numbers"))),
+                },
+                (Op::Scale(_), None) => return Err(MjcfError(format!("{what} has no `ctrlrange` to scale"))),
+            };
+            replace(events, i, "ctrlrange", &join(&range))?;
+            replace(events, i, "ctrllimited", "true")
+        }
+        Edit::Numeric { name, op } => {
+            let i = one_named(events, &[b"numeric"], name, "custom numeric")?;
+            set_component(events, i, "data", 0, *op, &format!("numeric `{name}`")).map(|_| ())
+        }
     }
 }
 
@@ -312,7 +334,7 @@ mod tests {
 <worldbody><geom name="floor" type="plane" size="1 1 1"/>
 <body name="b"><geom name="g1" mass="1" size="0.1" fromto="0 0 0 0 0 2"/><geom name="g2" mass="3" size="0.2 0.3" type="capsule"/>
 <body name="c"><geom name="g3" mass="5" size="0.1" friction="0.9 0.2 0.3"/></body></body></worldbody>
-<actuator><motor name="m" joint="j"/></actuator></mujoco>"#;
+<actuator><motor name="m" joint="j" ctrlrange="-2 2"/></actuator><custom><numeric name="speed" data="8"/></custom></mujoco>"#;
 
     fn attr_of(xml: &str, name: &str, key: &str) -> String {
         let re = format!("name=\"{name}\"");
@@ -342,9 +364,13 @@ mod tests {
                 Edit::GeomLength { geom: "g1".into(), op: Op::Set(5.0) },
                 Edit::ActuatorGear { actuator: "m".into(), op: Op::Set(50.0) },
                 Edit::Friction { geoms: None, op: Op::Set(0.7) },
+                Edit::ActuatorRange { actuator: "m".into(), op: Op::Set(3.5) },
+                Edit::Numeric { name: "speed".into(), op: Op::Scale(2.0) },
             ],
         )
         .unwrap();
+        assert_eq!(attr_of(&out, "m", "ctrlrange"), "-3.5 3.5");
+        assert_eq!(attr_of(&out, "speed", "data"), "16");
         assert!(out.contains(r#"gravity="0 0 -2""#), "{out}");
         assert_eq!(attr_of(&out, "g2", "size"), "0.4 0.3");
         assert_eq!(attr_of(&out, "g1", "fromto"), "0 0 0 0 0 5");

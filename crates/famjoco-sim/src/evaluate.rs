@@ -1,8 +1,42 @@
 //! Running episodes with a policy and turning them into the family's score.
 
-use crate::tasks::{Env, EpisodeStats};
+use crate::tasks::{ActionSpace, Env, EpisodeStats};
 use famjoco_family::Family;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
 use serde::Serialize;
+
+/// The uniform random policy (the low normalization anchor): every action uniform over
+/// its control range, or a uniform choice on a discrete task. Its own stream, seeded
+/// apart from the environment's.
+pub struct RandomPolicy {
+    space: ActionSpace,
+    low: Vec<f64>,
+    high: Vec<f64>,
+    rng: StdRng,
+}
+
+impl RandomPolicy {
+    pub fn new(env: &Env, seed: u64) -> RandomPolicy {
+        let (low, high) = env.action_bounds();
+        RandomPolicy {
+            space: env.action_space(),
+            low: low.to_vec(),
+            high: high.to_vec(),
+            rng: StdRng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15),
+        }
+    }
+    pub fn act(&mut self, action: &mut [f32]) {
+        match self.space {
+            ActionSpace::Discrete { n } => action[0] = self.rng.gen_range(0..n) as f32,
+            ActionSpace::Continuous { .. } => {
+                for (k, x) in action.iter_mut().enumerate() {
+                    *x = self.rng.gen_range(self.low[k]..self.high[k]) as f32;
+                }
+            }
+        }
+    }
+}
 
 /// Run `episodes` full episodes; `policy(obs, action)` fills the action.
 pub fn run_episodes(env: &mut Env, episodes: usize, mut policy: impl FnMut(&[f32], &mut [f32])) -> Vec<EpisodeStats> {

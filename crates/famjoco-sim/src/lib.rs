@@ -4,9 +4,12 @@
 //! - [`point_model`]: one verified compiled model per point MDP.
 //! - [`tasks`]: observation, action, reward and task metrics per task.
 //! - [`evaluate`]: evaluation episodes and scores.
+//! - [`oracle`]: model-based controllers that prove each point solvable.
 
 pub mod evaluate;
 #[allow(unsafe_code)] // the FFI: every block carries its SAFETY comment
 pub mod mujoco;
+pub mod oracle;
 pub mod point_model;
 pub mod tasks;
+pub use famjoco_family::TaskKind;

@@ -45,6 +45,8 @@ pub enum Obj {
     Joint,
     Geom,
     Actuator,
+    /// A `<custom><numeric>` element.
+    Numeric,
 }
 
 impl Obj {
@@ -54,6 +56,7 @@ impl Obj {
             Obj::Joint => sys::mjOBJ_JOINT,
             Obj::Geom => sys::mjOBJ_GEOM,
             Obj::Actuator => sys::mjOBJ_ACTUATOR,
+            Obj::Numeric => sys::mjOBJ_NUMERIC,
         }) as c_int
     }
 }
@@ -272,6 +275,24 @@ impl Model {
             sys::mjGEOM_BOX => GeomType::Box,
             _ => GeomType::Mesh,
         }
+    }
+
+    /// The values of custom numeric `id` (`<custom><numeric data>`).
+    pub fn numeric(&self, id: usize) -> &[f64] {
+        let m = self.raw();
+        assert!(id < m.nnumeric as usize);
+        // SAFETY: numeric_adr and numeric_size have nnumeric entries (id is in range);
+        // the element's values are numeric_data[adr .. adr + size], inside the
+        // nnumericdata doubles MuJoCo allocated, alive as long as the model.
+        unsafe {
+            let adr = *m.numeric_adr.add(id) as usize;
+            let size = *m.numeric_size.add(id) as usize;
+            std::slice::from_raw_parts(m.numeric_data.add(adr), size)
+        }
+    }
+    /// The number of custom numeric elements.
+    pub fn nnumeric(&self) -> usize {
+        self.raw().nnumeric as usize
     }
 
     /// Id of a named object, or None.

@@ -38,9 +38,9 @@ impl PointModel {
     }
 }
 
-/// The edits that put `context` into the base model.
+/// The edits that put `context` (its features, then its derived features) into the base model.
 pub fn edits(family: &Family, context: &[f64]) -> Vec<Edit> {
-    family.features.iter().zip(context).map(|(f, &v)| f.target.edit(f.mode, v)).collect()
+    family.settings(context).into_iter().map(|(_, target, mode, v)| target.edit(mode, v)).collect()
 }
 
 /// Compile the family's unmodified base model.
@@ -63,10 +63,10 @@ pub fn compile_base(family: &Family) -> Result<Model, PointError> {
 pub fn mjcf_for(family: &Family, context: &[f64]) -> Result<String, PointError> {
     // Apply edits one by one so an error names the feature responsible.
     let mut xml = family.model_xml.clone();
-    for (f, e) in family.features.iter().zip(edits(family, context)) {
+    for ((name, ..), e) in family.settings(context).into_iter().zip(edits(family, context)) {
         xml = mjcf::rewrite(&xml, std::slice::from_ref(&e)).map_err(|m| PointError::Template {
             file: family.source.clone(),
-            feature: f.name.clone(),
+            feature: name.to_string(),
             msg: m.to_string(),
         })?;
     }
@@ -95,13 +95,13 @@ fn need(m: &Model, obj: Obj, name: &str) -> Result<usize, String> {
 
 /// Check every context feature against the compiled model's own fields.
 pub fn verify(family: &Family, base: &Model, m: &Model, context: &[f64]) -> Result<(), String> {
-    for (f, &v) in family.features.iter().zip(context) {
-        let expect = |base_value: f64, absolute: f64| match f.mode {
+    for (name, target, mode, v) in family.settings(context) {
+        let expect = |base_value: f64, absolute: f64| match mode {
             Mode::Absolute => absolute,
             Mode::Scale => base_value * v,
         };
-        let mismatch = |field: &str, got: f64, want: f64| Err(format!("feature `{}` = {v}: {field} is {got}, expected {want}", f.name));
-        match &f.target {
+        let mismatch = |field: &str, got: f64, want: f64| Err(format!("feature `{name}` = {v}: {field} is {got}, expected {want}"));
+        match target {
             Target::Gravity { signed } => {
                 let want = expect(base.gravity()[2], if *signed { v } else { -v });
                 if !close(m.gravity()[2], want) {
@@ -137,7 +137,7 @@ pub fn verify(family: &Family, base: &Model, m: &Model, context: &[f64]) -> Resu
             Target::GeomLength { geom, factor } => {
                 let g = need(m, Obj::Geom, geom)?;
                 if !matches!(m.geom_type(g), GeomType::Capsule | GeomType::Cylinder) {
-                    return Err(format!("feature `{}`: geom `{geom}` is not a capsule or cylinder", f.name));
+                    return Err(format!("feature `{name}`: geom `{geom}` is not a capsule or cylinder"));
                 }
                 // size[1] is the half-length of a capsule/cylinder.
                 let got = 2.0 * m.geom_size()[3 * g + 1];
@@ -151,6 +151,22 @@ pub fn verify(family: &Family, base: &Model, m: &Model, context: &[f64]) -> Resu
                 let want = expect(base.actuator_gear()[6 * a], v);
                 if !close(m.actuator_gear()[6 * a], want) {
                     return mismatch(&format!("actuator_gear[{actuator}][0]"), m.actuator_gear()[6 * a], want);
+                }
+            }
+            Target::ActuatorRange { actuator } => {
+                let a = need(m, Obj::Actuator, actuator)?;
+                let want = expect(base.actuator_ctrlrange()[2 * a + 1], v);
+                let (lo, hi) = (m.actuator_ctrlrange()[2 * a], m.actuator_ctrlrange()[2 * a + 1]);
+                if !close(hi, want) || !close(lo, -want) {
+                    return mismatch(&format!("actuator_ctrlrange[{actuator}] upper"), hi, want);
+                }
+            }
+            Target::Numeric { name: n } => {
+                let id = need(m, Obj::Numeric, n)?;
+                let want = expect(base.numeric(id).first().copied().unwrap_or(f64::NAN), v);
+                let got = m.numeric(id).first().copied().unwrap_or(f64::NAN);
+                if !close(got, want) {
+                    return mismatch(&format!("numeric[{n}][0]"), got, want);
                 }
             }
         }
@@ -172,8 +188,14 @@ pub fn check_untouched(family: &Family, base: &Model, m: &Model) -> Result<(), S
     let mut geom_sized = vec![false; m.ngeom()];
     let mut geom_friction = vec![false; m.ngeom()];
     let mut gears = vec![false; m.nu()];
-    for f in &family.features {
-        match &f.target {
+    let mut ranges = vec![false; m.nu()];
+    let mut numerics = vec![false; m.nnumeric()];
+    if m.nnumeric() != base.nnumeric() {
+        return Err("the model's custom numeric elements differ from the base".into());
+    }
+    let targets = family.features.iter().map(|f| &f.target).chain(family.derived.iter().map(|d| &d.target));
+    for target in targets {
+        match target {
             Target::Gravity { .. } => gravity = true,
             Target::BodyMass { body } => bodies[need(m, Obj::Body, body)?] = true,
             Target::Friction { geoms: None } => friction_all = true,
@@ -188,6 +210,8 @@ pub fn check_untouched(family: &Family, base: &Model, m: &Model) -> Result<(), S
                 bodies[m.geom_bodyid()[g] as usize] = true;
             }
             Target::ActuatorGear { actuator } => gears[need(m, Obj::Actuator, actuator)?] = true,
+            Target::ActuatorRange { actuator } => ranges[need(m, Obj::Actuator, actuator)?] = true,
+            Target::Numeric { name } => numerics[need(m, Obj::Numeric, name)?] = true,
         }
     }
     let same = |what: String, a: f64, b: f64| if close(a, b) { Ok(()) } else { Err(format!("{what} is {a}, base has {b}")) };
@@ -215,6 +239,17 @@ pub fn check_untouched(family: &Family, base: &Model, m: &Model) -> Result<(), S
     }
     for a in (0..m.nu()).filter(|&a| !gears[a]) {
         same(format!("actuator_gear[{}][0]", m.name(Obj::Actuator, a)), m.actuator_gear()[6 * a], base.actuator_gear()[6 * a])?;
+    }
+    for a in (0..m.nu()).filter(|&a| !ranges[a]) {
+        for k in 0..2 {
+            let name = m.name(Obj::Actuator, a);
+            same(format!("actuator_ctrlrange[{name}][{k}]"), m.actuator_ctrlrange()[2 * a + k], base.actuator_ctrlrange()[2 * a + k])?;
+        }
+    }
+    for n in (0..m.nnumeric()).filter(|&n| !numerics[n]) {
+        if m.numeric(n) != base.numeric(n) {
+            return Err(format!("numeric[{}] is {:?}, base has {:?}", m.name(Obj::Numeric, n), m.numeric(n), base.numeric(n)));
+        }
     }
     Ok(())
 }

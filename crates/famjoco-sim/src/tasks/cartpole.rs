@@ -1,11 +1,17 @@
-//! Cart-pole balance with a continuous force, after the classic CartPole.
+//! Cart-pole balance, the classic CartPole (Barto, Sutton & Anderson 1983, as in
+//! Gymnasium's `CartPole-v1`).
 //!
-//! - Observation: [x, θ, ẋ, θ̇], θ = 0 upright.
-//! - Action: a in [−1, 1]; the cart is pushed with force_magnifier · a (the gear).
+//! - Observation: [x, ẋ, θ, θ̇], θ = 0 upright (the classic order).
+//! - Action, `cartpole` (the classic, discrete): 0 = push left, 1 = push right, with
+//!   the full force magnifier (the actuator's gear; the control is ∓1). `cartpole_continuous`:
+//!   a ∈ [−1, 1], force = magnifier · a.
+//! - Dynamics: one semi-implicit Euler step of 0.02 s per control step (the classic's
+//!   `kinematics_integrator = "semi-implicit euler"`; its default explicit Euler
+//!   updates positions with the old velocities), a uniform pole (the classic's 4/3).
 //! - Reward: +1 per control step (term `alive`), the terminating step included.
-//! - Start: x, θ, ẋ, θ̇ ~ U(−0.05, 0.05).
+//! - Start: x, ẋ, θ, θ̇ ~ U(−0.05, 0.05).
 //! - Termination: |θ| > 12° or |x| > 2.4 m (the pole fell / the cart left the track).
-//!   Truncation at the family's episode length (500 control steps of 0.02 s).
+//!   Truncation at the family's episode length (500 control steps).
 //! - Metric `balanced_fraction`: control steps completed without falling divided by
 //!   the episode length (1.0 = balanced for the whole episode).
 
@@ -20,13 +26,15 @@ pub const X_LIMIT: f64 = 2.4;
 pub struct Cartpole {
     x: (usize, usize),
     th: (usize, usize),
+    discrete: bool,
     balanced: usize,
 }
 
 impl Cartpole {
-    pub fn new(model: &Model) -> Result<Self, TaskError> {
-        expect_actuators(model, "cartpole", 1)?;
-        Ok(Cartpole { x: joint(model, "cartpole", "slider")?, th: joint(model, "cartpole", "hinge")?, balanced: 0 })
+    pub fn new(model: &Model, discrete: bool) -> Result<Self, TaskError> {
+        let task = if discrete { "cartpole" } else { "cartpole_continuous" };
+        expect_actuators(model, task, 1)?;
+        Ok(Cartpole { x: joint(model, task, "slider")?, th: joint(model, task, "hinge")?, discrete, balanced: 0 })
     }
 }
 
@@ -34,21 +42,25 @@ impl TaskLogic for Cartpole {
     fn obs_dim(&self) -> usize {
         4
     }
+    fn discrete_actions(&self) -> Option<usize> {
+        self.discrete.then_some(2)
+    }
     fn term_names(&self) -> &'static [&'static str] {
         &["alive"]
     }
     fn reset(&mut self, d: &mut Data, rng: &mut StdRng) {
+        // The classic's draw order: x, ẋ, θ, θ̇.
         d.qpos_mut()[self.x.0] = rng.gen_range(-0.05..0.05);
-        d.qpos_mut()[self.th.0] = rng.gen_range(-0.05..0.05);
         d.qvel_mut()[self.x.1] = rng.gen_range(-0.05..0.05);
+        d.qpos_mut()[self.th.0] = rng.gen_range(-0.05..0.05);
         d.qvel_mut()[self.th.1] = rng.gen_range(-0.05..0.05);
         self.balanced = 0;
     }
     fn observe(&self, d: &Data, obs: &mut [f32]) {
         let (qp, qv) = (d.qpos(), d.qvel());
         obs[0] = qp[self.x.0] as f32;
-        obs[1] = qp[self.th.0] as f32;
-        obs[2] = qv[self.x.1] as f32;
+        obs[1] = qv[self.x.1] as f32;
+        obs[2] = qp[self.th.0] as f32;
         obs[3] = qv[self.th.1] as f32;
     }
     fn before_step(&mut self, _d: &Data) {}

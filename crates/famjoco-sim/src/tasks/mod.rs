@@ -34,6 +34,11 @@ impl TaskError {
 /// The per-task part of an environment.
 pub trait TaskLogic: Send {
     fn obs_dim(&self) -> usize;
+    /// `Some(n)`: the task's actions are n discrete choices, spread evenly over the
+    /// actuator's control range (two: its lower and upper end). `None`: continuous.
+    fn discrete_actions(&self) -> Option<usize> {
+        None
+    }
     /// Names of the reward terms, in the order `reward` fills them.
     fn term_names(&self) -> &'static [&'static str];
     /// Randomize the start state (the data was just reset to the model's initial state).
@@ -41,6 +46,11 @@ pub trait TaskLogic: Send {
     fn observe(&self, d: &Data, obs: &mut [f32]);
     /// Called with the state before the physics steps of one control step.
     fn before_step(&mut self, d: &Data);
+    /// Called before each physics step (with `after_physics`: a state limit the
+    /// simulator does not have, such as the classic pendulum's velocity clip).
+    fn before_physics(&mut self, _d: &Data) {}
+    /// Called after each physics step; may correct the state.
+    fn after_physics(&mut self, _d: &mut Data) {}
     /// Reward terms of the control step just taken (`action` already clipped);
     /// returns whether the episode terminated (a true end, not a time limit).
     fn reward(&mut self, d: &Data, action: &[f64], step: usize, terms: &mut [f64]) -> bool;
@@ -48,6 +58,16 @@ pub trait TaskLogic: Send {
     /// limit, in the order of [`TaskKind::metrics`] after `return` (the names live there
     /// only, where family files are checked against them).
     fn metrics(&self, steps: usize, episode_steps: usize) -> Vec<f64>;
+}
+
+/// What an agent chooses in a control step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ActionSpace {
+    /// `dim` numbers, each within its actuator's control range.
+    Continuous { dim: usize },
+    /// One of `n` choices, passed to [`Env::step`] as a one-element slice holding the
+    /// index (0 … n−1).
+    Discrete { n: usize },
 }
 
 /// Outcome of one control step.
@@ -113,7 +133,8 @@ impl Env {
             TaskKind::Pendulum => Box::new(pendulum::Pendulum::new(&model)?),
             TaskKind::HalfCheetah => Box::new(half_cheetah::HalfCheetah::new(&model, frame_skip)?),
             TaskKind::Swimmer => Box::new(swimmer::Swimmer::new(&model, frame_skip)?),
-            TaskKind::Cartpole => Box::new(cartpole::Cartpole::new(&model)?),
+            TaskKind::Cartpole => Box::new(cartpole::Cartpole::new(&model, true)?),
+            TaskKind::CartpoleContinuous => Box::new(cartpole::Cartpole::new(&model, false)?),
             TaskKind::External => return Err(TaskError { task: "external", msg: "an external family has no task to run".into() }),
         };
         let nu = model.nu();
@@ -155,8 +176,15 @@ impl Env {
     pub fn obs_dim(&self) -> usize {
         self.logic.obs_dim()
     }
+    /// Length of the action slice [`Env::step`] takes (1 for a discrete task).
     pub fn act_dim(&self) -> usize {
         self.low.len()
+    }
+    pub fn action_space(&self) -> ActionSpace {
+        match self.logic.discrete_actions() {
+            Some(n) => ActionSpace::Discrete { n },
+            None => ActionSpace::Continuous { dim: self.low.len() },
+        }
     }
     /// Action bounds (the actuators' control ranges).
     pub fn action_bounds(&self) -> (&[f64], &[f64]) {
@@ -195,18 +223,31 @@ impl Env {
         self.logic.observe(&self.data, obs);
     }
 
-    /// One control step: clip the action into the control range, run `frame_skip`
-    /// physics steps, score them, and write the next observation.
+    /// One control step: clip the action into the control range (a discrete choice:
+    /// its control value), run `frame_skip` physics steps, score them, and write the
+    /// next observation.
     pub fn step(&mut self, action: &[f32], obs: &mut [f32]) -> StepOut {
         debug_assert_eq!(action.len(), self.action.len());
-        for (k, a) in action.iter().enumerate() {
-            let a = if a.is_finite() { *a as f64 } else { 0.0 };
-            self.action[k] = a.clamp(self.low[k], self.high[k]);
+        match self.logic.discrete_actions() {
+            Some(n) => {
+                // An index outside 0..n is clamped like a continuous action is clipped.
+                let i = if action[0].is_finite() { (action[0].round() as i64).clamp(0, n as i64 - 1) } else { 0 };
+                let frac = if n > 1 { i as f64 / (n - 1) as f64 } else { 0.5 };
+                self.action[0] = self.low[0] + frac * (self.high[0] - self.low[0]);
+            }
+            None => {
+                for (k, a) in action.iter().enumerate() {
+                    let a = if a.is_finite() { *a as f64 } else { 0.0 };
+                    self.action[k] = a.clamp(self.low[k], self.high[k]);
+                }
+            }
         }
         self.data.ctrl_mut().copy_from_slice(&self.action);
         self.logic.before_step(&self.data);
         for _ in 0..self.frame_skip {
+            self.logic.before_physics(&self.data);
             self.data.step();
+            self.logic.after_physics(&mut self.data);
         }
         self.count_warnings();
         self.step_terms.iter_mut().for_each(|x| *x = 0.0);
@@ -279,23 +320,36 @@ mod tests {
         pm.env(&f, seed).unwrap()
     }
 
+    /// The classic Pendulum's update (Gymnasium `Pendulum-v1.step`), state (θ, θ̇).
+    fn classic_pendulum(th: f64, thd: f64, u: f64) -> (f64, f64) {
+        let (g, m, l, dt) = (10.0, 1.0, 1.0, 0.05);
+        let u = u.clamp(-2.0, 2.0);
+        let thd = (thd + (3.0 * g / (2.0 * l) * th.sin() + 3.0 / (m * l * l) * u) * dt).clamp(-8.0, 8.0);
+        (th + thd * dt, thd)
+    }
+
     #[test]
-    fn pendulum_matches_the_classic_dynamics() {
-        // Classic Pendulum: theta_ddot = 3 g / (2 l) sin(theta) + 3 u / (m l^2).
+    fn nominal_pendulum_is_the_classic_update_step_for_step() {
+        // Gymnasium's Pendulum-v1 update from MuJoCo's state at every step of an episode
+        // whose fixed torque sequence swings the pole through the velocity clip and over
+        // the top. The one-step difference is the thin cylinder's extra inertia m r²/4
+        // (7.5e-5 of the rod's): below 1e-5 rad and 1e-4 rad/s.
         let mut e = env("pendulum", "nominal", 0);
         let mut obs = [0f32; 3];
         e.reset(&mut obs);
-        e.data.qpos_mut()[0] = 0.5;
-        e.data.qvel_mut()[0] = 0.0;
-        e.step(&[0.0], &mut obs);
-        let want = 0.05 * 1.5 * 10.0 * 0.5f64.sin();
-        let got = obs[2] as f64;
-        assert!((got / want - 1.0).abs() < 0.03, "theta_dot {got} vs classic {want}");
-        // Full torque from rest at the bottom: 3 u / (m l^2) = 6 rad/s^2.
-        e.data.qpos_mut()[0] = std::f64::consts::PI;
-        e.data.qvel_mut()[0] = 0.0;
-        e.step(&[2.0], &mut obs);
-        assert!((obs[2] as f64 / 0.3 - 1.0).abs() < 0.03, "{}", obs[2]);
+        let (mut clipped, mut err_q, mut err_v) = (0, 0.0f64, 0.0f64);
+        for k in 0..200 {
+            let u = if (k / 15) % 2 == 0 { 2.0 } else { -2.0 } * if k < 120 { 1.0 } else { 1.7 };
+            let (th, thd) = classic_pendulum(e.data.qpos()[0], e.data.qvel()[0], u);
+            e.step(&[u as f32], &mut obs);
+            clipped += (thd.abs() == 8.0) as usize;
+            assert_eq!(e.data.qvel()[0].abs() == 8.0, thd.abs() == 8.0, "the clip binds at the same steps (step {k})");
+            err_q = err_q.max((e.data.qpos()[0] - th).abs());
+            err_v = err_v.max((e.data.qvel()[0] - thd).abs());
+        }
+        assert!(clipped > 5, "the sequence must reach the velocity clip ({clipped} steps)");
+        assert!(err_q < 1e-5 && err_v < 1e-4, "MuJoCo vs the classic update: {err_q:e} rad, {err_v:e} rad/s");
+        assert_eq!(e.action_bounds(), (&[-2.0][..], &[2.0][..]));
     }
 
     #[test]
@@ -354,7 +408,7 @@ mod tests {
             let s = e.step(&[0.0], &mut obs);
             if s.terminated {
                 assert!(!s.truncated);
-                assert!(obs[1].abs() as f64 > cartpole::THETA_LIMIT || obs[0].abs() as f64 > cartpole::X_LIMIT);
+                assert!(obs[2].abs() as f64 > cartpole::THETA_LIMIT || obs[0].abs() as f64 > cartpole::X_LIMIT);
                 break;
             }
             assert!(n < 500, "an unforced pole must fall");
@@ -363,6 +417,40 @@ mod tests {
         assert!(ep.terminated);
         assert_eq!(ep.ret, n as f64);
         assert_eq!(ep.metric("balanced_fraction"), Some((n - 1) as f64 / 500.0));
+    }
+
+    #[test]
+    fn nominal_cartpole_is_the_classic_discrete_task_step_for_step() {
+        // Gymnasium's CartPole equations (semi-implicit Euler variant), from the same
+        // state each step: MuJoCo agrees to 1e-4 in every state component (the thin
+        // cylinder pole's inertia differs from the classic rod's by 7.5e-5).
+        // The base model is the classic (the family's nominal member has 50 N: the
+        // classic 10 N is not among the thesis's force values).
+        let p = crate::oracle::CartpoleParams { cart: 1.0, pole: 0.1, half_length: 0.5, g: 9.8, force: 10.0, dt: 0.02 };
+        let f = Family::shipped("cartpole").unwrap();
+        let mut e = Env::new(TaskKind::Cartpole, Arc::new(compile_base(&f).unwrap()), f.frame_skip, f.episode_steps, 7).unwrap();
+        assert_eq!(e.action_space(), ActionSpace::Discrete { n: 2 });
+        let mut obs = [0f32; 4];
+        e.reset(&mut obs);
+        let mut max_err: f64 = 0.0;
+        let mut n = 0;
+        for k in 0..500 {
+            let d = e.data();
+            let s = [d.qpos()[0], d.qvel()[0], d.qpos()[1], d.qvel()[1]];
+            let a = ((k * 7) % 3 != 0) as u8 as f32 * if s[2] > 0.0 { 1.0 } else { 0.0 };
+            let want = p.step(s, if a == 1.0 { 10.0 } else { -10.0 });
+            let out = e.step(&[a], &mut obs);
+            let d = e.data();
+            let got = [d.qpos()[0], d.qvel()[0], d.qpos()[1], d.qvel()[1]];
+            max_err = got.iter().zip(&want).map(|(g, w)| (g - w).abs()).fold(max_err, f64::max);
+            assert_eq!(obs, got.map(|v| v as f32), "observation order x, x_dot, theta, theta_dot");
+            n += 1;
+            if out.terminated || out.truncated {
+                break;
+            }
+        }
+        assert!(n > 20, "{n} steps");
+        assert!(max_err < 1e-4, "MuJoCo vs the classic equations: max one-step error {max_err:e} over {n} steps");
     }
 
     #[test]

@@ -1,15 +1,19 @@
 //! Pendulum swing-up, with the conventions of the classic Pendulum benchmark.
 //!
 //! - Observation: [cos θ, sin θ, θ̇], θ = 0 upright.
-//! - Action: hinge torque in [−2, 2] N·m (the model's ctrlrange).
+//! - Action: hinge torque in [−u_max, u_max] N·m (the model's ctrlrange; 2 classic).
+//! - Dynamics: the model's semi-implicit Euler step, then θ̇ clipped to ±max_speed
+//!   (the model's custom numeric `max_speed`; 8 rad/s classic) and θ re-integrated from
+//!   the clipped velocity, so one control step of 0.05 s is exactly the classic update
+//!   θ̇' = clip(θ̇ + θ̈·dt), θ' = θ + θ̇'·dt.
 //! - Reward: −(θ² + 0.1·θ̇² + 0.001·u²) on the state at the start of the step, θ
 //!   wrapped to [−π, π]; terms `angle`, `velocity`, `control`.
 //! - Start: θ ~ U(−π, π), θ̇ ~ U(−1, 1). No termination; truncation at the family's
 //!   episode length (200 control steps of 0.05 s).
 //! - Metric `swing_up_steps`: the first control step from which the pole stays up
 //!   (|θ| ≤ 0.2 rad) to the end of the episode, provided it stays up at least
-//!   `HOLD_STEPS`; otherwise the episode length (never swung up). A heavy, long pole
-//!   under strong gravity may be impossible to lift with 2 N·m: that is a finding.
+//!   `HOLD_STEPS`; otherwise the episode length (never swung up). Families derive
+//!   u_max and max_speed per point so that every point is solvable (see `oracle`).
 
 use super::{expect_actuators, joint, TaskError, TaskLogic};
 use crate::mujoco::{Data, Model};
@@ -25,6 +29,10 @@ pub const HOLD_STEPS: usize = 20;
 pub struct Pendulum {
     q: usize,
     v: usize,
+    max_speed: f64,
+    dt: f64,
+    /// θ before the physics step under way (the clip re-integrates from it).
+    q_before: f64,
     theta: f64,
     theta_dot: f64,
     /// Control steps taken so far at the last step that ended outside the band.
@@ -39,7 +47,14 @@ impl Pendulum {
     pub fn new(model: &Model) -> Result<Self, TaskError> {
         expect_actuators(model, "pendulum", 1)?;
         let (q, v) = joint(model, "pendulum", "hinge")?;
-        Ok(Pendulum { q, v, theta: 0.0, theta_dot: 0.0, last_down: 0 })
+        let max_speed = model
+            .id(crate::mujoco::Obj::Numeric, "max_speed")
+            .and_then(|id| model.numeric(id).first().copied())
+            .ok_or_else(|| TaskError { task: "pendulum", msg: "the model has no <custom><numeric name=\"max_speed\"> (rad/s)".into() })?;
+        if !(max_speed > 0.0 && max_speed.is_finite()) {
+            return Err(TaskError { task: "pendulum", msg: format!("numeric `max_speed` = {max_speed}: must be > 0") });
+        }
+        Ok(Pendulum { q, v, max_speed, dt: model.timestep(), q_before: 0.0, theta: 0.0, theta_dot: 0.0, last_down: 0 })
     }
 }
 
@@ -60,6 +75,17 @@ impl TaskLogic for Pendulum {
         obs[0] = th.cos() as f32;
         obs[1] = th.sin() as f32;
         obs[2] = d.qvel()[self.v] as f32;
+    }
+    fn before_physics(&mut self, d: &Data) {
+        self.q_before = d.qpos()[self.q];
+    }
+    fn after_physics(&mut self, d: &mut Data) {
+        let w = d.qvel()[self.v];
+        if w.abs() > self.max_speed {
+            let w = w.clamp(-self.max_speed, self.max_speed);
+            d.qvel_mut()[self.v] = w;
+            d.qpos_mut()[self.q] = self.q_before + w * self.dt;
+        }
     }
     fn before_step(&mut self, d: &Data) {
         self.theta = wrap(d.qpos()[self.q]);
