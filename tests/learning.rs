@@ -11,9 +11,88 @@
 //! return above −400 over 10 evaluation episodes means the pole is swung up and held in
 //! most episodes, which the swing-up metric checks too.
 //!
-//! Cart-pole (nominal): +1 per step until the pole falls, 500 steps at most; a random
-//! policy lasts about 14 steps. PPO and TRPO must reach a mean return above 150.
+//! Cart-pole (the classic discrete task, `tests/fixtures/cartpole_classic.toml`): +1 per
+//! step until the pole falls, 500 steps at most; a random policy lasts about 22 steps.
+//! A working method balances it for most of the episode: the median over 3 seeds of
+//! the mean evaluation return must reach 400 (PPO, TRPO and ARS reach 500 within the
+//! budgets below on every seed, DQN 407–500).
+//!
+//! Half-cheetah (nominal, 6 action dimensions): the uniform random policy returns
+//! −286; PPO's median over 3 seeds after 100 000 steps must exceed 300.
 use assert_cmd::Command;
+use std::path::Path;
+
+/// Train `method` on the nominal point for `seeds` seeds; the records.
+fn train_seeds(family: &[&str], method: &str, steps: u64, seeds: u64, eval_episodes: usize) -> Vec<serde_json::Value> {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("res");
+    Command::cargo_bin("famjoco")
+        .unwrap()
+        .arg("run")
+        .args(family)
+        .args(["--points", "nominal", "--methods", method, "--steps", &steps.to_string(), "--seeds", &seeds.to_string()])
+        .args(["--eval-episodes", &eval_episodes.to_string(), "--workers", "2", "--rerun", "off"])
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success();
+    let recs: Vec<serde_json::Value> = std::fs::read_dir(out.join("records"))
+        .unwrap()
+        .flatten()
+        .map(|e| serde_json::from_slice(&std::fs::read(e.path()).unwrap()).unwrap())
+        .collect();
+    assert_eq!(recs.len(), seeds as usize);
+    for r in &recs {
+        assert_eq!(r["status"], "ok", "{r}");
+    }
+    recs
+}
+
+fn median_return(recs: &[serde_json::Value]) -> (f64, Vec<f64>) {
+    let mut v: Vec<f64> = recs.iter().map(|r| r["mean_return"].as_f64().unwrap()).collect();
+    v.sort_by(f64::total_cmp);
+    (v[v.len() / 2], v)
+}
+
+fn classic_cartpole() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/cartpole_classic.toml").display().to_string()
+}
+
+fn cartpole_balance(method: &str, steps: u64) {
+    let f = classic_cartpole();
+    let recs = train_seeds(&["--family-file", &f], method, steps, 3, 10);
+    let (med, all) = median_return(&recs);
+    eprintln!("{method}: mean returns {all:?}");
+    assert!(med >= 400.0, "{method} on the classic cart-pole: median return {med:.1} of 500 over seeds {all:?}");
+}
+
+#[test]
+fn ppo_balances_the_cartpole() {
+    cartpole_balance("ppo", 50_000);
+}
+
+#[test]
+fn trpo_balances_the_cartpole() {
+    cartpole_balance("trpo", 50_000);
+}
+
+#[test]
+fn dqn_balances_the_cartpole() {
+    cartpole_balance("dqn", 200_000);
+}
+
+#[test]
+fn ars_balances_the_cartpole() {
+    cartpole_balance("ars", 60_000);
+}
+
+#[test]
+fn ppo_runs_forward_on_the_six_dimensional_half_cheetah() {
+    let recs = train_seeds(&["half_cheetah"], "ppo", 100_000, 3, 5);
+    let (med, all) = median_return(&recs);
+    eprintln!("ppo half_cheetah: mean returns {all:?}");
+    assert!(med > 300.0, "PPO on half_cheetah after 100k steps: median return {med:.1} (random -286) over {all:?}");
+}
 
 fn train(family: &str, method: &str, steps: u64, extra: &[&str]) -> serde_json::Value {
     let dir = tempfile::tempdir().unwrap();
@@ -64,21 +143,4 @@ fn sac_learns_the_pendulum_swing_up() {
 #[test]
 fn td3_learns_the_pendulum_swing_up() {
     pendulum_swing_up("td3");
-}
-
-fn cartpole_balance(method: &str) {
-    let r = train("cartpole", method, 20_480, &[]);
-    let ret = r["mean_return"].as_f64().unwrap();
-    eprintln!("{method}: mean return {ret:.1}, returns {}", r["eval_returns"]);
-    assert!(ret > 150.0, "{method} on cart-pole: mean return {ret:.1} (random ≈ 14)");
-}
-
-#[test]
-fn ppo_beats_random_on_cartpole() {
-    cartpole_balance("ppo");
-}
-
-#[test]
-fn trpo_beats_random_on_cartpole() {
-    cartpole_balance("trpo");
 }

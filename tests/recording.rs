@@ -262,7 +262,7 @@ fn replay_and_family_view_record_without_retraining() {
         famjoco().args(args).assert().code(2).stdout("").stderr(predicate::str::contains(msg));
     };
     let f = file.to_str().unwrap();
-    fails(&["replay", o, "--point", "0", "--method", "dqn", "--out", f], "unknown method `dqn` (known: sac, td3, ppo, trpo)");
+    fails(&["replay", o, "--point", "0", "--method", "a2c", "--out", f], "unknown method `a2c` (known: sac, td3, ppo, trpo, dqn, ars)");
     fails(&["replay", o, "--point", "3", "--method", "ppo", "--out", f], "p0003-ppo-s0.json: no such job in");
     std::fs::remove_file(out.join("jobs/p0000-ppo-s0/policy.safetensors")).unwrap();
     fails(&["replay", o, "--point", "0", "--method", "ppo", "--out", f], "job p0000-ppo-s0 has no saved model");

@@ -146,7 +146,7 @@ fn a_diverging_job_is_recorded_as_diverged_and_the_run_goes_on() {
 
 #[test]
 fn bad_run_arguments_name_the_problem() {
-    fails_with(&["run", "pendulum5", "--methods", "sac,dqn"], "unknown method `dqn` (known: sac, td3, ppo, trpo)");
+    fails_with(&["run", "pendulum5", "--methods", "sac,a2c"], "unknown method `a2c` (known: sac, td3, ppo, trpo, dqn, ars)");
     fails_with(
         &["run", "pendulum5", "--set", "sac.learning_rate=1"],
         "--set sac.learning_rate=1: sac hyper-parameters: unknown field `learning_rate`",
@@ -173,10 +173,10 @@ fn bad_run_arguments_name_the_problem() {
     }
     let dir = tempfile::tempdir().unwrap();
     let hyper = dir.path().join("hyper.toml");
-    std::fs::write(&hyper, "[sac]\nlr = 1e-3\n[dqn]\nlr = 1\n").unwrap();
+    std::fs::write(&hyper, "[sac]\nlr = 1e-3\n[a2c]\nlr = 1\n").unwrap();
     fails_with(
         &["run", "pendulum5", "--hyper", hyper.to_str().unwrap()],
-        "hyper.toml: unknown method table [dqn] (known: sac, td3, ppo, trpo)",
+        "hyper.toml: unknown method table [a2c] (known: sac, td3, ppo, trpo, dqn, ars)",
     );
     std::fs::write(&hyper, "[sac]\ngamma = \"high\"\n").unwrap();
     fails_with(
@@ -251,4 +251,35 @@ fn a_selection_runs_only_its_points_and_weights_the_estimate() {
     // The aggregation estimates from the same selection.
     famjoco().args(["aggregate", out.to_str().unwrap(), "--selection", sel.to_str().unwrap(), "--reps", "20"]).assert().success();
     fails_with(&["run", "pendulum5", "--points", "0", "--selection", sel.to_str().unwrap()], "cannot be used with");
+}
+
+#[test]
+fn the_thesis_cartpole_methods_run_on_the_discrete_cartpole_and_mismatches_are_refused_first() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("res");
+    let o = out.to_str().unwrap();
+    famjoco()
+        .args(["run", "cartpole", "--points", "nominal,0", "--methods", "ars,ppo,trpo,dqn", "--steps", "600", "--eval-episodes", "1"])
+        .args(["--set", "ppo.n_steps=256", "--set", "trpo.n_steps=256", "--set", "dqn.learning_starts=100", "--rerun", "off", "--out", o])
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("ars").and(predicate::str::contains("dqn")));
+    let recs = records(&out);
+    assert_eq!(recs.len(), 8, "2 points × 4 methods: {:?}", recs.keys());
+    for (k, r) in &recs {
+        let v: serde_json::Value = serde_json::from_slice(r).unwrap();
+        assert_eq!(v["status"], "ok", "{k}: {v}");
+        assert_eq!(v["train_steps"], 600, "{k}: the budget is exact");
+    }
+    // Before anything is written: SAC and TD3 need continuous actions, DQN discrete ones.
+    let o2 = dir.path().join("none");
+    fails_with(
+        &["run", "cartpole", "--methods", "sac", "--out", o2.to_str().unwrap()],
+        "method `sac` needs continuous actions; task `cartpole` has 2 discrete actions (use ppo, trpo, dqn or ars)",
+    );
+    fails_with(
+        &["run", "pendulum5", "--methods", "dqn", "--out", o2.to_str().unwrap()],
+        "method `dqn` needs discrete actions; task `pendulum` has a 1-dimensional continuous action (use sac, td3, ppo, trpo or ars)",
+    );
+    assert!(!o2.exists(), "a refused run writes nothing");
 }

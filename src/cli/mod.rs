@@ -232,7 +232,7 @@ pub struct SensitivityCmd {
 pub struct RunCmd {
     #[command(flatten)]
     family: FamilyArg,
-    /// Comma-separated methods: sac, td3, ppo, trpo.
+    /// Comma-separated methods: sac, td3, ppo, trpo, dqn, ars.
     #[arg(long, value_delimiter = ',', default_value = "sac")]
     methods: Vec<Method>,
     /// `all`, or point ids and special names (nominal, generic, simplified), comma-separated.

@@ -16,7 +16,7 @@ fn read_file(p: &Path) -> Result<HyperFile, Error> {
         .map_err(|e| Error::Usage(format!("--hyper {}: cannot read the hyper-parameter file: {e}", p.display())))?;
     let table: toml::Table = toml::from_str(&text).map_err(|e| Error::Usage(format!("{}: {}", p.display(), e.message())))?;
     if let Some(k) = table.keys().find(|k| Method::parse(k).is_err()) {
-        return Err(Error::Usage(format!("{}: unknown method table [{k}] (known: sac, td3, ppo, trpo)", p.display())));
+        return Err(Error::Usage(format!("{}: unknown method table [{k}] (known: sac, td3, ppo, trpo, dqn, ars)", p.display())));
     }
     Ok(HyperFile { name: p.display().to_string(), table })
 }

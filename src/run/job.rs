@@ -100,6 +100,8 @@ pub fn hyper_from(method: Method, v: &serde_json::Value) -> Result<Hyper, serde_
         Method::Td3 => Hyper::Td3(serde_json::from_value(v.clone())?),
         Method::Ppo => Hyper::Ppo(serde_json::from_value(v.clone())?),
         Method::Trpo => Hyper::Trpo(serde_json::from_value(v.clone())?),
+        Method::Dqn => Hyper::Dqn(serde_json::from_value(v.clone())?),
+        Method::Ars => Hyper::Ars(serde_json::from_value(v.clone())?),
     })
 }
 

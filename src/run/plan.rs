@@ -77,7 +77,7 @@ impl Plan {
             }
         }
         if methods.is_empty() {
-            return Err(Error::Usage("--methods: name at least one of sac, td3, ppo, trpo".into()));
+            return Err(Error::Usage("--methods: name at least one of sac, td3, ppo, trpo, dqn, ars".into()));
         }
         a.device.tch()?;
         let hyper = hyper::resolve(&methods, a.hyper_file.as_deref(), &a.sets)?;

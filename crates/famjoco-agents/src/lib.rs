@@ -1,5 +1,5 @@
 //! Deep-RL agents on libtorch, one readable file per algorithm in the CleanRL manner:
-//! [`sac`], [`td3`], [`ppo`], [`trpo`]. Each file starts with its documented
+//! [`sac`], [`td3`], [`ppo`], [`trpo`], [`dqn`], and [`ars`] (no torch: a linear policy). Each file starts with its documented
 //! hyper-parameter struct, then its networks, its update, and its training loop.
 //!
 //! Shared parts: [`nets`] (MLPs, SAC's and TD3's twin Q, polyak averaging, finiteness
@@ -9,7 +9,9 @@
 //! deterministic policy as saved with every job and evaluated without torch).
 
 pub mod actor_critic;
+pub mod ars;
 pub mod buffer;
+pub mod dqn;
 pub mod nets;
 pub mod normalize;
 pub mod param;
@@ -32,10 +34,12 @@ pub enum Method {
     Td3,
     Ppo,
     Trpo,
+    Dqn,
+    Ars,
 }
 
 impl Method {
-    pub const ALL: [Method; 4] = [Method::Sac, Method::Td3, Method::Ppo, Method::Trpo];
+    pub const ALL: [Method; 6] = [Method::Sac, Method::Td3, Method::Ppo, Method::Trpo, Method::Dqn, Method::Ars];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -43,6 +47,8 @@ impl Method {
             Method::Td3 => "td3",
             Method::Ppo => "ppo",
             Method::Trpo => "trpo",
+            Method::Dqn => "dqn",
+            Method::Ars => "ars",
         }
     }
 
@@ -132,7 +138,7 @@ pub enum AgentError {
     /// A device this build or machine does not have.
     #[error("{0}")]
     Device(String),
-    #[error("unknown method `{0}` (known: sac, td3, ppo, trpo)")]
+    #[error("unknown method `{0}` (known: sac, td3, ppo, trpo, dqn, ars)")]
     UnknownMethod(String),
     /// A hyper-parameter file or `--set` override that does not fit the method.
     #[error("{source_name}: {msg}")]
@@ -142,9 +148,10 @@ pub enum AgentError {
     Diverged(String),
     #[error("saved policy {file}: {msg}")]
     Policy { file: String, msg: String },
-    /// A method that cannot act in the task's action space (SAC/TD3 on discrete actions).
-    #[error("method `{method}` needs continuous actions; task `{task}` has {n} discrete actions (use ppo or trpo)")]
-    ActionSpace { method: Method, task: &'static str, n: usize },
+    /// A method that cannot act in the task's action space (SAC/TD3 on discrete
+    /// actions, DQN on continuous ones).
+    #[error("method `{method}` needs {needs} actions; task `{task}` has {has} (use {instead})")]
+    ActionSpace { method: Method, task: &'static str, needs: &'static str, has: String, instead: &'static str },
     #[error("torch: {0}")]
     Torch(#[from] tch::TchError),
 }
@@ -164,6 +171,8 @@ pub enum Hyper {
     Td3(td3::Config),
     Ppo(ppo::Config),
     Trpo(trpo::Config),
+    Dqn(dqn::Config),
+    Ars(ars::Config),
 }
 
 impl Hyper {
@@ -173,6 +182,8 @@ impl Hyper {
             Method::Td3 => Hyper::Td3(Default::default()),
             Method::Ppo => Hyper::Ppo(Default::default()),
             Method::Trpo => Hyper::Trpo(Default::default()),
+            Method::Dqn => Hyper::Dqn(Default::default()),
+            Method::Ars => Hyper::Ars(Default::default()),
         }
     }
 
@@ -182,6 +193,8 @@ impl Hyper {
             Hyper::Td3(_) => Method::Td3,
             Hyper::Ppo(_) => Method::Ppo,
             Hyper::Trpo(_) => Method::Trpo,
+            Hyper::Dqn(_) => Method::Dqn,
+            Hyper::Ars(_) => Method::Ars,
         }
     }
 
@@ -194,6 +207,8 @@ impl Hyper {
             Hyper::Td3(c) => toml::Value::try_from(c),
             Hyper::Ppo(c) => toml::Value::try_from(c),
             Hyper::Trpo(c) => toml::Value::try_from(c),
+            Hyper::Dqn(c) => toml::Value::try_from(c),
+            Hyper::Ars(c) => toml::Value::try_from(c),
         };
         let mut value = match defaults {
             Ok(toml::Value::Table(t)) => t,
@@ -225,6 +240,8 @@ impl Hyper {
             Method::Td3 => Hyper::Td3(v.try_into().map_err(bad)?),
             Method::Ppo => Hyper::Ppo(v.try_into().map_err(bad)?),
             Method::Trpo => Hyper::Trpo(v.try_into().map_err(bad)?),
+            Method::Dqn => Hyper::Dqn(v.try_into().map_err(bad)?),
+            Method::Ars => Hyper::Ars(v.try_into().map_err(bad)?),
         };
         h.validate().map_err(|msg| AgentError::Config { source_name, msg: format!("{} hyper-parameters: {msg}", m.name()) })?;
         Ok(h)
@@ -236,6 +253,8 @@ impl Hyper {
             Hyper::Td3(c) => c.validate(),
             Hyper::Ppo(c) => c.validate(),
             Hyper::Trpo(c) => c.validate(),
+            Hyper::Dqn(c) => c.validate(),
+            Hyper::Ars(c) => c.validate(),
         }
     }
 
@@ -246,6 +265,8 @@ impl Hyper {
             Hyper::Td3(c) => serde_json::to_value(c),
             Hyper::Ppo(c) => serde_json::to_value(c),
             Hyper::Trpo(c) => serde_json::to_value(c),
+            Hyper::Dqn(c) => serde_json::to_value(c),
+            Hyper::Ars(c) => serde_json::to_value(c),
         }
         .expect("hyper-parameters serialize")
     }
@@ -284,11 +305,24 @@ pub struct TrainSpec {
     pub device: tch::Device,
 }
 
-/// Whether `method` can act in `task`'s action space (PPO and TRPO handle both; SAC
-/// and TD3 are continuous-action methods).
+/// Whether `method` can act in `task`'s action space (PPO, TRPO and ARS handle both;
+/// SAC and TD3 are continuous-action methods, DQN a discrete-action one).
 pub fn check_action_space(method: Method, task: famjoco_sim::TaskKind, space: ActionSpace) -> Result<(), AgentError> {
     match (method, space) {
-        (Method::Sac | Method::Td3, ActionSpace::Discrete { n }) => Err(AgentError::ActionSpace { method, task: task.name(), n }),
+        (Method::Sac | Method::Td3, ActionSpace::Discrete { n }) => Err(AgentError::ActionSpace {
+            method,
+            task: task.name(),
+            needs: "continuous",
+            has: format!("{n} discrete actions"),
+            instead: "ppo, trpo, dqn or ars",
+        }),
+        (Method::Dqn, ActionSpace::Continuous { dim }) => Err(AgentError::ActionSpace {
+            method,
+            task: task.name(),
+            needs: "discrete",
+            has: format!("a {dim}-dimensional continuous action"),
+            instead: "sac, td3, ppo, trpo or ars",
+        }),
         _ => Ok(()),
     }
 }
@@ -307,6 +341,8 @@ pub fn train(hyper: &Hyper, env: &mut Env, spec: TrainSpec, obs: &mut dyn Observ
         Hyper::Td3(c) => td3::train(c, env, spec, obs),
         Hyper::Ppo(c) => ppo::train(c, env, spec, obs),
         Hyper::Trpo(c) => trpo::train(c, env, spec, obs),
+        Hyper::Dqn(c) => dqn::train(c, env, spec, obs),
+        Hyper::Ars(c) => ars::train(c, env, spec, obs),
     }
 }
 

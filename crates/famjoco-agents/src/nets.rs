@@ -44,6 +44,9 @@ pub enum MlpInit {
     /// −405.2, −125.7 for seeds 0, 1, 2 (with this init: −135 to −205), so the change
     /// waits for a side-by-side comparison with SB3.
     TchDefault,
+    /// PyTorch's `nn.Linear` default (`kaiming_uniform_(a = √5)`): weights and biases
+    /// U(±1/√fan_in). What CleanRL's and SB3's DQN networks start from.
+    Torch,
     /// Orthogonal weights with gain √2 on hidden layers and `out_gain` on the output,
     /// zero biases (SB3 / CleanRL on-policy networks).
     Orthogonal { out_gain: f64 },
@@ -65,6 +68,11 @@ impl Mlp {
             .map(|i| {
                 let cfg = match init {
                     MlpInit::TchDefault => nn::LinearConfig::default(),
+                    MlpInit::Torch => {
+                        let bound = 1.0 / (sizes[i] as f64).sqrt();
+                        let u = Init::Uniform { lo: -bound, up: bound };
+                        nn::LinearConfig { ws_init: u, bs_init: Some(u), bias: true }
+                    }
                     MlpInit::Orthogonal { out_gain } => {
                         let gain = if i + 1 == n { out_gain } else { std::f64::consts::SQRT_2 };
                         nn::LinearConfig { ws_init: Init::Orthogonal { gain }, bs_init: Some(Init::Const(0.0)), bias: true }
@@ -312,6 +320,40 @@ pub fn state(prefix: &str, vs: &nn::VarStore) -> Vec<(String, Tensor)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn polyak_targets_close_the_gap_by_exactly_one_minus_tau_per_update() {
+        let online = FlatParams::new(vec![Tensor::from_slice(&[1.0f64, -2.0, 4.0])]);
+        let target = FlatParams::new(vec![Tensor::from_slice(&[0.0f64, 0.0, 0.0])]);
+        let tau = 0.05;
+        for _ in 0..10 {
+            polyak_flat(&target, &online, tau);
+        }
+        // target − online = (1 − τ)^N · (target₀ − online), online frozen.
+        let gap: Vec<f64> = Vec::<f64>::try_from(&(&target.flat - &online.flat)).unwrap();
+        for (g, o) in gap.iter().zip([1.0, -2.0, 4.0]) {
+            assert!((g - (1.0f64 - tau).powi(10) * -o).abs() < 1e-12, "{gap:?}");
+        }
+    }
+
+    #[test]
+    fn torch_init_draws_weights_and_biases_within_one_over_root_fan_in() {
+        tch::manual_seed(0);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let m = Mlp::new(&vs.root(), &[400, 300, 6], Act::Relu, false, MlpInit::Torch);
+        for (l, fan_in) in m.layers.iter().zip([400.0f64, 300.0]) {
+            let bound = 1.0 / fan_in.sqrt();
+            for t in [&l.ws, l.bs.as_ref().unwrap()] {
+                let (lo, hi) = (t.min().double_value(&[]), t.max().double_value(&[]));
+                assert!(lo >= -bound && hi <= bound, "[{lo}, {hi}] vs ±{bound}");
+            }
+            // Uniform on ±b: the extremes come close to the bound, std = b/√3.
+            let w = &l.ws;
+            assert!(w.max().double_value(&[]) > 0.99 * bound);
+            let sd = w.std(true).double_value(&[]);
+            assert!((sd / (bound / 3f64.sqrt()) - 1.0).abs() < 0.02, "std {sd}");
+        }
+    }
 
     #[test]
     fn flat_adam_matches_torch_adam() {

@@ -125,6 +125,25 @@ mod tests {
     }
 
     #[test]
+    fn a_constant_reward_is_divided_by_the_std_of_the_discounted_return() {
+        // Reward 1 every step, γ = 0.9, no episode end: the return runs 1, 1.9, 2.71, …
+        // The scale is the standard deviation of those returns (not of the rewards, 0,
+        // and not their mean): check it against the sample moments.
+        let mut n = RewardNorm::new(0.9, 10.0);
+        let mut returns = Vec::new();
+        let mut g = 0.0;
+        let mut last = 0.0;
+        for _ in 0..50 {
+            g = 0.9 * g + 1.0;
+            returns.push(g);
+            last = n.normalize(1.0, false);
+        }
+        let m = returns.iter().sum::<f64>() / 50.0;
+        let sd = (returns.iter().map(|x| (x - m).powi(2)).sum::<f64>() / 50.0).sqrt();
+        assert!((last - 1.0 / sd).abs() < 1e-3, "{last} vs 1/sd = {}", 1.0 / sd);
+    }
+
+    #[test]
     fn reward_return_restarts_at_episode_end() {
         let mut n = RewardNorm::new(0.5, 10.0);
         n.normalize(1.0, false);

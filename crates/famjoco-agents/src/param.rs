@@ -17,6 +17,8 @@ pub enum ParamError {
     TooSmall { name: &'static str, value: u64, min: u64 },
     #[error("hidden = {0:?}: give at least one positive layer size")]
     Hidden(Vec<i64>),
+    #[error("{small} = {small_value} must be at most {large} = {large_value}")]
+    Exceeds { small: &'static str, small_value: u64, large: &'static str, large_value: u64 },
 }
 
 pub fn positive(name: &'static str, value: f64) -> Result<(), ParamError> {

@@ -232,6 +232,30 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nets;
+
+    #[test]
+    fn one_ppo_update_raises_the_log_probability_of_positive_advantage_actions() {
+        tch::manual_seed(2);
+        let space = famjoco_sim::tasks::ActionSpace::Continuous { dim: 2 };
+        let ac = ActorCritic::new(tch::Device::Cpu, 3, space, &[16], 0.0);
+        let mut params = ac.policy_params();
+        params.extend(ac.vf.params());
+        let mut opt = Adam::new(FlatParams::new(params), 3e-4).eps(1e-5);
+        let dev = tch::Device::Cpu;
+        let obs = Tensor::randn([64, 3], (Kind::Float, dev));
+        let act = tch::no_grad(|| ac.pi.forward(&obs) + Tensor::randn([64, 2], (Kind::Float, dev)));
+        // The first half of the actions were good, the second half bad.
+        let adv = Tensor::cat(&[Tensor::ones([32, 1], (Kind::Float, dev)), -Tensor::ones([32, 1], (Kind::Float, dev))], 0);
+        let ret = Tensor::zeros([64, 1], (Kind::Float, dev));
+        let before = tch::no_grad(|| ac.log_prob(&ac.pi.forward(&obs), &act));
+        let c = Config { n_epochs: 1, batch_size: 64, normalize_advantage: false, ..Config::default() };
+        update(&c, &ac, &mut opt, &obs, &act, &before, &adv, &ret, &mut StdRng::seed_from_u64(0), 1).unwrap();
+        let after = tch::no_grad(|| ac.log_prob(&ac.pi.forward(&obs), &act));
+        let d = nets::to_vec(&(after - before));
+        let (good, bad) = (d[..32].iter().sum::<f32>() / 32.0, d[32..].iter().sum::<f32>() / 32.0);
+        assert!(good > 0.0 && bad < 0.0, "mean change of log π: good actions {good}, bad actions {bad}");
+    }
 
     #[test]
     fn clipped_surrogate_by_hand() {

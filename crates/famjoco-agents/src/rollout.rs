@@ -213,6 +213,54 @@ pub fn gae(rew: &[f32], values: &[f32], next_values: &[f32], end: &[bool], gamma
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::actor_critic::ActorCritic;
+    use rand::SeedableRng;
+
+    /// The shipped pendulum's base model with `episode_steps`-step episodes.
+    fn pendulum(episode_steps: usize, seed: u64) -> Env {
+        let f = famjoco_family::Family::shipped("pendulum").unwrap();
+        let m = famjoco_sim::point_model::compile_base(&f).unwrap();
+        Env::new(famjoco_sim::TaskKind::Pendulum, std::sync::Arc::new(m), 1, episode_steps, seed).unwrap()
+    }
+
+    #[test]
+    fn a_truncation_bootstraps_from_the_normalized_final_observation_not_the_reset_one() {
+        // 3-step episodes, 7 steps: truncations after steps 2 and 5, the rollout ends
+        // after step 6. Observation statistics pinned (a huge count) so normalizing is
+        // (x − 0.5) / 2.
+        let mut env = pendulum(3, 11);
+        let mut norm = ObsNorm::new(3, 10.0);
+        norm.rms = super::super::normalize::RunningMeanStd { mean: vec![0.5; 3], var: vec![4.0; 3], count: 1e15 };
+        let mut col = Collector::new(&mut env, Some(norm), None);
+        let ac = ActorCritic::new(tch::Device::Cpu, 3, env.action_space(), &[8], 0.0);
+        let mut rng = StdRng::seed_from_u64(3);
+        let r = col.collect(&mut env, &ac.host_policy(&[-2.0], &[2.0]), &ac.sampler(), 7, 0, &mut rng, &mut NoObserver).unwrap();
+        assert_eq!(r.boot.iter().map(|(t, _)| *t).collect::<Vec<_>>(), vec![2, 5, 6]);
+        // Replay the same actions in a twin environment: its raw observations after steps
+        // 3 and 6 are the final ones of the two truncated episodes.
+        let mut twin = pendulum(3, 11);
+        let mut raw = [0f32; 3];
+        twin.reset(&mut raw);
+        let mut finals = Vec::new();
+        for t in 0..6 {
+            twin.step(&r.act[t..t + 1], &mut raw);
+            if t % 3 == 2 {
+                finals.push(raw);
+                twin.reset(&mut raw);
+            }
+        }
+        for (k, (_, boot)) in r.boot.iter().take(2).enumerate() {
+            let want: Vec<f32> = finals[k].iter().map(|x| (x - 0.5) / 2.0).collect();
+            for (a, b) in boot.iter().zip(&want) {
+                assert!((a - b).abs() < 1e-5, "episode {k}: bootstrap obs {boot:?}, normalized final obs {want:?}");
+            }
+        }
+        // The next episode's first observation (what a wrong bootstrap would use) differs.
+        assert!((r.obs[3 * 3] - r.boot[0].1[0]).abs() > 1e-3);
+    }
+
+    struct NoObserver;
+    impl Observer for NoObserver {}
 
     #[test]
     fn gae_by_hand_with_a_truncation_and_a_termination() {

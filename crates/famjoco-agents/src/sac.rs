@@ -157,6 +157,18 @@ pub fn squashed_gaussian(mean: &Tensor, log_std: &Tensor, eps: &Tensor) -> (Tens
     (u.tanh(), logp)
 }
 
+/// The soft Bellman target r + γ·(1 − term)·(min(Q₁′, Q₂′) − α·log π(a′|s′)), `[B, 1]`:
+/// a terminated transition's target is its reward alone.
+pub fn soft_target(rew: &Tensor, term: &Tensor, t1: &Tensor, t2: &Tensor, logp_next: &Tensor, alpha: &Tensor, gamma: f64) -> Tensor {
+    rew + (1.0 - term) * gamma * (t1.minimum(t2) - alpha * logp_next)
+}
+
+/// The temperature loss −log α·(log π + H̄) averaged over the batch (SB3's form): its
+/// gradient raises α when the policy's entropy −log π is below the target H̄.
+pub fn temperature_loss(log_alpha: &Tensor, logp: &Tensor, target_entropy: f64) -> Tensor {
+    -(log_alpha * (logp.detach() + target_entropy)).mean(Kind::Float)
+}
+
 // ---------------------------------------------------------------- update
 
 struct Sac<'a> {
@@ -225,7 +237,7 @@ impl<'a> Sac<'a> {
         let alpha = self.log_alpha.detach().exp();
         let mut alpha_loss_v = 0.0;
         if let Some(opt) = &mut self.alpha_opt {
-            let alpha_loss = -(&self.log_alpha * (logp_pi.detach() + self.target_entropy)).mean(Kind::Float);
+            let alpha_loss = temperature_loss(&self.log_alpha, &logp_pi, self.target_entropy);
             opt.minimize(&alpha_loss, false, None);
             alpha_loss_v = finite("temperature loss", step, &alpha_loss)?;
         }
@@ -234,8 +246,7 @@ impl<'a> Sac<'a> {
         let y = tch::no_grad(|| {
             let (a2, logp2) = self.actor.sample(&b.next);
             let (t1, t2) = self.target.q(&b.next, &a2);
-            let soft = t1.minimum(&t2) - &alpha * logp2;
-            &b.rew + (1.0 - &b.term) * c.gamma * soft
+            soft_target(&b.rew, &b.term, &t1, &t2, &logp2, &alpha, c.gamma)
         });
         let (q1, q2) = self.critic.q(&b.obs, &b.act);
         let critic_loss = (q1.mse_loss(&y, tch::Reduction::Mean) + q2.mse_loss(&y, tch::Reduction::Mean)) * 0.5;
@@ -330,6 +341,32 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn soft_target_subtracts_the_entropy_term_and_stops_at_terminations() {
+        let rew = Tensor::from_slice(&[1.0f32, 2.0]).view([2, 1]);
+        let term = Tensor::from_slice(&[0.0f32, 1.0]).view([2, 1]);
+        let t1 = Tensor::from_slice(&[3.0f32, 9.0]).view([2, 1]);
+        let t2 = Tensor::from_slice(&[5.0f32, 9.0]).view([2, 1]);
+        let logp = Tensor::from_slice(&[-2.0f32, -2.0]).view([2, 1]);
+        let alpha = Tensor::from_slice(&[0.5f32]);
+        // Row 0: 1 + 0.9·(min(3, 5) − 0.5·(−2)) = 1 + 0.9·4 = 4.6; row 1 terminated: 2.
+        let y = nets::to_vec(&soft_target(&rew, &term, &t1, &t2, &logp, &alpha, 0.9));
+        assert!((y[0] - 4.6).abs() < 1e-6 && y[1] == 2.0, "{y:?}");
+    }
+
+    #[test]
+    fn the_temperature_rises_when_entropy_is_below_target_and_falls_above() {
+        for (logp, rises) in [(3.0f32, true), (-5.0, false)] {
+            // Target entropy −1 (one action dimension): entropy −log π = −3 is below it,
+            // 5 above it.
+            let log_alpha = Tensor::from_slice(&[0.0f32]).set_requires_grad(true);
+            let loss = temperature_loss(&log_alpha, &Tensor::from_slice(&[logp]).view([1, 1]), -1.0);
+            let g = Tensor::run_backward(&[loss], &[&log_alpha], false, false).pop().unwrap().double_value(&[0]);
+            // Gradient descent moves log α against the gradient.
+            assert_eq!(-g > 0.0, rises, "log π = {logp}: gradient {g}");
+        }
+    }
 
     /// The density of a = tanh(u), u ~ N(μ, σ²), by integrating the Gaussian over the
     /// preimage of [a − h, a + h] (Simpson's rule) and dividing by 2h — no change of

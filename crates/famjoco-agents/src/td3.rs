@@ -108,6 +108,12 @@ pub fn smoothed_target_action(mu_next: &Tensor, noise: &Tensor, noise_clip: f64)
     (mu_next + noise.clamp(-noise_clip, noise_clip)).clamp(-1.0, 1.0)
 }
 
+/// The clipped double-Q target r + γ·(1 − term)·min(Q₁′, Q₂′), `[B, 1]`: a terminated
+/// transition's target is its reward alone.
+pub fn clipped_double_q_target(rew: &Tensor, term: &Tensor, t1: &Tensor, t2: &Tensor, gamma: f64) -> Tensor {
+    rew + (1.0 - term) * gamma * t1.minimum(t2)
+}
+
 // ---------------------------------------------------------------- update
 
 struct Td3<'a> {
@@ -159,7 +165,7 @@ impl<'a> Td3<'a> {
             let noise = b.act.randn_like() * c.target_noise;
             let a2 = smoothed_target_action(&self.actor_target.mu(&b.next), &noise, c.noise_clip);
             let (t1, t2) = self.critic_target.q(&b.next, &a2);
-            &b.rew + (1.0 - &b.term) * c.gamma * t1.minimum(&t2)
+            clipped_double_q_target(&b.rew, &b.term, &t1, &t2, c.gamma)
         });
         let (q1, q2) = self.critic.q(&b.obs, &b.act);
         let critic_loss = q1.mse_loss(&y, tch::Reduction::Mean) + q2.mse_loss(&y, tch::Reduction::Mean);
@@ -247,6 +253,16 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn clipped_double_q_target_takes_the_smaller_critic_and_stops_at_terminations() {
+        let rew = Tensor::from_slice(&[1.0f32, 2.0]).view([2, 1]);
+        let term = Tensor::from_slice(&[0.0f32, 1.0]).view([2, 1]);
+        let t1 = Tensor::from_slice(&[3.0f32, 9.0]).view([2, 1]);
+        let t2 = Tensor::from_slice(&[5.0f32, 9.0]).view([2, 1]);
+        // Row 0: 1 + 0.5·min(3, 5) = 2.5; row 1 terminated: 2.
+        assert_eq!(nets::to_vec(&clipped_double_q_target(&rew, &term, &t1, &t2, 0.5)), vec![2.5, 2.0]);
+    }
 
     #[test]
     fn target_smoothing_clips_the_noise_then_the_action() {

@@ -272,6 +272,7 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
 mod tests {
     use super::*;
     use crate::actor_critic::gaussian_kl;
+    use crate::nets;
 
     #[test]
     fn conjugate_gradient_solves_a_known_spd_system() {
@@ -321,6 +322,66 @@ mod tests {
         let (ls0, ls1) = (Tensor::from_slice(&[0.0f32, 0.3]), Tensor::from_slice(&[1.0f32, 0.3]));
         let got = gaussian_kl(&m0, &ls0, &m1, &ls1).double_value(&[]);
         assert!((got - want / 2.0).abs() < 1e-5, "{got} vs {}", want / 2.0);
+    }
+
+    /// A linear-Gaussian policy (no hidden layer) on a small batch.
+    fn linear_gaussian(od: i64, ad: usize) -> (ActorCritic, Flat, Tensor) {
+        tch::manual_seed(5);
+        let ac = ActorCritic::new(tch::Device::Cpu, od, famjoco_sim::tasks::ActionSpace::Continuous { dim: ad }, &[], -0.3);
+        let flat = Flat(FlatParams::new(ac.policy_params()));
+        let obs = Tensor::randn([16, od], (Kind::Float, tch::Device::Cpu));
+        (ac, flat, obs)
+    }
+
+    #[test]
+    fn the_fisher_vector_product_is_the_analytic_fisher_of_a_linear_gaussian_policy() {
+        let (od, ad) = (3i64, 2usize);
+        let (ac, flat, obs) = linear_gaussian(od, ad);
+        let out = ac.pi.forward(&obs);
+        let old = tch::no_grad(|| ac.snapshot(&out));
+        let kl = ac.mean_kl(&old, &out);
+        let grad_kl = flat.grad(&kl, true);
+        let v = Tensor::randn([flat.0.numel()], (Kind::Float, tch::Device::Cpu));
+        let fv = nets::to_vec(&flat.grad(&grad_kl.dot(&v), false));
+        // Analytic: KL averaged over N samples and d dims. For the mean's weights W[k, j]
+        // and bias b[k]: F = Σ_n x̃ x̃ᵀ / (N d σ_k²) with x̃ = (x, 1); for log σ_k: 2 / d.
+        // Flat layout: W (row-major [ad, od]), b, log_std.
+        let (n, d) = (16.0f64, ad as f64);
+        let x: Vec<f32> = nets::to_vec(&obs);
+        let sigma2: Vec<f64> = nets::to_vec(&old.1.as_ref().unwrap().exp()).iter().map(|s| (*s as f64).powi(2)).collect();
+        let vv = nets::to_vec(&v);
+        let (nw, nb) = (ad * od as usize, ad);
+        let mut want = vec![0f64; vv.len()];
+        for k in 0..ad {
+            for r in 0..16 {
+                let xt: Vec<f64> = (0..od as usize).map(|j| x[r * od as usize + j] as f64).chain([1.0]).collect();
+                // (x̃ᵀ v_k) for this output's block of v.
+                let vk: Vec<f64> = (0..od as usize).map(|j| vv[k * od as usize + j] as f64).chain([vv[nw + k] as f64]).collect();
+                let dot: f64 = xt.iter().zip(&vk).map(|(a, b)| a * b).sum();
+                for j in 0..od as usize {
+                    want[k * od as usize + j] += xt[j] * dot / (n * d * sigma2[k]);
+                }
+                want[nw + k] += dot / (n * d * sigma2[k]);
+            }
+            want[nw + nb + k] = 2.0 / d * vv[nw + nb + k] as f64;
+        }
+        for (i, (a, b)) in fv.iter().zip(&want).enumerate() {
+            assert!((*a as f64 - b).abs() < 1e-4 * (1.0 + b.abs()), "component {i}: FVP {a} vs analytic {b}");
+        }
+    }
+
+    #[test]
+    fn a_full_trpo_step_lands_on_the_trust_region_boundary() {
+        // A small KL bound: the quadratic model is accurate, the line search accepts
+        // the full step (fraction 1), and the KL reached is ≈ δ (without damping: with
+        // it, the step solves (F + λI)s = g and lands inside the boundary by ½λ|s|²).
+        let (ac, flat, obs) = linear_gaussian(3, 2);
+        let act = tch::no_grad(|| ac.pi.forward(&obs) + Tensor::randn([16, 2], (Kind::Float, tch::Device::Cpu)));
+        let adv = Tensor::randn([16, 1], (Kind::Float, tch::Device::Cpu));
+        let c = Config { target_kl: 1e-4, cg_damping: 0.0, ..Config::default() };
+        let st = policy_step(&c, &ac, &flat, &obs, &act, &adv, 1).unwrap();
+        assert!(st.accepted);
+        assert!((st.kl / 1e-4 - 1.0).abs() < 0.02, "KL after the full step {} vs δ = 1e-4", st.kl);
     }
 
     #[test]

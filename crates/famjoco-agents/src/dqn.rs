@@ -1,0 +1,255 @@
+//! Deep Q-Network (Mnih et al. 2015) for discrete actions, top to bottom:
+//! hyper-parameters, the network, the update, the training loop. Follows CleanRL's
+//! `dqn.py` (its classic-control defaults, for CartPole-v1): a 120-84 ReLU Q network
+//! with PyTorch's `nn.Linear` initialization, a replay buffer, ε-greedy exploration
+//! decaying linearly from `start_e` to `end_e` over `exploration_fraction` of the
+//! budget, one gradient step (MSE TD loss) every `train_frequency` steps after
+//! `learning_starts`, and a target network refreshed every `target_network_frequency`
+//! steps (τ = 1: a hard copy). The target is r + γ·(1 − terminated)·max_a Q_target(s′, a):
+//! a time-limit truncation bootstraps (the replay keeps the true final observation).
+
+use super::buffer::{Batch, Replay};
+use super::nets::{self, finite, polyak_flat, Act, Adam, FlatParams, Mlp, MlpInit};
+use super::param::{self, ParamError};
+use super::policy::{argmax, Output, Policy};
+use super::{check_obs, AgentError, Observer, TrainSpec, Trained};
+use famjoco_sim::tasks::{ActionSpace, Env};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+use tch::nn;
+use tch::{Device, Kind, Tensor};
+
+/// DQN hyper-parameters. Defaults are CleanRL's `dqn.py` (CartPole-v1).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// Hidden layer sizes of the Q network.
+    pub hidden: Vec<i64>,
+    /// Adam learning rate.
+    pub lr: f64,
+    pub buffer_size: usize,
+    pub gamma: f64,
+    /// Target update rate at each refresh (1 = copy).
+    pub tau: f64,
+    /// The target network is refreshed every this many env-steps.
+    pub target_network_frequency: u64,
+    pub batch_size: usize,
+    /// ε at the start and at the end of its linear decay.
+    pub start_e: f64,
+    pub end_e: f64,
+    /// Fraction of the training budget over which ε decays.
+    pub exploration_fraction: f64,
+    /// No update before this many env-steps.
+    pub learning_starts: u64,
+    /// One gradient step every this many env-steps.
+    pub train_frequency: u64,
+    /// Loss scalars are reported every this many updates.
+    pub log_every: u64,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            hidden: vec![120, 84],
+            lr: 2.5e-4,
+            buffer_size: 10_000,
+            gamma: 0.99,
+            tau: 1.0,
+            target_network_frequency: 500,
+            batch_size: 128,
+            start_e: 1.0,
+            end_e: 0.05,
+            exploration_fraction: 0.5,
+            learning_starts: 10_000,
+            train_frequency: 10,
+            log_every: 100,
+        }
+    }
+}
+
+impl Config {
+    pub fn validate(&self) -> Result<(), ParamError> {
+        param::hidden(&self.hidden)?;
+        param::positive("lr", self.lr)?;
+        param::unit_interval("gamma", self.gamma)?;
+        param::unit_interval("tau", self.tau)?;
+        param::unit_interval("start_e", self.start_e)?;
+        param::unit_interval("end_e", self.end_e)?;
+        param::unit_interval("exploration_fraction", self.exploration_fraction)?;
+        param::at_least("batch_size", self.batch_size, 1)?;
+        param::at_least("buffer_size", self.buffer_size, 1)?;
+        param::at_least("target_network_frequency", self.target_network_frequency, 1)?;
+        param::at_least("train_frequency", self.train_frequency, 1)?;
+        param::at_least("log_every", self.log_every, 1)
+    }
+}
+
+/// CleanRL's `linear_schedule`: from `start` to `end` over `duration` steps, then `end`.
+pub fn epsilon(c: &Config, budget: u64, t: u64) -> f64 {
+    let duration = c.exploration_fraction * budget as f64;
+    if duration <= 0.0 {
+        return c.end_e;
+    }
+    let slope = (c.end_e - c.start_e) / duration;
+    (slope * t as f64 + c.start_e).max(c.end_e)
+}
+
+// ---------------------------------------------------------------- network
+
+/// Q(s, ·): one value per action.
+struct QNet {
+    vs: nn::VarStore,
+    net: Mlp,
+}
+
+impl QNet {
+    fn new(device: Device, od: i64, n: i64, c: &Config) -> QNet {
+        let vs = nn::VarStore::new(device);
+        let mut sizes = vec![od];
+        sizes.extend(&c.hidden);
+        sizes.push(n);
+        let net = Mlp::new(&(vs.root() / "q"), &sizes, Act::Relu, false, MlpInit::Torch);
+        QNet { vs, net }
+    }
+}
+
+/// The TD target r + γ·(1 − term)·max_a Q_target(s′, a), `[B, 1]`.
+pub fn td_target(rew: &Tensor, term: &Tensor, q_next_target: &Tensor, gamma: f64) -> Tensor {
+    let (max_next, _) = q_next_target.max_dim(1, true);
+    rew + (1.0 - term) * gamma * max_next
+}
+
+// ---------------------------------------------------------------- update
+
+struct Dqn<'a> {
+    c: &'a Config,
+    q: QNet,
+    target: QNet,
+    opt: Adam,
+    target_flat: FlatParams,
+}
+
+impl<'a> Dqn<'a> {
+    fn new(c: &'a Config, device: Device, od: i64, n: i64) -> Result<Dqn<'a>, AgentError> {
+        let q = QNet::new(device, od, n, c);
+        let mut target = QNet::new(device, od, n, c);
+        target.vs.copy(&q.vs)?;
+        nets::set_trainable(&target.vs, false);
+        let opt = Adam::new(FlatParams::new(q.net.params()), c.lr);
+        let target_flat = FlatParams::new(target.net.params());
+        Ok(Dqn { c, q, target, opt, target_flat })
+    }
+
+    /// One gradient step on a minibatch; returns (TD loss, mean Q of the taken actions).
+    fn update(&mut self, b: &Batch, step: u64) -> Result<(f64, f64), AgentError> {
+        let y = tch::no_grad(|| td_target(&b.rew, &b.term, &self.target.net.forward(&b.next), self.c.gamma));
+        let q_taken = self.q.net.forward(&b.obs).gather(1, &b.act.to_kind(Kind::Int64), false);
+        let loss = q_taken.mse_loss(&y, tch::Reduction::Mean);
+        self.opt.minimize(&loss, false, None);
+        Ok((finite("TD loss", step, &loss)?, q_taken.mean(Kind::Float).double_value(&[])))
+    }
+
+    fn greedy(&self, obs: &[f32]) -> usize {
+        let q = tch::no_grad(|| self.q.net.forward(&nets::rows(obs, obs.len(), self.q.vs.device())));
+        argmax(&nets::to_vec(&q))
+    }
+}
+
+// ---------------------------------------------------------------- training loop
+
+pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Observer) -> Result<Trained, AgentError> {
+    let ActionSpace::Discrete { n } = env.action_space() else {
+        unreachable!("train() checks the action space first");
+    };
+    let od = env.obs_dim();
+    let mut dqn = Dqn::new(c, spec.device, od as i64, n as i64)?;
+    let mut rng = StdRng::seed_from_u64(spec.seed ^ 0xd9);
+    let mut replay = Replay::new(c.buffer_size.min(spec.steps.max(1) as usize), od, 1);
+
+    let (mut obs, mut next) = (vec![0f32; od], vec![0f32; od]);
+    env.reset(&mut obs);
+    let (mut episodes, mut updates) = (0usize, 0u64);
+    for step in 0..spec.steps {
+        let a = if rng.gen::<f64>() < epsilon(c, spec.steps, step) { rng.gen_range(0..n) } else { dqn.greedy(&obs) };
+        let action = [a as f32];
+        let s = env.step(&action, &mut next);
+        check_obs(&next, step + 1)?;
+        replay.push(&obs, &action, s.reward as f32, &next, s.terminated);
+        if s.terminated || s.truncated {
+            let ep = env.episode();
+            observer.episode(step + 1, ep.ret, ep.steps);
+            episodes += 1;
+            env.reset(&mut obs);
+        } else {
+            std::mem::swap(&mut obs, &mut next);
+        }
+
+        // CleanRL counts `global_step` from 0 and trains when global_step > learning_starts.
+        if step > c.learning_starts {
+            if step.is_multiple_of(c.train_frequency) {
+                let b = replay.sample(c.batch_size, &mut rng, spec.device);
+                let (loss, q) = dqn.update(&b, step + 1)?;
+                updates += 1;
+                if updates.is_multiple_of(c.log_every) {
+                    observer.scalars(step + 1, &[("loss/td", loss), ("q_values", q), ("epsilon", epsilon(c, spec.steps, step))]);
+                }
+            }
+            if step.is_multiple_of(c.target_network_frequency) {
+                polyak_flat(&dqn.target_flat, &dqn.opt.p, c.tau);
+            }
+        }
+        observer.steps(step + 1);
+    }
+
+    let bounds = (vec![0.0; n], vec![(n - 1) as f64; n]);
+    let policy = Policy::from_export(dqn.q.net.export(), Act::Relu, Output::Argmax, &bounds.0, &bounds.1);
+    let mut state = nets::state("q", &dqn.q.vs);
+    state.extend(nets::state("q_target", &dqn.target.vs));
+    Ok(Trained { policy, state, episodes, env_steps: spec.steps, updates })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn td_target_uses_the_target_max_and_stops_at_terminations() {
+        let rew = Tensor::from_slice(&[1.0f32, 2.0]).view([2, 1]);
+        let term = Tensor::from_slice(&[0.0f32, 1.0]).view([2, 1]);
+        let q_next = Tensor::from_slice(&[3.0f32, 5.0, 7.0, -1.0]).view([2, 2]);
+        let y = nets::to_vec(&td_target(&rew, &term, &q_next, 0.9));
+        // Row 0: 1 + 0.9·max(3, 5) = 5.5; row 1 terminated: the reward alone.
+        assert_eq!(y, vec![5.5, 2.0]);
+    }
+
+    #[test]
+    fn epsilon_decays_linearly_then_holds() {
+        let c = Config::default();
+        assert_eq!(epsilon(&c, 1000, 0), 1.0);
+        assert!((epsilon(&c, 1000, 250) - 0.525).abs() < 1e-12);
+        assert!((epsilon(&c, 1000, 500) - 0.05).abs() < 1e-12);
+        assert_eq!(epsilon(&c, 1000, 900), 0.05);
+    }
+
+    #[test]
+    fn the_target_network_is_a_frozen_copy_until_refreshed() {
+        let c = Config::default();
+        let mut d = Dqn::new(&c, Device::Cpu, 4, 2).unwrap();
+        let x = Tensor::ones([1, 4], (Kind::Float, Device::Cpu));
+        let before = nets::to_vec(&d.target.net.forward(&x));
+        assert_eq!(before, nets::to_vec(&d.q.net.forward(&x)));
+        let b = Batch {
+            obs: x.repeat([8, 1]),
+            act: Tensor::zeros([8, 1], (Kind::Float, Device::Cpu)),
+            rew: Tensor::ones([8, 1], (Kind::Float, Device::Cpu)) * 10.0,
+            next: x.repeat([8, 1]),
+            term: Tensor::ones([8, 1], (Kind::Float, Device::Cpu)),
+        };
+        d.update(&b, 1).unwrap();
+        assert_eq!(nets::to_vec(&d.target.net.forward(&x)), before, "an update must not move the target");
+        assert_ne!(nets::to_vec(&d.q.net.forward(&x)), before);
+        polyak_flat(&d.target_flat, &d.opt.p, 1.0);
+        assert_eq!(nets::to_vec(&d.target.net.forward(&x)), nets::to_vec(&d.q.net.forward(&x)), "τ = 1 copies");
+    }
+}
