@@ -31,7 +31,7 @@ pub struct Config {
     pub gamma: f64,
     pub gae_lambda: f64,
     /// KL bound δ of each policy step, on the KL averaged over samples and action
-    /// dimensions (SB3-contrib's convention; see [`mean_kl`]).
+    /// dimensions (SB3-contrib's convention; see `ActorCritic::mean_kl`).
     pub target_kl: f64,
     /// Conjugate-gradient iterations and the damping added to the Fisher matrix.
     pub cg_iters: usize,
@@ -59,7 +59,7 @@ impl Default for Config {
             gamma: 0.99,
             gae_lambda: 0.95,
             target_kl: 0.01,
-            cg_iters: 10,
+            cg_iters: 15,
             cg_damping: 0.1,
             line_search_shrink: 0.8,
             line_search_max_iter: 10,
