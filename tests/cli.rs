@@ -97,6 +97,24 @@ fn points_prints_the_derived_limits_and_the_oracle_score_of_every_point() {
 }
 
 #[test]
+fn show_prints_derived_features_special_sources_and_anchor_provenance() {
+    let out = stdout(&["show", "pendulum"]);
+    assert!(out.contains("  torque_limit [N m] = 2 * max(1, mass * length^2) — control range [-v, v] of actuator `torque`"), "{out}");
+    assert!(out.contains("    source: the classic Pendulum (Gymnasium Pendulum-v1: m = 1, l = 1, g = 10)"), "{out}");
+    assert!(out.contains("    source: the importance-weighted parametric mean of the family's points (SPEC)"), "{out}");
+    assert!(out.contains("  anchors (per family):\n    baseline = the episode length (200 control steps)"), "{out}");
+    let hc = stdout(&["show", "half_cheetah"]);
+    assert!(
+        hc.contains("    low = -286.152 ± 14.5 (95 %): random policy, point 62, 2 seed(s) × 50 episodes; famjoco 0.1.0 (commit "),
+        "{hc}"
+    );
+    assert!(
+        hc.contains("    high = 2773.17 ± 3610 (95 %): ppo policy, trained 1000000 env-steps per seed, point 62, 3 seed(s) × 10 episodes"),
+        "{hc}"
+    );
+}
+
+#[test]
 fn user_family_file_works_like_a_shipped_one() {
     let f = fixture("tiny_pendulum.toml");
     let f = f.to_str().unwrap();

@@ -391,6 +391,30 @@ fn physically_invalid_contexts_are_refused_per_target() {
             "values = [0, 50]",
             "features[3] (`force_magnifier`).values: 0 is not physical: a gear must be non-zero",
         ),
+        (
+            "pendulum",
+            r#"formula = "2 * max(1, mass * length^2)""#,
+            r#"formula = "2 * max(1, mass * lenght^2)""#,
+            "derived[0] (`torque_limit`).formula = \"2 * max(1, mass * lenght^2)\": unknown name `lenght` (the family's features: mass, length, gravity)",
+        ),
+        (
+            "pendulum",
+            r#"formula = "2 * max(1, mass * length^2)""#,
+            r#"formula = "2 * (mass - 1)""#,
+            "derived[0] (`torque_limit`) at point 0 ([0.4, 0.5, 2.0]): -1.2 is not physical: a control limit must be > 0",
+        ),
+        (
+            "pendulum",
+            r#"formula = "8 * max(1, sqrt(gravity / 10 / length))""#,
+            r#"formula = "8 / (gravity - 2)""#,
+            "derived[1] (`max_speed`).formula = \"8 / (gravity - 2)\" is inf at point 0 ([0.4, 0.5, 2.0])",
+        ),
+        (
+            "pendulum5",
+            "source = { nominal =",
+            "source = { typical = \"x\", nominal =",
+            "special.source.typical: not a special point (nominal, generic, simplified)",
+        ),
     ];
     for (fam, from, to, msg) in cases {
         let p = edited(d.path(), fam, &[(from, to)]);

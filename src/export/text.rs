@@ -65,7 +65,7 @@ pub fn oracle_summary(f: &Family, o: &[OracleScore]) -> String {
         f.score.direction.word()
     );
     if unsolvable > 0 {
-        line.push_str(&format!("; {unsolvable} points are provably unsolvable (`famjoco show {}`)", f.name));
+        line.push_str(&format!("; {unsolvable} points are provably unsolvable (marked; `--csv` has an `unsolvable` column)"));
     }
     line
 }

@@ -183,9 +183,6 @@ fn fallen(s: &[f64; 4]) -> bool {
 pub struct Cartpole {
     p: CartpoleParams,
     k: [f64; 4],
-    /// The LQR cost-to-go matrix: the look-ahead's value of a leaf state.
-    cost_to_go: [[f64; 4]; 4],
-    q: [f64; 4],
     discrete: bool,
 }
 
@@ -194,55 +191,40 @@ const LOOKAHEAD: u32 = 6;
 
 impl Cartpole {
     pub fn new(p: CartpoleParams, space: ActionSpace) -> Cartpole {
-        let q = [1.0, 0.1, 10.0, 0.1];
-        let (k, cost_to_go) = lqr_gain(&p, q, 0.1);
-        Cartpole { p, k, cost_to_go, q, discrete: matches!(space, ActionSpace::Discrete { .. }) }
+        let k = lqr_gain(&p, [1.0, 0.1, 10.0, 0.1], 0.1);
+        Cartpole { p, k, discrete: matches!(space, ActionSpace::Discrete { .. }) }
     }
 
+    /// The bang-bang LQR's choice: push right when the LQR force is positive.
     fn push(&self, s: &[f64; 4]) -> bool {
         -(self.k.iter().zip(s).map(|(k, x)| k * x).sum::<f64>()) > 0.0
     }
 
-    /// (steps survived, cost) of the best action sequence from `s`: searched
-    /// exhaustively to `depth`, then the bang-bang LQR rolled on; the cost is the stage
-    /// costs sᵀQs plus the LQR cost-to-go sᵀPs of the last state (a myopic sum alone
-    /// would not see a long pole falling slowly beyond the horizon).
-    fn search(&self, s: [f64; 4], depth: u32) -> (u32, f64) {
+    /// The most steps any action sequence survives from `s`: every sequence searched to
+    /// `depth`, then the bang-bang LQR rolled on for `2·LOOKAHEAD` steps.
+    fn survival(&self, s: [f64; 4], depth: u32) -> u32 {
         if fallen(&s) {
-            return (0, 0.0);
+            return 0;
         }
-        let here: f64 = self.q.iter().zip(&s).map(|(q, x)| q * x * x).sum();
         if depth == 0 {
-            // Roll the bang-bang LQR on for a few steps: does it hold from here?
             let mut z = s;
-            let mut cost = here;
             for k in 0..2 * LOOKAHEAD {
                 z = self.p.step(z, if self.push(&z) { self.p.force } else { -self.p.force });
                 if fallen(&z) {
-                    return (k, cost);
+                    return k;
                 }
-                cost += self.q.iter().zip(&z).map(|(q, x)| q * x * x).sum::<f64>();
             }
-            let to_go: f64 = (0..4).map(|i| (0..4).map(|j| z[i] * self.cost_to_go[i][j] * z[j]).sum::<f64>()).sum();
-            return (2 * LOOKAHEAD, cost + to_go);
+            return 2 * LOOKAHEAD;
         }
-        let mut best = (0u32, f64::INFINITY);
-        for f in [self.p.force, -self.p.force] {
-            let (n, c) = self.search(self.p.step(s, f), depth - 1);
-            let cand = (n + 1, c + here);
-            if cand.0 > best.0 || (cand.0 == best.0 && cand.1 < best.1) {
-                best = cand;
-            }
-        }
-        best
+        1 + [self.p.force, -self.p.force].into_iter().map(|f| self.survival(self.p.step(s, f), depth - 1)).max().unwrap_or(0)
     }
 
     /// 1 = push right, 0 = push left (discrete); ±1 continuous.
     fn act(&self, obs: &[f32]) -> f64 {
         let s = [obs[0] as f64, obs[1] as f64, obs[2] as f64, obs[3] as f64];
         // The LQR's choice, unless the look-ahead finds that it falls sooner than the other.
-        let right = self.search(self.p.step(s, self.p.force), LOOKAHEAD - 1).0;
-        let left = self.search(self.p.step(s, -self.p.force), LOOKAHEAD - 1).0;
+        let right = self.survival(self.p.step(s, self.p.force), LOOKAHEAD - 1);
+        let left = self.survival(self.p.step(s, -self.p.force), LOOKAHEAD - 1);
         let go_right = if right == left { self.push(&s) } else { right > left };
         match (self.discrete, go_right) {
             (true, true) => 1.0,
@@ -254,9 +236,8 @@ impl Cartpole {
 }
 
 /// The discrete-time LQR gain of the linearized cart-pole (force per unit state),
-/// with state cost diag(q) and control cost r / F² (F the full push), and the
-/// cost-to-go matrix P.
-fn lqr_gain(p: &CartpoleParams, q: [f64; 4], r: f64) -> ([f64; 4], [[f64; 4]; 4]) {
+/// with state cost diag(q) and control cost r / F² (F the full push).
+fn lqr_gain(p: &CartpoleParams, q: [f64; 4], r: f64) -> [f64; 4] {
     let mt = p.cart + p.pole;
     let c = 4.0 / 3.0 - p.pole / mt;
     let l = p.half_length;
@@ -300,7 +281,7 @@ fn lqr_gain(p: &CartpoleParams, q: [f64; 4], r: f64) -> ([f64; 4], [[f64; 4]; 4]
             break;
         }
     }
-    (k, pm)
+    k
 }
 
 /// Whether no controller can keep the pole within ±12° on this point (discrete
@@ -506,7 +487,7 @@ mod tests {
     fn lqr_gain_stabilizes_the_linearized_cartpole() {
         // Closed loop under the continuous LQR force: the state decays.
         let p = CartpoleParams { cart: 1.0, pole: 0.1, half_length: 0.5, g: 9.8, force: 10.0, dt: 0.02 };
-        let (k, _) = lqr_gain(&p, [1.0, 0.1, 10.0, 0.1], 0.1);
+        let k = lqr_gain(&p, [1.0, 0.1, 10.0, 0.1], 0.1);
         let mut s = [0.1, 0.0, 0.05, 0.0];
         for _ in 0..1000 {
             let u = -(k.iter().zip(&s).map(|(k, x)| k * x).sum::<f64>());
