@@ -39,10 +39,11 @@ impl Act {
 pub enum MlpInit {
     /// tch's `Linear` default: weights Kaiming-uniform U(±√(6/fan_in)), biases
     /// U(±1/√fan_in). Not PyTorch's `nn.Linear` default (what SB3 and CleanRL use), whose
-    /// weights are U(±1/√fan_in), 2.45× narrower. Switching is measured, not assumed:
-    /// with PyTorch's, TD3 on the nominal pendulum at 15 000 steps returned −742.6,
-    /// −405.2, −125.7 for seeds 0, 1, 2 (with this init: −135 to −205), so the change
-    /// waits for a side-by-side comparison with SB3.
+    /// weights are U(±1/√fan_in), 2.45× narrower: SAC and TD3 now start from
+    /// [`MlpInit::Torch`] (`init = "tch"` keeps this one). Measured on the classic
+    /// pendulum (15 000 steps, seeds 0, 1, 2): TD3 −198.9 / −135.1 / −124.5 with PyTorch's
+    /// against −215.4 / −135.2 / −124.6 with this; SAC −197.0 / −134.4 / −117.8 against
+    /// −196.7 / −134.0 / −117.3.
     TchDefault,
     /// PyTorch's `nn.Linear` default (`kaiming_uniform_(a = √5)`): weights and biases
     /// U(±1/√fan_in). What CleanRL's and SB3's DQN networks start from.
@@ -50,6 +51,37 @@ pub enum MlpInit {
     /// Orthogonal weights with gain √2 on hidden layers and `out_gain` on the output,
     /// zero biases (SB3 / CleanRL on-policy networks).
     Orthogonal { out_gain: f64 },
+}
+
+/// The initialization a SAC or TD3 network starts from, as a hyper-parameter
+/// (`sac.init`, `td3.init`): `tch` = [`MlpInit::TchDefault`], `torch` =
+/// [`MlpInit::Torch`] (what SB3 and CleanRL start from).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LinearInit {
+    Tch,
+    Torch,
+}
+
+impl LinearInit {
+    pub fn mlp(self) -> MlpInit {
+        match self {
+            LinearInit::Tch => MlpInit::TchDefault,
+            LinearInit::Torch => MlpInit::Torch,
+        }
+    }
+    /// A single linear layer (`in_dim` → `out_dim`) with this initialization.
+    pub fn linear(self, p: nn::Path, in_dim: i64, out_dim: i64) -> nn::Linear {
+        let cfg = match self {
+            LinearInit::Tch => nn::LinearConfig::default(),
+            LinearInit::Torch => {
+                let bound = 1.0 / (in_dim as f64).sqrt();
+                let u = Init::Uniform { lo: -bound, up: bound };
+                nn::LinearConfig { ws_init: u, bs_init: Some(u), bias: true }
+            }
+        };
+        nn::linear(p, in_dim, out_dim, cfg)
+    }
 }
 
 /// A multi-layer perceptron: `sizes[0]` inputs, `sizes.last()` outputs, `act` between
@@ -114,7 +146,7 @@ impl Mlp {
 }
 
 /// Twin Q networks Q1(s, a), Q2(s, a) for SAC's and TD3's clipped double-Q: ReLU MLPs
-/// with [`MlpInit::TchDefault`] initialization, in one VarStore so a target copies and
+/// with the method's initialization, in one VarStore so a target copies and
 /// polyak-averages the pair as a whole.
 pub struct TwinQ {
     pub vs: nn::VarStore,
@@ -123,13 +155,13 @@ pub struct TwinQ {
 }
 
 impl TwinQ {
-    pub fn new(device: Device, od: i64, ad: i64, hidden: &[i64]) -> TwinQ {
+    pub fn new(device: Device, od: i64, ad: i64, hidden: &[i64], init: MlpInit) -> TwinQ {
         let vs = nn::VarStore::new(device);
         let mut sizes = vec![od + ad];
         sizes.extend(hidden);
         sizes.push(1);
-        let q1 = Mlp::new(&(vs.root() / "q1"), &sizes, Act::Relu, false, MlpInit::TchDefault);
-        let q2 = Mlp::new(&(vs.root() / "q2"), &sizes, Act::Relu, false, MlpInit::TchDefault);
+        let q1 = Mlp::new(&(vs.root() / "q1"), &sizes, Act::Relu, false, init);
+        let q2 = Mlp::new(&(vs.root() / "q2"), &sizes, Act::Relu, false, init);
         TwinQ { vs, q1, q2 }
     }
     /// Both Q values of a batch.

@@ -8,7 +8,7 @@
 //! onto the actuators' control range when stepping the environment.
 
 use super::buffer::{Batch, Replay};
-use super::nets::{self, finite, linear_params, polyak_flat, Act, Adam, FlatParams, Mlp, MlpInit, TwinQ};
+use super::nets::{self, finite, linear_params, polyak_flat, Act, Adam, FlatParams, LinearInit, Mlp, TwinQ};
 use super::param::{self, ParamError};
 use super::policy::{scale_unit, Output, Policy};
 use super::{check_obs, AgentError, Observer, TrainSpec, Trained};
@@ -51,6 +51,9 @@ pub struct Config {
     pub log_std_max: f64,
     /// Loss scalars are reported every this many updates.
     pub log_every: u64,
+    /// Network initialization: `torch` (PyTorch's `nn.Linear`, what SB3 and CleanRL
+    /// start from; the default) or `tch` (tch's default); see `nets::LinearInit`.
+    pub init: LinearInit,
 }
 
 impl Default for Config {
@@ -71,6 +74,7 @@ impl Default for Config {
             log_std_min: -20.0,
             log_std_max: 2.0,
             log_every: 1000,
+            init: LinearInit::Torch,
         }
     }
 }
@@ -109,9 +113,9 @@ impl Actor {
         sizes.extend(&c.hidden);
         let h = *c.hidden.last().unwrap();
         Actor {
-            trunk: Mlp::new(&(p / "trunk"), &sizes, Act::Relu, true, MlpInit::TchDefault),
-            mean: nn::linear(p / "mean", h, ad, Default::default()),
-            log_std: nn::linear(p / "log_std", h, ad, Default::default()),
+            trunk: Mlp::new(&(p / "trunk"), &sizes, Act::Relu, true, c.init.mlp()),
+            mean: c.init.linear(p / "mean", h, ad),
+            log_std: c.init.linear(p / "log_std", h, ad),
             log_std_min: c.log_std_min,
             log_std_max: c.log_std_max,
         }
@@ -199,8 +203,8 @@ impl<'a> Sac<'a> {
         let actor_vs = nn::VarStore::new(device);
         let actor = Actor::new(&actor_vs.root(), od, ad, c);
         let actor_opt = Adam::new(FlatParams::new(actor.params()), c.lr);
-        let critic = TwinQ::new(device, od, ad, &c.hidden);
-        let mut target = TwinQ::new(device, od, ad, &c.hidden);
+        let critic = TwinQ::new(device, od, ad, &c.hidden, c.init.mlp());
+        let mut target = TwinQ::new(device, od, ad, &c.hidden, c.init.mlp());
         target.vs.copy(&critic.vs)?;
         nets::set_trainable(&target.vs, false);
         // Same parameter order in both flat buffers, so polyak averaging is one lerp.

@@ -8,7 +8,7 @@
 //! actuators' control range when stepping the environment.
 
 use super::buffer::{Batch, Replay};
-use super::nets::{self, finite, polyak_flat, Act, Adam, FlatParams, Mlp, MlpInit, TwinQ};
+use super::nets::{self, finite, polyak_flat, Act, Adam, FlatParams, LinearInit, Mlp, TwinQ};
 use super::param::{self, ParamError};
 use super::policy::{scale_unit, Output, Policy};
 use super::{check_obs, AgentError, Observer, TrainSpec, Trained};
@@ -43,6 +43,9 @@ pub struct Config {
     pub noise_clip: f64,
     /// Loss scalars are reported every this many updates.
     pub log_every: u64,
+    /// Network initialization: `torch` (PyTorch's `nn.Linear`, what SB3 and CleanRL
+    /// start from; the default) or `tch` (tch's default); see `nets::LinearInit`.
+    pub init: LinearInit,
 }
 
 impl Default for Config {
@@ -60,6 +63,7 @@ impl Default for Config {
             target_noise: 0.2,
             noise_clip: 0.5,
             log_every: 1000,
+            init: LinearInit::Torch,
         }
     }
 }
@@ -94,7 +98,7 @@ impl Actor {
         let mut sizes = vec![od];
         sizes.extend(&c.hidden);
         sizes.push(ad);
-        let net = Mlp::new(&(vs.root() / "mu"), &sizes, Act::Relu, false, MlpInit::TchDefault);
+        let net = Mlp::new(&(vs.root() / "mu"), &sizes, Act::Relu, false, c.init.mlp());
         Actor { vs, net }
     }
     fn mu(&self, obs: &Tensor) -> Tensor {
@@ -135,8 +139,8 @@ impl<'a> Td3<'a> {
         let mut actor_target = Actor::new(device, od, ad, c);
         actor_target.vs.copy(&actor.vs)?;
         nets::set_trainable(&actor_target.vs, false);
-        let critic = TwinQ::new(device, od, ad, &c.hidden);
-        let mut critic_target = TwinQ::new(device, od, ad, &c.hidden);
+        let critic = TwinQ::new(device, od, ad, &c.hidden, c.init.mlp());
+        let mut critic_target = TwinQ::new(device, od, ad, &c.hidden, c.init.mlp());
         critic_target.vs.copy(&critic.vs)?;
         nets::set_trainable(&critic_target.vs, false);
         // Same parameter order in source and target buffers: polyak averaging is one lerp.
