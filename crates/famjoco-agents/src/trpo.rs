@@ -149,6 +149,8 @@ impl Flat {
 struct StepStats {
     improve: f64,
     kl: f64,
+    /// The KL at the full natural step (before the line search): δ to second order.
+    full_kl: f64,
     accepted: bool,
 }
 
@@ -186,6 +188,8 @@ fn policy_step(
     }
     let full = &dir * (2.0 * c.target_kl / shs).sqrt();
     let start = flat.get();
+    flat.set(&(&start + &full));
+    let full_kl = tch::no_grad(|| ac.mean_kl(&old, &ac.pi.forward(obs)).double_value(&[]));
     let found = line_search(c.target_kl, c.line_search_shrink, c.line_search_max_iter, |frac| {
         flat.set(&(&start + &full * frac));
         tch::no_grad(|| {
@@ -197,11 +201,11 @@ fn policy_step(
     match found {
         Some((frac, improve, kl)) => {
             flat.set(&(&start + &full * frac));
-            Ok(StepStats { improve, kl, accepted: true })
+            Ok(StepStats { improve, kl, full_kl, accepted: true })
         }
         None => {
             flat.set(&start);
-            Ok(StepStats { improve: 0.0, kl: 0.0, accepted: false })
+            Ok(StepStats { improve: 0.0, kl: 0.0, full_kl, accepted: false })
         }
     }
 }
@@ -258,6 +262,7 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
             ("loss/value", vf_loss_sum / vf_n.max(1.0)),
             ("surrogate_improvement", st.improve),
             ("approx_kl", st.kl),
+            ("full_step_kl", st.full_kl),
             ("step_accepted", if st.accepted { 1.0 } else { 0.0 }),
         ];
         scalars.extend(ac.mean_std().map(|s| ("std", s)));
@@ -273,6 +278,7 @@ mod tests {
     use super::*;
     use crate::actor_critic::gaussian_kl;
     use crate::nets;
+    use rand::Rng;
 
     #[test]
     fn conjugate_gradient_solves_a_known_spd_system() {
@@ -324,24 +330,37 @@ mod tests {
         assert!((got - want / 2.0).abs() < 1e-5, "{got} vs {}", want / 2.0);
     }
 
-    /// A linear-Gaussian policy (no hidden layer) on a small batch.
-    fn linear_gaussian(od: i64, ad: usize) -> (ActorCritic, Flat, Tensor) {
-        tch::manual_seed(5);
+    /// Standard-normal numbers from a seeded host generator: libtorch's global generator
+    /// is shared with the tests running in parallel, so it would not repeat.
+    fn normal(rng: &mut StdRng, shape: &[i64]) -> Tensor {
+        let n: i64 = shape.iter().product();
+        let v: Vec<f32> = (0..n).map(|_| rng.sample(rand_distr::StandardNormal)).collect();
+        Tensor::from_slice(&v).view(shape)
+    }
+
+    /// A linear-Gaussian policy (no hidden layer) with seeded weights, on a seeded batch.
+    fn linear_gaussian(od: i64, ad: usize, rng: &mut StdRng) -> (ActorCritic, Flat, Tensor) {
         let ac = ActorCritic::new(tch::Device::Cpu, od, famjoco_sim::tasks::ActionSpace::Continuous { dim: ad }, &[], -0.3);
         let flat = Flat(FlatParams::new(ac.policy_params()));
-        let obs = Tensor::randn([16, od], (Kind::Float, tch::Device::Cpu));
+        let n = flat.0.numel();
+        let w = normal(rng, &[n]) * 0.3;
+        // The log std (the last `ad` entries) at −0.3, the mean's weights random.
+        let w = Tensor::cat(&[w.narrow(0, 0, n - ad as i64), Tensor::full([ad as i64], -0.3, (Kind::Float, tch::Device::Cpu))], 0);
+        flat.set(&w);
+        let obs = normal(rng, &[16, od]);
         (ac, flat, obs)
     }
 
     #[test]
     fn the_fisher_vector_product_is_the_analytic_fisher_of_a_linear_gaussian_policy() {
         let (od, ad) = (3i64, 2usize);
-        let (ac, flat, obs) = linear_gaussian(od, ad);
+        let mut rng = StdRng::seed_from_u64(5);
+        let (ac, flat, obs) = linear_gaussian(od, ad, &mut rng);
         let out = ac.pi.forward(&obs);
         let old = tch::no_grad(|| ac.snapshot(&out));
         let kl = ac.mean_kl(&old, &out);
         let grad_kl = flat.grad(&kl, true);
-        let v = Tensor::randn([flat.0.numel()], (Kind::Float, tch::Device::Cpu));
+        let v = normal(&mut rng, &[flat.0.numel()]);
         let fv = nets::to_vec(&flat.grad(&grad_kl.dot(&v), false));
         // Analytic: KL averaged over N samples and d dims. For the mean's weights W[k, j]
         // and bias b[k]: F = Σ_n x̃ x̃ᵀ / (N d σ_k²) with x̃ = (x, 1); for log σ_k: 2 / d.
@@ -372,16 +391,18 @@ mod tests {
 
     #[test]
     fn a_full_trpo_step_lands_on_the_trust_region_boundary() {
-        // A small KL bound: the quadratic model is accurate, the line search accepts
-        // the full step (fraction 1), and the KL reached is ≈ δ (without damping: with
-        // it, the step solves (F + λI)s = g and lands inside the boundary by ½λ|s|²).
-        let (ac, flat, obs) = linear_gaussian(3, 2);
-        let act = tch::no_grad(|| ac.pi.forward(&obs) + Tensor::randn([16, 2], (Kind::Float, tch::Device::Cpu)));
-        let adv = Tensor::randn([16, 1], (Kind::Float, tch::Device::Cpu));
+        // A small KL bound: the quadratic model is accurate, so the full natural step's
+        // KL is ≈ δ (without damping: with it, the step solves (F + λI)s = g and lands
+        // inside the boundary by ½λ|s|²); the line search then accepts a fraction of it
+        // whose KL is at most δ.
+        let mut rng = StdRng::seed_from_u64(5);
+        let (ac, flat, obs) = linear_gaussian(3, 2, &mut rng);
+        let act = tch::no_grad(|| ac.pi.forward(&obs) + normal(&mut rng, &[16, 2]));
+        let adv = normal(&mut rng, &[16, 1]);
         let c = Config { target_kl: 1e-4, cg_damping: 0.0, ..Config::default() };
         let st = policy_step(&c, &ac, &flat, &obs, &act, &adv, 1).unwrap();
-        assert!(st.accepted);
-        assert!((st.kl / 1e-4 - 1.0).abs() < 0.02, "KL after the full step {} vs δ = 1e-4", st.kl);
+        assert!((st.full_kl / 1e-4 - 1.0).abs() < 0.02, "KL at the full step {} vs δ = 1e-4", st.full_kl);
+        assert!(st.accepted && st.kl <= 1e-4 && st.kl >= 0.8f64.powi(2) * 0.98e-4, "accepted KL {}", st.kl);
     }
 
     #[test]
