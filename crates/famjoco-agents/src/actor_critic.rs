@@ -64,8 +64,7 @@ impl ActorCritic {
         match self.head {
             Head::Gaussian { .. } => Policy::from_export(self.pi.export(), Act::Tanh, Output::Clipped, low, high),
             Head::Categorical { n } => {
-                // Bounds per logit: the index range (the policy file's shape check).
-                let (lo, hi) = (vec![0.0; n as usize], vec![(n - 1) as f64; n as usize]);
+                let (lo, hi) = super::policy::index_bounds(n as usize);
                 Policy::from_export(self.pi.export(), Act::Tanh, Output::Argmax, &lo, &hi)
             }
         }

@@ -221,12 +221,16 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
     // (x − μ)/√(σ² + 1e-8), within 1e-8 of the filter's (x − μ)/(σ + 1e-8).
     let w = DMatrix::from_row_slice(rows, od, &m.iter().map(|&v| v as f32).collect::<Vec<_>>());
     let (low, high, output) = match space {
-        ActionSpace::Discrete { n } => (vec![0.0; n], vec![(n - 1) as f32; n], Output::Argmax),
+        ActionSpace::Discrete { n } => {
+            let (l, h) = super::policy::index_bounds(n);
+            (l, h, Output::Argmax)
+        }
         ActionSpace::Continuous { .. } => {
             let (l, h) = env.action_bounds();
-            (l.iter().map(|&v| v as f32).collect(), h.iter().map(|&v| v as f32).collect(), Output::Clipped)
+            (l.to_vec(), h.to_vec(), Output::Clipped)
         }
     };
+    let (low, high): (Vec<f32>, Vec<f32>) = (low.iter().map(|&v| v as f32).collect(), high.iter().map(|&v| v as f32).collect());
     let mean: Vec<f32> = stats.mean.iter().map(|&v| v as f32).collect();
     let var: Vec<f32> = stats.var.iter().map(|&v| v as f32).collect();
     let policy = Policy {

@@ -202,7 +202,7 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
         observer.steps(step + 1);
     }
 
-    let bounds = (vec![0.0; n], vec![(n - 1) as f64; n]);
+    let bounds = super::policy::index_bounds(n);
     let policy = Policy::from_export(dqn.q.net.export(), Act::Relu, Output::Argmax, &bounds.0, &bounds.1);
     let mut state = nets::state("q", &dqn.q.vs);
     state.extend(nets::state("q_target", &dqn.target.vs));

@@ -194,6 +194,12 @@ impl Policy {
     }
 }
 
+/// The bounds an [`Output::Argmax`] policy carries: one pair per logit, the index
+/// range 0 … n−1 (the saved file's shape check wants as many bounds as outputs).
+pub fn index_bounds(n: usize) -> (Vec<f64>, Vec<f64>) {
+    (vec![0.0; n], vec![(n - 1) as f64; n])
+}
+
 /// Index of the largest value (the first of ties).
 pub fn argmax(v: &[f32]) -> usize {
     let mut best = 0;

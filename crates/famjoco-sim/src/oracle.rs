@@ -79,6 +79,10 @@ impl Oracle {
 /// Run `episodes` episodes of `env` under its oracle.
 pub fn run_oracle(env: &mut Env, episodes: usize) -> Result<Vec<EpisodeStats>, TaskError> {
     let mut oracle = Oracle::new(env)?;
+    Ok(run_with(env, &mut oracle, episodes))
+}
+
+fn run_with(env: &mut Env, oracle: &mut Oracle, episodes: usize) -> Vec<EpisodeStats> {
     let mut obs = vec![0.0f32; env.obs_dim()];
     let mut act = vec![0.0f32; env.act_dim()];
     let mut out = Vec::with_capacity(episodes);
@@ -94,7 +98,7 @@ pub fn run_oracle(env: &mut Env, episodes: usize) -> Result<Vec<EpisodeStats>, T
         }
         out.push(env.episode());
     }
-    Ok(out)
+    out
 }
 
 // ---------------------------------------------------------------------------------
@@ -408,9 +412,10 @@ pub fn score_point(
     seed: u64,
 ) -> Result<OracleScore, TaskError> {
     let mut env = pm.env(family, seed)?;
-    let eps = run_oracle(&mut env, episodes)?;
+    let mut oracle = Oracle::new(&env)?;
+    let eps = run_with(&mut env, &mut oracle, episodes);
     let ev = crate::evaluate::summarize(family, &eps);
-    let unsolvable = match (&Oracle::new(&env)?, env.action_space()) {
+    let unsolvable = match (&oracle, env.action_space()) {
         (Oracle::Cartpole(c), ActionSpace::Discrete { .. }) => cartpole_unsolvable(&c.p),
         _ => None,
     };
