@@ -49,6 +49,48 @@ impl Rrd {
         }
         names
     }
+    /// The blueprint's view properties of archetype `name` (`EyeControls3D`, `TimeAxis`):
+    /// per property entity, its string components `field` (e.g. `tracking_entity`).
+    fn view_property(&self, name: &str, field: &str) -> Vec<Vec<String>> {
+        let mut out = Vec::new();
+        for c in self.1.iter().filter(|c| c.entity_path().to_string().ends_with(&format!("/{name}"))) {
+            let mut vals = Vec::new();
+            if let Some(desc) = c.component_descriptors().find(|d| d.component.as_str().ends_with(field)) {
+                for s in c.iter_slices::<String>(desc.component) {
+                    vals.extend(s.iter().map(|x| x.to_string()));
+                }
+            }
+            out.push(vals);
+        }
+        out
+    }
+    /// A static bar chart's abscissa and values.
+    fn bars(&self, entity: &str) -> (Vec<i64>, Vec<f64>) {
+        use rerun::datatypes::TensorBuffer;
+        let tensor = |field: &str| {
+            let c = self.of(entity).next().unwrap_or_else(|| panic!("no {entity}"));
+            let d = c.component_descriptors().find(|d| d.component.as_str().ends_with(field)).unwrap();
+            let item = c.iter_component::<rerun::components::TensorData>(d.component).next().unwrap();
+            item[0].0.buffer.clone()
+        };
+        let ids = match tensor("abscissa") {
+            TensorBuffer::I64(v) => v.to_vec(),
+            b => panic!("{b:?}"),
+        };
+        let vals = match tensor("values") {
+            TensorBuffer::F64(v) => v.to_vec(),
+            b => panic!("{b:?}"),
+        };
+        (ids, vals)
+    }
+    /// Every scalar sample in the recording, on any timeline.
+    fn scalar_count(&self) -> usize {
+        self.0
+            .iter()
+            .filter_map(|c| c.component_descriptors().find(|d| d.component.as_str().ends_with("scalars")).map(|d| (c, d)))
+            .map(|(c, d)| c.iter_slices::<f64>(d.component).map(|s| s.len()).sum::<usize>())
+            .sum()
+    }
     fn entities(&self) -> BTreeSet<String> {
         self.0.iter().map(|c| c.entity_path().to_string().trim_start_matches('/').to_string()).collect()
     }
@@ -170,10 +212,24 @@ fn a_job_recording_holds_curves_context_and_the_moving_model() {
     }
     // The layout it opens on: the curves, the context with the score, the 3D rollout.
     let views = rrd.views();
-    for v in ["returns: training episodes, final evaluation", "losses", "statistics", "context", "final score", "final evaluation episode"]
-    {
+    for v in [
+        "returns: training episodes, final evaluation",
+        "losses",
+        "statistics",
+        "context",
+        "final score",
+        "final evaluation episode (timeline eval_frame plays it)",
+    ] {
         assert!(views.contains(v), "view `{v}` missing from the blueprint's {views:?}");
     }
+    // The 3D view's camera tracks the followed body; every plot spans its timeline.
+    assert_eq!(rrd.view_property("EyeControls3D", "tracking_entity"), vec![vec!["/world/follow".to_string()]]);
+    let axes = rrd.1.iter().filter(|c| c.entity_path().to_string().ends_with("/TimeAxis")).count();
+    assert_eq!(axes, 4, "one whole-range time axis per plot");
+    // The followed body is the pendulum's pole, whose frame is the pivot: it stays put.
+    let follow = rrd.translations("world/follow", "eval_frame");
+    assert_eq!(follow.len(), 201);
+    assert!(follow.iter().all(|(_, p)| p.iter().all(|v| v.abs() < 1e-6)), "{:?}", &follow[..3]);
     let result = rrd.text("info/result");
     assert!(result.contains(&format!("score {:.4}", r["score"].as_f64().unwrap())), "{result}");
     // One sample per training episode, per rollout, per 1 000 steps, per evaluation step.
@@ -193,6 +249,20 @@ fn a_job_recording_holds_curves_context_and_the_moving_model() {
     for (feat, v) in f.features.iter().zip(&f.points[0].context) {
         assert_eq!(ctx["context"][&feat.name].as_f64().unwrap(), *v, "{}", feat.name);
     }
+    // The run's recording overlays the job's curves under method / point / seed, and
+    // has its final score per point and the family view.
+    let run = Rrd::read(&out.join("run.rrd"));
+    assert_eq!(run.scalars("returns/ppo/p0000/s0/train", "env_step"), rrd.scalars("train/episode_return", "env_step"));
+    assert_eq!(run.scalars("returns/ppo/p0000/s0/eval", "env_step"), rrd.scalars("eval/return", "env_step"));
+    assert_eq!(run.scalars("losses/ppo/p0000/s0/policy", "env_step"), rrd.scalars("train/loss/policy", "env_step"));
+    assert_eq!(run.bars("scores/ppo"), (vec![0], vec![r["score"].as_f64().unwrap()]));
+    assert!(run.entities().contains("family/ppo/panel0/points"), "{:?}", run.entities());
+    let views = run.views();
+    assert!(
+        views.contains("ppo: returns (training episodes; final evaluation)")
+            && views.contains("ppo: final normalized score per point (x = point id)"),
+        "{views:?}"
+    );
     // Frame k of the recorded (last) evaluation episode is where mjData puts the pole
     // when the saved policy is run again from the evaluation seed.
     let policy = Policy::load(&out.join("jobs/p0000-ppo-s0/policy.safetensors")).unwrap();
@@ -256,7 +326,23 @@ fn replay_and_family_view_record_without_retraining() {
         .success()
         .stdout(predicate::str::contains("ppo: 1 points"));
     let rrd = Rrd::read(&view);
-    assert!(rrd.entities().contains("family/ppo"), "{:?}", rrd.entities());
+    assert!(rrd.entities().contains("family/ppo/panel0/points"), "{:?}", rrd.entities());
+    assert!(rrd.views().contains("ppo"), "one panel per method: {:?}", rrd.views());
+    // The replay opens on its own layout: the episode in 3D, tracked.
+    let replay = Rrd::read(&file);
+    assert!(replay.views().contains("episode"), "{:?}", replay.views());
+    assert_eq!(replay.view_property("EyeControls3D", "tracking_entity"), vec![vec!["/world/follow".to_string()]]);
+
+    // A fixed policy's episode, recorded the same way: the oracle swings the pole up.
+    let roll = dir.path().join("oracle.rrd");
+    famjoco()
+        .args(["rollout", "pendulum5", "--point", "0", "--policy", "oracle", "--episodes", "2", "--record", roll.to_str().unwrap()])
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("recording: ").and(predicate::str::contains("episode 1: return")));
+    let rrd = Rrd::read(&roll);
+    assert_eq!(rrd.translations("world/geoms/1_pole", "eval_frame").len(), 201);
+    assert!(rrd.text("info/result").contains("**oracle policy**, last of 2 episodes"), "{}", rrd.text("info/result"));
 
     let fails = |args: &[&str], msg: &str| {
         famjoco().args(args).assert().code(2).stdout("").stderr(predicate::str::contains(msg));
@@ -281,4 +367,27 @@ fn replay_and_family_view_record_without_retraining() {
         .assert()
         .code(2)
         .stderr(predicate::str::contains("--rerun spawn: no `rerun` viewer on PATH"));
+}
+
+/// Scalars are sent as columns, one chunk per series: a job's file holds at most 100
+/// bytes per logged scalar, everything else in it (poses, geometry, layout) counted
+/// against the scalars too. SAC logging its losses at every update writes thousands.
+#[test]
+fn recordings_are_compact() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("res");
+    famjoco()
+        .args(["run", "pendulum5", "--points", "0", "--methods", "sac", "--steps", "1200", "--eval-episodes", "1"])
+        .args(["--set", "sac.learning_starts=200", "--set", "sac.log_every=1", "--set", "sac.batch_size=32", "--out"])
+        .arg(&out)
+        .assert()
+        .success();
+    let file = out.join("jobs/p0000-sac-s0/recording.rrd");
+    let rrd = Rrd::read(&file);
+    let scalars = rrd.scalar_count();
+    assert!(scalars >= 5000, "{scalars} scalars");
+    let bytes = std::fs::metadata(&file).unwrap().len() as usize;
+    let per = bytes as f64 / scalars as f64;
+    eprintln!("{bytes} B for {scalars} scalars: {per:.1} B per scalar");
+    assert!(per <= 100.0, "{bytes} B for {scalars} scalars: {per:.1} B per scalar");
 }

@@ -9,8 +9,10 @@ use crate::aggregate::{charts, profile as profiles, report as headline, sensitiv
 use crate::evaluate::{run_episodes, summarize, RandomPolicy};
 use crate::export::{self, json, text};
 use crate::family::{Family, SHIPPED_FAMILIES};
-use crate::oracle::{run_oracle, score_point, OracleScore, ORACLE_EPISODES};
+use crate::oracle::{score_point, Oracle, OracleScore, ORACLE_EPISODES};
 use crate::point_model::{compile_base, compile_point, PointModel};
+use crate::recording::Recording;
+use crate::run::job::record_episode;
 use crate::Error;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -86,27 +88,65 @@ pub fn check(out: &mut Out, f: &Family) -> Result<(), Error> {
 pub fn rollout(out: &mut Out, r: &RolloutCmd) -> Result<(), Error> {
     let f = r.family.load()?;
     let p = f.point(&r.point)?.clone();
-    let mut env = compile(&f, &r.point)?.env(&f, r.seed)?;
-    let mut random = RandomPolicy::new(&env, r.seed);
-    let eps = match r.policy {
-        FixedPolicy::Zero => run_episodes(&mut env, r.episodes, |_, a| a.iter_mut().for_each(|x| *x = 0.0)),
-        FixedPolicy::Random => run_episodes(&mut env, r.episodes, |_, a| random.act(a)),
-        FixedPolicy::Oracle => run_oracle(&mut env, r.episodes)?,
+    let pm = compile(&f, &r.point)?;
+    let mut env = pm.env(&f, r.seed)?;
+    let policy = match r.policy {
+        FixedPolicy::Zero => "zero",
+        FixedPolicy::Random => "random",
+        FixedPolicy::Oracle => "oracle",
     };
+    let mut random = RandomPolicy::new(&env, r.seed);
+    let mut oracle = match r.policy {
+        FixedPolicy::Oracle => Some(Oracle::new(&env)?),
+        _ => None,
+    };
+    // Every episode starts from its own reset; the oracle's clock starts with it.
+    let mut act = |start: bool, o: &[f32], a: &mut [f32]| match (&mut oracle, r.policy) {
+        (Some(or), _) => {
+            if start {
+                or.reset();
+            }
+            or.act(o, a)
+        }
+        (None, FixedPolicy::Random) => random.act(a),
+        (None, _) => a.iter_mut().for_each(|x| *x = 0.0),
+    };
+    let mut eps = Vec::new();
+    let plain = if r.record.is_some() { r.episodes - 1 } else { r.episodes };
+    for _ in 0..plain {
+        let mut start = true;
+        eps.extend(run_episodes(&mut env, 1, |o, a| {
+            act(std::mem::take(&mut start), o, a);
+        }));
+    }
+    if let Some(file) = &r.record {
+        let mut rec = Recording::open(crate::recording::Mode::Save, file, &format!("{} point {} {policy} rollout", f.name, p.id))?;
+        rec.context(&f, &p, Some(policy), Some(r.seed));
+        rec.episode_layout();
+        let mut start = true;
+        eps.push(record_episode(&mut env, &mut rec, &pm.model, None, |o, a| act(std::mem::take(&mut start), o, a)));
+        let ev = summarize(&f, &eps);
+        rec.outcome(&format!(
+            "**{policy} policy**, last of {} episodes: return {:.4}, score {:.4}",
+            eps.len(),
+            eps[eps.len() - 1].ret,
+            ev.score
+        ));
+        rec.finish()?;
+    }
     let ev = summarize(&f, &eps);
     if r.json {
-        let policy = match r.policy {
-            FixedPolicy::Zero => "zero",
-            FixedPolicy::Random => "random",
-            FixedPolicy::Oracle => "oracle",
-        };
         let v = serde_json::json!({
             "family": f.name, "point": p.id, "context": json::context(&f, &p.context),
             "policy": policy, "seed": r.seed, "episodes": eps, "summary": ev,
         });
         json::write(out, &v)
     } else {
-        Ok(text::rollout(out, &f, &p, &eps, &ev)?)
+        text::rollout(out, &f, &p, &eps, &ev)?;
+        if let Some(file) = &r.record {
+            writeln!(out, "recording: {} (open with `rerun {}`)", file.display(), file.display())?;
+        }
+        Ok(())
     }
 }
 

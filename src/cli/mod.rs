@@ -185,6 +185,9 @@ pub struct RolloutCmd {
     seed: u64,
     #[arg(long)]
     json: bool,
+    /// Also record the last episode to this .rrd file (open with `rerun FILE`).
+    #[arg(long, value_name = "FILE")]
+    record: Option<PathBuf>,
 }
 
 #[derive(Args)]

@@ -13,8 +13,15 @@
 //! - `world/geoms/<id>_<name>`: every geom of the compiled model with its type and
 //!   size (static), and its world pose from `mjData` at every evaluation frame.
 //!
-//! A family view holds, per method, `family/<method>`: one 2-D point per point MDP at
-//! two chosen features, coloured by its score.
+//! A family view holds, per method (and per value or tertile of a third feature),
+//! `family/<method>/panel<k>`: one 2-D point per point MDP at two chosen features, with
+//! axes, coloured by its normalized score on one absolute scale with a colour bar.
+//!
+//! A run's recording (`OUT/run.rrd`, [`RunView`]) overlays every job's curves under
+//! `<method>/p<point>/s<seed>/`, the final scores per point, and the family view.
+//!
+//! Every recording carries the layout it opens on (a blueprint, see `layout`), and
+//! sends its samples as columns: one chunk per entity and timeline.
 //!
 //! Built without the `rerun` cargo feature, the only recording is none ([`off`]): jobs
 //! run with `--rerun off`, and asking for a recording is an error saying why.
@@ -84,11 +91,19 @@ pub fn viewer_on_path() -> bool {
 }
 
 #[cfg(feature = "rerun")]
+mod family_view;
+#[cfg(feature = "rerun")]
+mod layout;
+#[cfg(feature = "rerun")]
+mod run_view;
+#[cfg(feature = "rerun")]
 mod stream;
+#[cfg(feature = "rerun")]
+pub use run_view::RunView;
 #[cfg(feature = "rerun")]
 pub use stream::{quaternion, Recording};
 
 #[cfg(not(feature = "rerun"))]
 mod off;
 #[cfg(not(feature = "rerun"))]
-pub use off::Recording;
+pub use off::{Recording, RunView};

@@ -31,12 +31,29 @@ impl Recording {
     pub fn context(&self, _family: &Family, _point: &Point, _method: Option<&str>, _seed: Option<u64>) {}
     pub fn outcome(&self, _markdown: &str) {}
     pub fn job_layout(&self) {}
+    pub fn episode_layout(&self) {}
     pub fn scalar(&self, _timeline: &'static str, _t: u64, _key: &str, _v: f64) {}
     pub fn model(&mut self, _model: &Model) {}
     pub fn frame(&self, _k: u64, _data: &Data) {}
     pub fn pose(&self, _timeline: &'static str, _t: u64, _data: &Data) {}
-    pub fn family_view(&self, _family: &Family, _method: &str, _x: usize, _y: usize, _scores: &[(usize, f64)]) {}
+    pub fn family_views(&self, _family: &Family, _methods: &[(String, Vec<(usize, f64)>)], _x: usize, _y: usize) {}
     pub fn finish(self) -> Result<Option<PathBuf>, RecordingError> {
+        Ok(None)
+    }
+}
+
+/// No run recording: a run without rerun writes no `run.rrd`.
+pub struct RunView;
+
+impl RunView {
+    pub fn new(_path: &Path, _family: &Family) -> RunView {
+        RunView
+    }
+    pub fn add(&mut self, _key: &str, _method: &str, _point: usize, _seed: u64, _score: Option<f64>, _recording: Option<&Path>) {}
+    pub fn maybe_write(&mut self) -> Result<(), RecordingError> {
+        Ok(())
+    }
+    pub fn write(&mut self) -> Result<Option<PathBuf>, RecordingError> {
         Ok(None)
     }
 }

@@ -4,10 +4,10 @@ use super::{Mode, RecordingError};
 use crate::family::{Family, Point};
 use crate::mujoco::{Data, GeomType, Model, Obj};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-
-/// How long a file recording gathers rows before writing them as chunks.
-const FILE_FLUSH_TICK: std::time::Duration = std::time::Duration::from_secs(30);
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
 
 pub struct Recording {
     rec: Option<rerun::RecordingStream>,
@@ -17,13 +17,39 @@ pub struct Recording {
     geoms: Vec<String>,
     /// The plane geoms (floors), drawn as a tile that follows the body.
     planes: Vec<usize>,
+    /// The body the 3D view's camera follows (`world/follow`).
+    followed: usize,
+    /// Samples not yet sent (see [`Pending`]).
+    pending: Mutex<Pending>,
+    /// Send pending samples at least this often (a live viewer); `None` sends them once,
+    /// when the recording finishes (a file).
+    live: Option<Duration>,
 }
+
+/// Samples gathered per entity and sent as columns: one chunk per entity and timeline
+/// instead of a chunk (≈ 1 KB of metadata) per sample or per batcher tick.
+#[derive(Default)]
+struct Pending {
+    scalars: BTreeMap<Series, (Vec<i64>, Vec<f64>)>,
+    poses: BTreeMap<Series, Poses>,
+    sent: Option<Instant>,
+}
+
+/// An entity path and the timeline its samples are on.
+type Series = (String, &'static str);
+/// Times, translations and rotations (quaternions x, y, z, w).
+type Poses = (Vec<i64>, Vec<[f32; 3]>, Vec<[f32; 4]>);
+
+/// How often a live viewer gets the pending samples.
+const LIVE_FLUSH: Duration = Duration::from_secs(1);
 
 /// Half-width of the floor tile, m.
 const FLOOR_HALF: f32 = 2.0;
 /// Grid spacing of the floor tile, m; the tile moves in whole steps of it, so its lines
 /// stand still in the world while it follows the body.
 const FLOOR_STEP: f32 = 0.5;
+/// The entity the 3D view's camera tracks: the followed body's frame.
+pub const FOLLOW: &str = "world/follow";
 
 /// A floor tile: grid lines every [`FLOOR_STEP`] over ±`hx` × ±`hy`.
 fn floor_tile(hx: f32, hy: f32, color: rerun::Color) -> rerun::LineStrips3D {
@@ -42,29 +68,38 @@ fn floor_tile(hx: f32, hy: f32, color: rerun::Color) -> rerun::LineStrips3D {
 }
 
 impl Recording {
-    pub fn disabled() -> Recording {
-        Recording { rec: None, files: None, geoms: Vec::new(), planes: Vec::new() }
+    fn with(rec: Option<rerun::RecordingStream>, files: Option<(PathBuf, PathBuf)>, live: Option<Duration>) -> Recording {
+        Recording { rec, files, geoms: Vec::new(), planes: Vec::new(), followed: 0, pending: Mutex::default(), live }
     }
 
-    /// A recording named `name`; in save mode written to `path`.
+    pub fn disabled() -> Recording {
+        Recording::with(None, None, None)
+    }
+
+    /// A recording named `name`; in save mode written to `path`. Its recording id is the
+    /// file's absolute path: the same file always has the same id (a viewer that reopens
+    /// it replaces it), two files never share one (a viewer never merges two jobs).
     pub fn open(mode: Mode, path: &Path, name: &str) -> Result<Recording, RecordingError> {
-        let builder = rerun::RecordingStreamBuilder::new("famjoco").recording_name(name);
+        let id = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+        // An explicit id turns rerun's recording properties (the name) off; one writer per
+        // file, so they go back on.
+        let builder = rerun::RecordingStreamBuilder::new("famjoco")
+            .recording_id(format!("famjoco:{}", id.display()))
+            .recording_name(name)
+            .send_properties(true);
         match mode {
             Mode::Off => Ok(Recording::disabled()),
             Mode::Spawn => {
                 let rec = builder.spawn().map_err(|e| RecordingError::Spawn(e.to_string()))?;
-                Ok(Recording { rec: Some(rec), files: None, geoms: Vec::new(), planes: Vec::new() })
+                Ok(Recording::with(Some(rec), None, Some(LIVE_FLUSH)))
             }
             Mode::Save => {
-                // A file is read after the job: batch rows into large chunks (a chunk per
-                // 200 ms, the default, costs ~1 KB of metadata per scalar at training rates).
-                let builder = builder.batcher_config(rerun::log::ChunkBatcherConfig { flush_tick: FILE_FLUSH_TICK, ..Default::default() });
                 let io = |msg: String| RecordingError::Io { path: path.display().to_string(), msg };
                 let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
                 std::fs::create_dir_all(dir).map_err(|e| io(e.to_string()))?;
                 let tmp = crate::atomic::temp_path(path);
                 let rec = builder.save(&tmp).map_err(|e| io(e.to_string()))?;
-                Ok(Recording { rec: Some(rec), files: Some((tmp, path.to_path_buf())), geoms: Vec::new(), planes: Vec::new() })
+                Ok(Recording::with(Some(rec), Some((tmp, path.to_path_buf())), None))
             }
         }
     }
@@ -92,14 +127,43 @@ impl Recording {
         let _ = rec.log_static("info/context", &rerun::TextDocument::new(json.to_string()));
     }
 
-    /// One scalar sample of `key` at `t` on `timeline`.
+    /// One scalar sample of `key` at `t` on `timeline` (gathered; see [`Pending`]). A
+    /// sample carries its own timeline only: an evaluation reward no `env_step`, a loss
+    /// no `eval_frame`.
     pub fn scalar(&self, timeline: &'static str, t: u64, key: &str, v: f64) {
+        if self.rec.is_none() {
+            return;
+        }
+        let mut p = self.pending.lock().unwrap_or_else(|e| e.into_inner());
+        let s = p.scalars.entry((key.to_string(), timeline)).or_default();
+        s.0.push(t as i64);
+        s.1.push(v);
+        self.maybe_send(&mut p);
+    }
+
+    /// In a live viewer, send what is pending once [`LIVE_FLUSH`] has passed.
+    fn maybe_send(&self, p: &mut Pending) {
+        if let Some(every) = self.live {
+            if p.sent.is_none_or(|t| t.elapsed() >= every) {
+                self.send(p);
+            }
+        }
+    }
+
+    /// Send every pending sample, one chunk per entity and timeline.
+    fn send(&self, p: &mut Pending) {
+        p.sent = Some(Instant::now());
         let Some(rec) = &self.rec else { return };
-        // Times are sticky per stream: clear them, so a sample carries only its own
-        // timeline (an evaluation reward no `env_step`, a loss no `eval_frame`).
-        rec.reset_time();
-        rec.set_time_sequence(timeline, t as i64);
-        let _ = rec.log(key, &rerun::Scalars::single(v));
+        for ((key, timeline), (t, v)) in std::mem::take(&mut p.scalars) {
+            let time = rerun::log::TimeColumn::new_sequence(timeline, t);
+            let _ = rec.send_columns(key.as_str(), [time], rerun::Scalars::new(v).columns_of_unit_batches().into_iter().flatten());
+        }
+        for ((key, timeline), (t, pos, quat)) in std::mem::take(&mut p.poses) {
+            let time = rerun::log::TimeColumn::new_sequence(timeline, t);
+            let quat: Vec<rerun::Quaternion> = quat.into_iter().map(rerun::Quaternion::from_xyzw).collect();
+            let cols = rerun::Transform3D::update_fields().with_many_translation(pos).with_many_quaternion(quat).columns_of_unit_batches();
+            let _ = rec.send_columns(key.as_str(), [time], cols.into_iter().flatten());
+        }
     }
 
     /// The outcome (the final score), as `info/result` (static Markdown).
@@ -108,44 +172,66 @@ impl Recording {
         let _ = rec.log_static("info/result", &rerun::TextDocument::from_markdown(markdown));
     }
 
-    /// The layout a job's recording opens on, sent as its blueprint (active and the
-    /// default, so a layout changed on one job does not carry over to the next): the
-    /// return curves (training episodes and the final evaluation), the losses, the
-    /// algorithm's other statistics (training speed stays in the streams: its scale would
-    /// flatten them); the context and the final score, the evaluation episode in 3D and
-    /// its rewards (on the `eval_frame` timeline). The time panel follows the end of `env_step`
-    /// (the viewer opens on the finished training, not replaying it from step 0).
+    /// The layout a job's recording opens on (see [`layout`]): the return curves
+    /// (training episodes and the final evaluation), the losses, the algorithm's other
+    /// statistics (training speed stays in the streams: its scale would flatten them);
+    /// the context and the final score, the evaluation episode in 3D with the camera
+    /// following the body, and its rewards (on the `eval_frame` timeline). Every plot
+    /// spans its whole timeline; the time panel sits at the end of `env_step`.
     pub fn job_layout(&self) {
-        use rerun::blueprint::components::PlayState;
-        use rerun::blueprint::{
-            Blueprint, BlueprintActivation, Horizontal, Spatial3DView, TextDocumentView, TimePanel, TimeSeriesView, Vertical,
-        };
+        use super::layout::{horizontal, series, space3d, text, vertical};
         let Some(rec) = &self.rec else { return };
-        let curves = Vertical::new([
-            TimeSeriesView::new("returns: training episodes, final evaluation")
-                .with_contents(["/train/episode_return", "/eval/return"])
-                .into(),
-            TimeSeriesView::new("losses").with_origin("/train/loss").into(),
-            TimeSeriesView::new("statistics")
-                .with_contents(["/train/**", "- /train/loss/**", "- /train/episode_return", "- /train/steps_per_second"])
-                .into(),
+        let curves = vertical(vec![
+            series("returns: training episodes, final evaluation", "/").contents(["/train/episode_return", "/eval/return"]).node(),
+            series("losses", "/train/loss").node(),
+            series("statistics", "/train")
+                .contents(["/train/**", "- /train/loss/**", "- /train/episode_return", "- /train/steps_per_second"])
+                .node(),
         ]);
-        let point = Vertical::new([
-            Horizontal::new([
-                TextDocumentView::new("context").with_origin("/info/summary").into(),
-                TextDocumentView::new("final score").with_origin("/info/result").into(),
-            ])
-            .into(),
-            Spatial3DView::new("final evaluation episode").with_origin("/world").into(),
-            TimeSeriesView::new("evaluation reward per frame").with_origin("/eval/reward").into(),
-        ]);
-        let time = TimePanel::new().with_timeline("env_step").with_play_state(PlayState::Following);
-        let bp = Blueprint::new(Horizontal::new([curves.into(), point.into()])).with_time_panel(time);
-        let _ = bp.send(rec, BlueprintActivation { make_active: true, make_default: true });
+        let point = vertical(vec![
+            horizontal(vec![text("context", "/info/summary").node(), text("final score", "/info/result").node()]),
+            space3d("final evaluation episode (timeline eval_frame plays it)", "/world", Some(&format!("/{FOLLOW}"))).node(),
+            series("evaluation reward per frame (timeline eval_frame)", "/eval/reward").node(),
+        ])
+        .shares(&[1.0, 2.0, 1.0]);
+        let _ = super::layout::send(rec, horizontal(vec![curves, point]), "env_step");
     }
 
-    /// Every geom of the model, with its type, size and colour (static). Meshes and
-    /// height fields are drawn as small boxes at their frame (the shipped models have none).
+    /// The family view of `methods` (name, per-point normalized scores) at features
+    /// `x`, `y`, with the layout showing it (see [`super::family_view`]).
+    pub fn family_views(&self, family: &Family, methods: &[(String, Vec<(usize, f64)>)], x: usize, y: usize) {
+        let Some(rec) = &self.rec else { return };
+        let node = super::family_view::log(rec, family, methods, x, y);
+        let _ = super::layout::send(rec, node, "env_step");
+    }
+
+    /// The stream, for the views built in sibling modules.
+    pub(super) fn stream(&self) -> Option<&rerun::RecordingStream> {
+        self.rec.as_ref()
+    }
+
+    /// The layout of a recording of one episode (a replay, a rollout): the context and
+    /// the outcome, the episode in 3D with the camera following the body, and its
+    /// rewards, on the `eval_frame` timeline.
+    pub fn episode_layout(&self) {
+        use super::layout::{horizontal, series, space3d, text, vertical};
+        let Some(rec) = &self.rec else { return };
+        let root = horizontal(vec![
+            vertical(vec![
+                text("context", "/info/summary").node(),
+                text("outcome", "/info/result").node(),
+                series("reward per frame", "/eval/reward").node(),
+            ]),
+            space3d("episode", "/world", Some(&format!("/{FOLLOW}"))).node(),
+        ])
+        .shares(&[1.0, 2.0]);
+        let _ = super::layout::send(rec, root, "eval_frame");
+    }
+
+    /// Every geom of the model, with its type, size and colour (static), and the marker
+    /// of the followed body: the first body under the world (the pendulum's pivot, the
+    /// cart, the torso). Meshes and height fields are drawn as small boxes at their
+    /// frame (the shipped models have none).
     pub fn model(&mut self, model: &Model) {
         let Some(rec) = &self.rec else { return };
         let _ = rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP());
@@ -153,6 +239,8 @@ impl Recording {
         let rgba = model.geom_rgba();
         self.geoms.clear();
         self.planes.clear();
+        self.followed = model.nbody().min(2).saturating_sub(1);
+        let _ = rec.log_static(FOLLOW, &rerun::Points3D::new([[0.0f32, 0.0, 0.0]]).with_radii([0.01]));
         for g in 0..model.ngeom() {
             let name = model.name(Obj::Geom, g);
             let path = format!("world/geoms/{g}_{}", if name.is_empty() { "geom" } else { &name });
@@ -178,7 +266,7 @@ impl Recording {
                     rec.log_static(path.as_str(), &rerun::Ellipsoids3D::from_half_sizes([[s0, s1, s2]]).with_colors([color]))
                 }
                 GeomType::Box => rec.log_static(path.as_str(), &rerun::Boxes3D::from_half_sizes([[s0, s1, s2]]).with_colors([color])),
-                // A floor is drawn as a bounded tile under the body (see `frame`), not at
+                // A floor is drawn as a bounded tile under the body (see `pose`), not at
                 // its MJCF size: an 80 m slab would make the camera frame the floor and the
                 // body a speck, and a body that runs would leave any fixed tile.
                 GeomType::Plane => {
@@ -200,71 +288,45 @@ impl Recording {
         self.pose("eval_frame", k, data);
     }
 
-    /// Every geom's world pose, at `t` on `timeline`. `frame` uses `eval_frame`; a job
-    /// also logs the start pose once on `env_step` at the end of training, so the 3D
-    /// view shows the body, not geoms stacked at the origin, on the training timeline.
+    /// Every geom's world pose and the followed body's position, at `t` on `timeline`.
+    /// `frame` uses `eval_frame`; a job also logs the start pose once on `env_step` at
+    /// the end of training, so the 3D view shows the body, not geoms stacked at the
+    /// origin, on the training timeline.
     pub fn pose(&self, timeline: &'static str, t: u64, data: &Data) {
-        let Some(rec) = &self.rec else { return };
-        rec.reset_time();
-        rec.set_time_sequence(timeline, t as i64);
+        if self.rec.is_none() {
+            return;
+        }
         let (pos, mat) = (data.geom_xpos(), data.geom_xmat());
-        // Where the body is: the mean position of the geoms that are not floors.
-        let body: Vec<usize> = (0..self.geoms.len()).filter(|g| !self.planes.contains(g)).collect();
-        let centre = |k: usize| body.iter().map(|&g| pos[3 * g + k]).sum::<f64>() / body.len().max(1) as f64;
+        let body = &data.xpos()[3 * self.followed..3 * self.followed + 3];
         let snap = |v: f64| (v as f32 / FLOOR_STEP).round() * FLOOR_STEP;
+        let mut p = self.pending.lock().unwrap_or_else(|e| e.into_inner());
+        let mut push = |path: &str, xyz: [f32; 3], q: [f32; 4]| {
+            let s = p.poses.entry((path.to_string(), timeline)).or_default();
+            s.0.push(t as i64);
+            s.1.push(xyz);
+            s.2.push(q);
+        };
+        push(FOLLOW, [body[0] as f32, body[1] as f32, body[2] as f32], [0.0, 0.0, 0.0, 1.0]);
         for (g, path) in self.geoms.iter().enumerate() {
-            let mut p = [pos[3 * g] as f32, pos[3 * g + 1] as f32, pos[3 * g + 2] as f32];
+            let mut xyz = [pos[3 * g] as f32, pos[3 * g + 1] as f32, pos[3 * g + 2] as f32];
             if self.planes.contains(&g) {
                 // The tile follows the body over the plane, in whole grid steps.
-                p[0] += snap(centre(0));
-                p[1] += snap(centre(1));
+                xyz[0] += snap(body[0]);
+                xyz[1] += snap(body[1]);
             }
-            let q = quaternion(&mat[9 * g..9 * g + 9]);
-            let _ = rec.log(path.as_str(), &rerun::Transform3D::from_translation_rotation(p, rerun::Quaternion::from_xyzw(q)));
+            push(path, xyz, quaternion(&mat[9 * g..9 * g + 9]));
         }
-    }
-
-    /// The family view of one method: one 2-D point per point MDP at features
-    /// (`x`, `y`), coloured from red (worst) to green (best) by its normalized score.
-    pub fn family_view(&self, family: &Family, method: &str, x: usize, y: usize, scores: &[(usize, f64)]) {
-        let Some(rec) = &self.rec else { return };
-        let higher = family.score.direction == crate::family::Direction::Higher;
-        let finite: Vec<f64> = scores.iter().map(|s| s.1).filter(|v| v.is_finite()).collect();
-        let (lo, hi) = finite.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-        let mut positions = Vec::new();
-        let mut colors = Vec::new();
-        let mut labels = Vec::new();
-        for &(id, s) in scores {
-            let c = &family.points[id].context;
-            positions.push([c[x] as f32, c[y] as f32]);
-            let t = if hi > lo { (s - lo) / (hi - lo) } else { 1.0 };
-            let good = if higher { t } else { 1.0 - t };
-            colors.push(if s.is_finite() {
-                rerun::Color::from_rgb((255.0 * (1.0 - good)) as u8, (200.0 * good) as u8, 60)
-            } else {
-                rerun::Color::from_rgb(128, 128, 128)
-            });
-            labels.push(format!("{id}: {s:.3}"));
-        }
-        let _ = rec.log_static(
-            format!("family/{method}").as_str(),
-            &rerun::Points2D::new(positions).with_colors(colors).with_labels(labels).with_radii([0.05]),
-        );
-        let _ = rec.log_static(
-            format!("family/{method}/axes").as_str(),
-            &rerun::TextDocument::new(format!(
-                "x = {} ({}), y = {} ({}); colour: {} from red (worst) to green (best)",
-                family.features[x].name, family.features[x].unit, family.features[y].name, family.features[y].unit, family.score.metric
-            )),
-        );
+        self.maybe_send(&mut p);
     }
 
     /// Flush and, in save mode, move the file into place.
     pub fn finish(self) -> Result<Option<PathBuf>, RecordingError> {
-        let Some(rec) = self.rec else { return Ok(None) };
+        let Some(rec) = &self.rec else { return Ok(None) };
+        self.send(&mut self.pending.lock().unwrap_or_else(|e| e.into_inner()));
         let flushed = rec.flush_blocking();
+        let Recording { rec, files, .. } = self;
         drop(rec);
-        match self.files {
+        match files {
             None => Ok(None),
             Some((tmp, path)) => {
                 let io = |msg: String| RecordingError::Io { path: path.display().to_string(), msg };
@@ -286,6 +348,46 @@ pub fn quaternion(xmat: &[f64]) -> [f32; 4] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// What a 1M-step SAC job on half_cheetah logs — 1 000 training episodes, five
+    /// statistics every 1 000 updates, steps/s every 1 000 steps, the final evaluation
+    /// with its 1 000 frames of every geom — fits in 1.5 MB, with the layout, the
+    /// context and the model.
+    #[test]
+    fn a_million_step_sac_recording_fits_in_1_5_mb() {
+        let family = Family::shipped("half_cheetah").unwrap();
+        let base = crate::point_model::compile_base(&family).unwrap();
+        let pm = crate::point_model::compile_point(&family, &base, &family.points[0]).unwrap();
+        let mut env = pm.env(&family, 0).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("recording.rrd");
+        let mut rec = Recording::open(Mode::Save, &path, "size").unwrap();
+        rec.context(&family, &family.points[0], Some("sac"), Some(0));
+        rec.job_layout();
+        let mut scalars = 0u64;
+        for step in (1000..=1_000_000u64).step_by(1000) {
+            rec.scalar("env_step", step, "train/episode_return", step as f64 * 1e-3);
+            for k in ["loss/critic", "loss/actor", "loss/alpha", "alpha", "entropy"] {
+                rec.scalar("env_step", step, &format!("train/{k}"), (step as f64).sqrt());
+            }
+            rec.scalar("env_step", step, "train/steps_per_second", 110.0);
+            scalars += 7;
+        }
+        let mut eps = vec![0f32; env.act_dim()];
+        let ep = crate::run::job::record_episode(&mut env, &mut rec, &pm.model, Some(1_000_000), |_, a| {
+            a.copy_from_slice(&eps);
+            eps.iter_mut().for_each(|x| *x = -*x + 0.1);
+        });
+        scalars += ep.steps as u64;
+        for k in ["eval/return", "eval/score", "eval/score_raw"] {
+            rec.scalar("env_step", 1_000_000, k, ep.ret);
+        }
+        rec.outcome("final evaluation");
+        rec.finish().unwrap();
+        let bytes = std::fs::metadata(&path).unwrap().len();
+        eprintln!("1M-step SAC half_cheetah recording: {bytes} B ({scalars} scalars, 1 001 frames × {} geoms)", pm.model.ngeom());
+        assert!(bytes <= 1_500_000, "{bytes} B");
+    }
 
     #[test]
     fn quaternion_of_a_quarter_turn_about_z() {

@@ -34,20 +34,31 @@ pub enum Ended {
 pub trait Executor {
     /// Where the jobs run, for the run's opening line (`on 2 worker(s)`).
     fn describe(&self, jobs: usize) -> String;
-    fn execute(&self, dir: &ResultsDir, jobs: Vec<JobSpec>, progress: &Progress) -> Result<Vec<(JobSpec, Ended)>, Error>;
+    fn execute(&self, dir: &ResultsDir, jobs: Vec<JobSpec>, progress: &Progress<'_>) -> Result<Vec<(JobSpec, Ended)>, Error>;
 }
 
+/// Told about every job that ends (on the executor's threads), e.g. to update the
+/// run's recording.
+pub type Listener<'a> = Box<dyn Fn(&JobSpec, &Ended) + Send + Sync + 'a>;
+
 /// The run's progress bar over all env-steps to do, with the jobs finished so far.
-pub struct Progress {
+pub struct Progress<'a> {
     bar: ProgressBar,
     total: usize,
     finished: AtomicU64,
     started: Instant,
+    listener: Option<Listener<'a>>,
 }
 
-impl Progress {
+impl<'a> Progress<'a> {
+    /// Call `f` for every job that ends.
+    pub fn with_listener(mut self, f: Listener<'a>) -> Progress<'a> {
+        self.listener = Some(f);
+        self
+    }
+
     /// `todo` jobs of `steps` env-steps each; `already` of `total` jobs were finished.
-    pub fn new(todo: usize, steps: u64, total: usize, already: usize) -> Progress {
+    pub fn new(todo: usize, steps: u64, total: usize, already: usize) -> Progress<'a> {
         let bar = ProgressBar::new(todo as u64 * steps);
         bar.set_style(
             indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {human_pos}/{human_len} env-steps ({per_sec}, ETA {eta})")
@@ -55,13 +66,17 @@ impl Progress {
                 .progress_chars("=> "),
         );
         bar.set_message(format!("jobs {already}/{total}"));
-        Progress { bar, total, finished: AtomicU64::new(already as u64), started: Instant::now() }
+        Progress { bar, total, finished: AtomicU64::new(already as u64), started: Instant::now(), listener: None }
     }
     pub fn steps(&self, n: u64) {
         self.bar.inc(n);
     }
-    /// A job ended: count it and print one line above the bar.
-    pub fn ended(&self, key: &str, ended: &Ended) {
+    /// A job ended: count it, print one line above the bar, tell the listener.
+    pub fn ended(&self, spec: &JobSpec, ended: &Ended) {
+        let key = spec.key();
+        if let Some(f) = &self.listener {
+            f(spec, ended);
+        }
         let k = self.finished.fetch_add(1, Ordering::SeqCst) + 1;
         self.bar.set_message(format!("jobs {k}/{}", self.total));
         let line = match ended {
@@ -87,7 +102,7 @@ impl Executor for Local {
         format!("on {} worker(s)", self.workers.min(jobs))
     }
 
-    fn execute(&self, dir: &ResultsDir, jobs: Vec<JobSpec>, progress: &Progress) -> Result<Vec<(JobSpec, Ended)>, Error> {
+    fn execute(&self, dir: &ResultsDir, jobs: Vec<JobSpec>, progress: &Progress<'_>) -> Result<Vec<(JobSpec, Ended)>, Error> {
         if jobs.is_empty() {
             return Ok(Vec::new());
         }
@@ -100,7 +115,7 @@ impl Executor for Local {
                 s.spawn(|| loop {
                     let Some(spec) = queue.lock().unwrap().pop_front() else { break };
                     let ended = run_process(&exe, dir.layout(), &spec, progress);
-                    progress.ended(&spec.key(), &ended);
+                    progress.ended(&spec, &ended);
                     results.lock().unwrap().push((spec, ended));
                 });
             }
@@ -111,7 +126,7 @@ impl Executor for Local {
 
 /// One job process: progress from its stdout (`progress STEPS` lines), its stderr kept
 /// in the job's log, its record read back when it exits.
-fn run_process(exe: &Path, layout: &Layout, spec: &JobSpec, progress: &Progress) -> Ended {
+fn run_process(exe: &Path, layout: &Layout, spec: &JobSpec, progress: &Progress<'_>) -> Ended {
     let key = spec.key();
     let _ = std::fs::remove_file(&spec.record); // only reached for unfinished or retried jobs
     let spawned = Command::new(exe)

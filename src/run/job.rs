@@ -62,8 +62,8 @@ impl Observer for JobObserver<'_> {
 }
 
 /// Run `k` deterministic evaluation episodes; the last one is recorded frame by frame
-/// (frame 0 is the state after the reset, frame t the state after t control steps), and
-/// its start pose also at `trained` on `env_step` (the end of training).
+/// (see [`record_episode`]), its start pose also at `trained` on `env_step` (the end of
+/// training).
 pub fn evaluate_recorded(
     env: &mut Env,
     k: usize,
@@ -73,16 +73,32 @@ pub fn evaluate_recorded(
     trained: u64,
 ) -> Vec<crate::tasks::EpisodeStats> {
     let mut eps = run_episodes(env, k.saturating_sub(1), |o, a| policy.act(o, a));
+    eps.push(record_episode(env, rec, model, Some(trained), |o, a| policy.act(o, a)));
+    eps
+}
+
+/// One episode from a reset, recorded: frame 0 is the state after the reset (with its
+/// forward kinematics), frame t the state after t control steps, each frame's reward on
+/// `eval_frame`; with `trained`, the start pose also at that `env_step`.
+pub fn record_episode(
+    env: &mut Env,
+    rec: &mut Recording,
+    model: &crate::mujoco::Model,
+    trained: Option<u64>,
+    mut act: impl FnMut(&[f32], &mut [f32]),
+) -> crate::tasks::EpisodeStats {
     rec.model(model);
     let mut obs = vec![0f32; env.obs_dim()];
-    let mut act = vec![0f32; env.act_dim()];
+    let mut a = vec![0f32; env.act_dim()];
     env.reset(&mut obs);
     rec.frame(0, env.data());
-    rec.pose("env_step", trained, env.data());
+    if let Some(t) = trained {
+        rec.pose("env_step", t, env.data());
+    }
     let mut t = 0u64;
     loop {
-        policy.act(&obs, &mut act);
-        let s = env.step(&act, &mut obs);
+        act(&obs, &mut a);
+        let s = env.step(&a, &mut obs);
         t += 1;
         rec.frame(t, env.data());
         rec.scalar("eval_frame", t, "eval/reward", s.reward);
@@ -90,8 +106,7 @@ pub fn evaluate_recorded(
             break;
         }
     }
-    eps.push(env.episode());
-    eps
+    env.episode()
 }
 
 pub fn hyper_from(method: Method, v: &serde_json::Value) -> Result<Hyper, serde_json::Error> {

@@ -22,6 +22,7 @@ pub use plan::{Plan, Points, RunArgs};
 pub use results_dir::ResultsDir;
 
 use crate::agents::Method;
+use crate::recording::RunView;
 use crate::Error;
 use record::{JobRecord, JobSpec, Settings};
 
@@ -93,9 +94,35 @@ pub fn run(a: &RunArgs, executor: &dyn Executor) -> Result<Outcome, Error> {
             a.out.display()
         );
     }
-    let progress = Progress::new(todo.len(), plan.steps(), plan.total(), records.len());
+    // The run's recording: the finished jobs now, each job as it ends, rewritten as
+    // they do (a view of the records: failing to write it does not fail the run).
+    let view = (plan.rerun != crate::recording::Mode::Off).then(|| {
+        let mut v = RunView::new(&dir.layout().run_recording(), &plan.family);
+        for r in &records {
+            add_to_view(&mut v, dir.layout(), r);
+        }
+        std::sync::Mutex::new(v)
+    });
+    let mut progress = Progress::new(todo.len(), plan.steps(), plan.total(), records.len());
+    if let Some(v) = &view {
+        progress = progress.with_listener(Box::new(|_, ended| {
+            if let Ended::Record(r) = ended {
+                let mut v = v.lock().unwrap_or_else(|e| e.into_inner());
+                add_to_view(&mut v, dir.layout(), r);
+                if let Err(e) = v.maybe_write() {
+                    eprintln!("famjoco run: warning: {e}");
+                }
+            }
+        }));
+    }
     let ended = executor.execute(&dir, todo, &progress);
     progress.finish();
+    drop(progress);
+    if let Some(v) = view {
+        if let Err(e) = v.into_inner().unwrap_or_else(|e| e.into_inner()).write() {
+            eprintln!("famjoco run: warning: {e}");
+        }
+    }
     for (spec, end) in ended? {
         let key = spec.key();
         let record = match end {
@@ -118,6 +145,12 @@ pub fn run(a: &RunArgs, executor: &dyn Executor) -> Result<Outcome, Error> {
     records.sort_by_key(|r| (r.point, r.method, r.seed));
     let weights = plan.selection.map(|s| s.weights);
     Ok(Outcome { records, points: plan.points, methods: plan.methods, weights, failed, unfinished })
+}
+
+/// Add a finished job to the run's recording.
+fn add_to_view(v: &mut RunView, layout: &crate::aggregate::results::Layout, r: &JobRecord) {
+    let recording = r.recording.as_ref().map(|p| layout.root().join(p));
+    v.add(&r.key(), r.method.name(), r.point, r.seed, r.score, recording.as_deref().filter(|p| p.is_file()));
 }
 
 /// Split the plan's jobs into the finished (their records) and those to run (their

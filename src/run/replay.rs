@@ -55,11 +55,19 @@ pub fn replay(results: &Path, point: &str, method: Method, seed: u64, episodes: 
     }
     let mut rec = Recording::open(Mode::Save, out, &format!("{} {key} replay", family.name))?;
     rec.context(&family, &p, Some(method.name()), Some(seed));
+    rec.episode_layout();
     let eps = evaluate_recorded(&mut env, episodes.unwrap_or(r.settings.eval_episodes), &policy, &mut rec, &pm.model, r.settings.steps);
     let ev = summarize(&family, &eps);
     // Where the job's own recording has them: at the end of training.
     rec.scalar("env_step", r.settings.steps, "eval/return", ev.mean_return);
     rec.scalar("env_step", r.settings.steps, "eval/score", ev.score);
+    rec.outcome(&format!(
+        "**replay** of {key}'s saved policy, {} episodes from its evaluation seed: mean return {:.4}, score {:.4} (the job recorded {})",
+        eps.len(),
+        ev.mean_return,
+        ev.score,
+        r.score.map_or("no score".into(), |s| format!("{s:.4}"))
+    ));
     rec.finish()?;
     Ok(Replayed { key, returns: eps.iter().map(|e| e.ret).collect(), score: ev.score, recorded_score: r.score })
 }
@@ -129,12 +137,9 @@ pub fn family_view(results: &Path, x: &str, y: &str, out: &Path) -> Result<BTree
         return Err(Error::Usage(format!("{}: no finished (status ok) records", results.display())));
     }
     let rec = Recording::open(Mode::Save, out, &format!("{} family view", family.name))?;
-    let mut by_method = BTreeMap::new();
-    for (m, pts) in sums {
-        let scores: Vec<(usize, f64)> = pts.into_iter().map(|(p, (s, n))| (p, s / n as f64)).collect();
-        rec.family_view(&family, &m, xi, yi, &scores);
-        by_method.insert(m, scores);
-    }
+    let by_method: BTreeMap<String, Vec<(usize, f64)>> =
+        sums.into_iter().map(|(m, pts)| (m, pts.into_iter().map(|(p, (s, n))| (p, s / n as f64)).collect())).collect();
+    rec.family_views(&family, &by_method.clone().into_iter().collect::<Vec<_>>(), xi, yi);
     rec.finish()?;
     Ok(by_method)
 }

@@ -115,6 +115,10 @@ impl Layout {
     pub fn job_state(&self, key: &str) -> PathBuf {
         self.job_dir(key).join("state.safetensors")
     }
+    /// The run's recording: every job's curves and the family view in one file.
+    pub fn run_recording(&self) -> PathBuf {
+        self.root.join("run.rrd")
+    }
     pub fn job_recording(&self, key: &str) -> PathBuf {
         self.job_dir(key).join("recording.rrd")
     }

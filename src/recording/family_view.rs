@@ -1,0 +1,281 @@
+//! The family view: per method, every point MDP placed at two chosen features and
+//! coloured by its normalized score on one absolute scale.
+//!
+//! One 2-D panel per method and, when the family has a third feature, per value (or
+//! tertile) of it; further features are in each point's label. Both features are
+//! scaled to the panel (a 1:1 aspect would squash a feature of small range), y points
+//! up (log-scale features on log axes), and every panel has axes with ticks and the
+//! features' names and units. One colour bar under the panels: normalized score 0 (the
+//! family's low anchor) to 1 (its high anchor), the same for every method, so colours
+//! compare across panels. A point's label (method, id, score, other features) shows on
+//! hover.
+
+use super::layout::{grid, space2d, vertical, Node};
+use crate::family::{Direction, Family};
+
+/// Panel width and height in view units (the x feature spans the width).
+const W: f32 = 1.6;
+const H: f32 = 1.0;
+
+/// A colour for normalized score `s` (0 worst … 1 best, clamped), on a perceptually
+/// ordered ramp (viridis' ends and middle); grey where there is no score.
+pub fn score_color(s: f64) -> rerun::Color {
+    if !s.is_finite() {
+        return rerun::Color::from_rgb(140, 140, 140);
+    }
+    const STOPS: [[f32; 3]; 5] = [[68.0, 1.0, 84.0], [59.0, 82.0, 139.0], [33.0, 145.0, 140.0], [94.0, 201.0, 98.0], [253.0, 231.0, 37.0]];
+    let t = s.clamp(0.0, 1.0) as f32 * (STOPS.len() - 1) as f32;
+    let i = (t.floor() as usize).min(STOPS.len() - 2);
+    let f = t - i as f32;
+    let c = |k: usize| (STOPS[i][k] + f * (STOPS[i + 1][k] - STOPS[i][k])).round() as u8;
+    rerun::Color::from_rgb(c(0), c(1), c(2))
+}
+
+/// Where points go in panels: by the third feature's value when it takes at most four
+/// values, else by its tertile. Returns each panel's title and its points' ids.
+fn panels(family: &Family, x: usize, y: usize, ids: &[usize]) -> Vec<(String, Vec<usize>)> {
+    let Some(z) = (0..family.features.len()).find(|&i| i != x && i != y) else {
+        return vec![(String::new(), ids.to_vec())];
+    };
+    let f = &family.features[z];
+    let val = |id: usize| family.points[id].context[z];
+    let mut values: Vec<f64> = ids.iter().map(|&id| val(id)).collect();
+    values.sort_by(f64::total_cmp);
+    values.dedup();
+    let bins: Vec<(f64, f64)> = if values.len() <= 4 {
+        values.iter().map(|&v| (v, v)).collect()
+    } else {
+        let q = |p: f64| values[((values.len() - 1) as f64 * p).round() as usize];
+        vec![(q(0.0), q(1.0 / 3.0)), (q(1.0 / 3.0), q(2.0 / 3.0)), (q(2.0 / 3.0), q(1.0))]
+    };
+    let last = bins.len() - 1;
+    bins.iter()
+        .enumerate()
+        .map(|(b, &(lo, hi))| {
+            let inside = |v: f64| {
+                if lo == hi {
+                    v == lo
+                } else if b == last {
+                    v >= lo && v <= hi
+                } else {
+                    v >= lo && v < hi
+                }
+            };
+            let unit = if f.unit == "1" { "" } else { f.unit.as_str() };
+            let title = if lo == hi { format!("{} = {lo} {unit}", f.name) } else { format!("{} {lo:.3}–{hi:.3} {unit}", f.name) };
+            let title = title.trim_end().to_string();
+            (title, ids.iter().copied().filter(|&id| inside(val(id))).collect())
+        })
+        .collect()
+}
+
+/// An axis: a feature's name, unit and range, on a log scale when the family says so.
+struct Axis<'a> {
+    name: &'a str,
+    unit: &'a str,
+    lo: f64,
+    hi: f64,
+    log: bool,
+}
+
+impl Axis<'_> {
+    /// Where `v` falls, 0 at `lo` to 1 at `hi`.
+    fn at(&self, v: f64) -> f32 {
+        let u = |v: f64| if self.log { v.ln() } else { v };
+        ((u(v) - u(self.lo)) / (u(self.hi) - u(self.lo))) as f32
+    }
+    fn ticks(&self) -> Vec<f64> {
+        if !self.log {
+            return ticks(self.lo, self.hi);
+        }
+        // 1, 2, 5 × 10^k inside the range; only the decades if that is too many.
+        let (a, b) = (self.lo.log10().floor() as i32, self.hi.log10().ceil() as i32);
+        let inside = |v: &f64| *v >= self.lo * (1.0 - 1e-9) && *v <= self.hi * (1.0 + 1e-9);
+        let all: Vec<f64> = (a..=b).flat_map(|k| [1.0, 2.0, 5.0].map(|m| m * 10f64.powi(k))).filter(inside).collect();
+        if all.len() <= 6 {
+            all
+        } else {
+            (a..=b).map(|k| 10f64.powi(k)).filter(inside).collect()
+        }
+    }
+    fn title(&self) -> String {
+        let scale = if self.log { ", log scale" } else { "" };
+        if self.unit == "1" || self.unit.is_empty() {
+            format!("{}{scale}", self.name)
+        } else {
+            format!("{} ({}){scale}", self.name, self.unit)
+        }
+    }
+}
+
+/// A tick label: the value with no more digits than it needs.
+fn short(v: f64) -> String {
+    let s = format!("{v:.6}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" {
+        "0".into()
+    } else {
+        s.into()
+    }
+}
+
+/// Round tick positions covering [lo, hi]: about four, at 1, 2 or 5 × 10^k.
+fn ticks(lo: f64, hi: f64) -> Vec<f64> {
+    if hi <= lo {
+        return vec![lo];
+    }
+    let raw = (hi - lo) / 4.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(10.0 * mag);
+    let first = (lo / step).ceil() as i64;
+    let last = (hi / step).floor() as i64;
+    (first..=last).map(|k| k as f64 * step).collect()
+}
+
+/// Log the family view of `methods` (name, per-point normalized scores) under
+/// `family/` and return the layout showing it: rows of panels, one row per method.
+pub fn log(rec: &rerun::RecordingStream, family: &Family, methods: &[(String, Vec<(usize, f64)>)], x: usize, y: usize) -> Node {
+    let (fx, fy) = (&family.features[x], &family.features[y]);
+    let all: Vec<usize> = family.points.iter().map(|p| p.id).collect();
+    let range = |i: usize| {
+        let v = family.points.iter().map(|p| p.context[i]);
+        let (lo, hi) = v.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), c| (a.min(c), b.max(c)));
+        if hi > lo {
+            (lo, hi)
+        } else {
+            (lo - 0.5, hi + 0.5)
+        }
+    };
+    let ((x0, x1), (y0, y1)) = (range(x), range(y));
+    let ax = Axis { name: &fx.name, unit: &fx.unit, lo: x0, hi: x1, log: fx.log_scale };
+    let ay = Axis { name: &fy.name, unit: &fy.unit, lo: y0, hi: y1, log: fy.log_scale };
+    // View coordinates: x right, y down in rerun's 2-D view, so y is negated (up).
+    let px = |v: f64| ax.at(v) * W;
+    let py = |v: f64| -(ay.at(v) * H);
+    let higher = family.score.direction == Direction::Higher;
+    let mut views = Vec::new();
+    let columns = panels(family, x, y, &all).len() as u32;
+    for (method, scores) in methods {
+        let ids: Vec<usize> = scores.iter().map(|s| s.0).collect();
+        for (k, (title, members)) in panels(family, x, y, &ids).into_iter().enumerate() {
+            let base = format!("family/{method}/panel{k}");
+            let (mut pos, mut col, mut lab) = (Vec::new(), Vec::new(), Vec::new());
+            for &(id, s) in scores.iter().filter(|s| members.contains(&s.0)) {
+                let c = &family.points[id].context;
+                pos.push([px(c[x]), py(c[y])]);
+                col.push(score_color(s));
+                let rest: Vec<String> =
+                    (0..c.len()).filter(|&i| i != x && i != y).map(|i| format!("{} {}", family.features[i].name, c[i])).collect();
+                let rest = if rest.is_empty() { String::new() } else { format!(" ({})", rest.join(", ")) };
+                lab.push(format!("{method} p{id}: {s:.3}{rest}"));
+            }
+            // Labels on hover only: drawn, a dozen of them hide the points.
+            let _ = rec.log_static(
+                format!("{base}/points"),
+                &rerun::Points2D::new(pos).with_colors(col).with_labels(lab).with_show_labels(false).with_radii([-7.0]),
+            );
+            log_axes(rec, &base, &ax, &ay);
+            let name = if title.is_empty() { method.clone() } else { format!("{method} — {title}") };
+            views.push(space2d(&name, &format!("/{base}")).node());
+        }
+    }
+    log_colour_bar(rec, "family/legend", higher);
+    vertical(vec![
+        grid(views, columns.max(1)),
+        space2d("colour: normalized score, the same scale for every panel", "/family/legend").node(),
+    ])
+    .shares(&[8.0, 1.5])
+}
+
+/// Axes along the panel's left and bottom edges, ticks at round values with their
+/// labels, and the features' names and units.
+fn log_axes(rec: &rerun::RecordingStream, base: &str, x: &Axis<'_>, y: &Axis<'_>) {
+    let grey = rerun::Color::from_rgb(170, 170, 170);
+    // The axes run a little past the range, so points on its edges are not cut off.
+    let (mut strips, mut at, mut labels) =
+        (vec![vec![[0.0, 0.0], [W + 0.06, 0.0]], vec![[0.0, 0.0], [0.0, -H - 0.06]]], Vec::new(), Vec::new());
+    let t = 0.02;
+    for v in x.ticks() {
+        let p = x.at(v) * W;
+        strips.push(vec![[p, 0.0], [p, t]]);
+        at.push([p, 0.07]);
+        labels.push(short(v));
+    }
+    for v in y.ticks() {
+        let p = -(y.at(v) * H);
+        strips.push(vec![[0.0, p], [-t, p]]);
+        at.push([-0.1, p]);
+        labels.push(short(v));
+    }
+    at.push([W / 2.0, 0.17]);
+    labels.push(format!("{} →", x.title()));
+    at.push([0.15, -H - 0.17]);
+    labels.push(format!("↑ {}", y.title()));
+    let _ = rec.log_static(format!("{base}/axes"), &rerun::LineStrips2D::new(strips).with_colors([grey]).with_radii([0.003]));
+    let _ = rec.log_static(
+        format!("{base}/ticks"),
+        &rerun::Points2D::new(at).with_labels(labels).with_radii([0.001]).with_colors([grey]).with_show_labels(true),
+    );
+}
+
+/// The colour bar: normalized score 0 to 1 left to right, labelled.
+fn log_colour_bar(rec: &rerun::RecordingStream, base: &str, higher: bool) {
+    let n = 20usize;
+    let (w, h) = (W * 2.0 / n as f32, 0.06);
+    let centres: Vec<[f32; 2]> = (0..n).map(|i| [(i as f32 + 0.5) * w, 0.0]).collect();
+    let colours: Vec<rerun::Color> = (0..n).map(|i| score_color((i as f64 + 0.5) / n as f64)).collect();
+    // Thick line segments: rerun draws 2-D boxes as outlines only.
+    let segments: Vec<Vec<[f32; 2]>> = centres.iter().map(|c| vec![[c[0] - w / 2.0, 0.0], [c[0] + w / 2.0, 0.0]]).collect();
+    let _ = rec.log_static(format!("{base}/bar"), &rerun::LineStrips2D::new(segments).with_colors(colours).with_radii([h / 2.0]));
+    let raw = if higher { "" } else { "; the raw metric is lower-is-better" };
+    let labels = ["0 (low anchor)".to_string(), "0.25".into(), "0.5".into(), "0.75".into(), "1 (high anchor)".into()];
+    let at: Vec<[f32; 2]> = (0..5).map(|i| [i as f32 * W / 2.0, -0.1]).collect();
+    let _ = rec.log_static(
+        format!("{base}/labels"),
+        &rerun::Points2D::new(at)
+            .with_labels(labels)
+            .with_radii([0.001])
+            .with_colors([rerun::Color::from_rgb(170, 170, 170)])
+            .with_show_labels(true),
+    );
+    let _ = rec.log_static(
+        format!("{base}/title"),
+        &rerun::Points2D::new([[W, 0.1]])
+            .with_labels([format!("normalized score, clamped to [0, 1]; grey: no score{raw}")])
+            .with_radii([0.001])
+            .with_colors([rerun::Color::from_rgb(170, 170, 170)])
+            .with_show_labels(true),
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ticks_are_round_and_inside() {
+        assert_eq!(ticks(0.0, 1.0), vec![0.0, 0.5, 1.0]);
+        assert_eq!(ticks(3.7, 41.2), vec![10.0, 20.0, 30.0, 40.0]);
+        assert_eq!(ticks(2.0, 2.0), vec![2.0]);
+        // Labels print the tick, not its binary rounding.
+        assert_eq!(ticks(0.05, 0.45).into_iter().map(short).collect::<Vec<_>>(), ["0.1", "0.2", "0.3", "0.4"]);
+        // A log axis: 1-2-5 ticks, or only the decades when those are too many.
+        let a = Axis { name: "m", unit: "kg", lo: 0.05, hi: 5.0, log: true };
+        assert_eq!(a.ticks(), vec![0.1, 1.0]);
+        let a = Axis { name: "m", unit: "kg", lo: 0.1, hi: 10.0, log: true };
+        assert_eq!(a.ticks().into_iter().map(short).collect::<Vec<_>>(), ["0.1", "1", "10"]);
+        assert!((a.at(1.0) - 0.5).abs() < 1e-6);
+        let a = Axis { name: "l", unit: "m", lo: 0.5, hi: 5.0, log: true };
+        assert_eq!(a.ticks().into_iter().map(short).collect::<Vec<_>>(), ["0.5", "1", "2", "5"]);
+    }
+
+    #[test]
+    fn the_colour_scale_is_absolute_and_clamped() {
+        assert_eq!(score_color(0.0), rerun::Color::from_rgb(68, 1, 84));
+        assert_eq!(score_color(1.0), rerun::Color::from_rgb(253, 231, 37));
+        assert_eq!(score_color(-3.0), score_color(0.0));
+        assert_eq!(score_color(7.0), score_color(1.0));
+        assert_eq!(score_color(0.5), rerun::Color::from_rgb(33, 145, 140));
+        assert_eq!(score_color(f64::NAN), rerun::Color::from_rgb(140, 140, 140));
+    }
+}
