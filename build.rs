@@ -81,6 +81,15 @@ fn libtorch_runpath() {
         )
     };
     println!("cargo:rustc-link-arg=-Wl,-rpath,{dir}");
+    // The libtorch version, for provenance (nightly history): PyTorch's `torch/version.py`
+    // next to `torch/lib`.
+    let version_py = Path::new(&dir).join("../version.py");
+    println!("cargo:rerun-if-changed={}", version_py.display());
+    if let Ok(text) = std::fs::read_to_string(&version_py) {
+        if let Some(v) = text.lines().find_map(|l| l.strip_prefix("__version__ = ")) {
+            println!("cargo:rustc-env=FAMJOCO_LIBTORCH_VERSION={}", v.trim().trim_matches('\''));
+        }
+    }
     // torch-sys asks for libtorch_cuda, but the linker drops it as unused, so CUDA would
     // never be available. Keep it where a GPU can use it: an NVIDIA driver on the build
     // machine, or FAMJOCO_CUDA=1. On CPU-only machines it stays out (it costs ~0.2 s and

@@ -93,6 +93,7 @@ pub fn measure(r: &Request) -> Result<Anchor, Error> {
                 hyper_file: None,
                 sets: Vec::new(),
                 retry_failed: false,
+                seed_scheme: Default::default(),
                 rerun: crate::recording::Mode::Off,
             };
             let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
@@ -205,7 +206,7 @@ fn round_sig(v: f64, digits: i32) -> f64 {
 }
 
 /// Today's UTC date, YYYY-MM-DD.
-fn today() -> String {
+pub(crate) fn today() -> String {
     let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
     let days = (secs / 86_400) as i64;
     // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).

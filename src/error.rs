@@ -49,6 +49,9 @@ pub enum Error {
     /// Some jobs of a run did not finish or failed; everything else is saved.
     #[error("{0}")]
     Incomplete(String),
+    /// A nightly benchmark flagged a regression (the night is recorded).
+    #[error("{0}")]
+    Regression(String),
 }
 
 impl Error {
@@ -67,7 +70,7 @@ impl Error {
             Error::Agent(e) => e.is_usage(),
             Error::Recording(e) => e.is_usage(),
             Error::Usage(_) => true,
-            Error::Chart(_) | Error::Io { .. } | Error::Output(_) | Error::Incomplete(_) => false,
+            Error::Chart(_) | Error::Io { .. } | Error::Output(_) | Error::Incomplete(_) | Error::Regression(_) => false,
         }
     }
 

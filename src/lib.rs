@@ -19,6 +19,7 @@ pub mod calibrate;
 pub mod cli;
 pub mod error;
 pub mod export;
+pub mod nightly;
 pub mod recording;
 pub mod run;
 

@@ -76,6 +76,24 @@ fn a_run_writes_one_complete_record_per_job_and_a_rerun_skips_them() {
     famjoco().args(&other).assert().code(2).stderr(predicate::str::contains(
         "this job finished with other settings than this run asks for (recorded → asked: steps 1024 → 2048)",
     ));
+    let mut other = args.clone();
+    other.extend(["--seed-scheme", "per-point"]);
+    famjoco().args(&other).assert().code(2).stderr(predicate::str::contains("(recorded → asked: seed scheme shared → per-point)"));
+    // Per-point streams: another directory, the scheme recorded, other results than
+    // the shared streams at point 2 (point 0 too: its stream is not seed 0's).
+    let per = dir.path().join("per-point");
+    let mut pp = args.clone();
+    let at = pp.iter().position(|a| *a == "--out").unwrap();
+    pp[at + 1] = per.to_str().unwrap();
+    pp.extend(["--seed-scheme", "per-point"]);
+    famjoco().args(&pp).assert().success();
+    let pr = records(&per);
+    for ((name, a), (_, b)) in recs.iter().zip(&pr) {
+        let (a, b): (serde_json::Value, serde_json::Value) = (serde_json::from_slice(a).unwrap(), serde_json::from_slice(b).unwrap());
+        assert_eq!(b["settings"]["seed_scheme"], "per-point", "{name}");
+        assert!(a["settings"].get("seed_scheme").is_none(), "{name}");
+        assert_ne!(a["eval_returns"], b["eval_returns"], "{name}: the same streams");
+    }
 }
 
 #[test]

@@ -128,3 +128,14 @@ pub fn sel_method() -> impl TypedValueParser<Value = SelMethod> {
 pub fn recording_mode() -> impl TypedValueParser<Value = crate::recording::Mode> {
     clap::builder::PossibleValuesParser::new(["save", "spawn", "off"]).map(|s| crate::recording::Mode::parse(&s).expect("a possible value"))
 }
+
+pub fn seed_scheme() -> impl TypedValueParser<Value = crate::run::record::SeedScheme> {
+    use crate::run::record::SeedScheme;
+    clap::builder::PossibleValuesParser::new(["shared", "per-point"]).map(|s| {
+        if s == "per-point" {
+            SeedScheme::PerPoint
+        } else {
+            SeedScheme::Shared
+        }
+    })
+}

@@ -8,7 +8,7 @@ pub mod commands;
 use crate::agents::{Device, Method};
 use crate::aggregate::select::SelMethod;
 use crate::Error;
-use args::{at_least_one, at_least_one_u64, level, recording_mode, sel_method, FamilyArg, TableArgs};
+use args::{at_least_one, at_least_one_u64, level, recording_mode, seed_scheme, sel_method, FamilyArg, TableArgs};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 
@@ -91,6 +91,20 @@ enum Cmd {
     /// Train and evaluate methods on the points of a family (one model per point MDP,
     /// method and seed), resumably, and print the scores.
     Run(RunCmd),
+    /// Run a nightly benchmark suite, append the night to a history, write the report;
+    /// exit 1 on a flagged regression.
+    Nightly(NightlyCmd),
+    /// The trends of a nightly history: Markdown with charts, and a JSON summary.
+    NightlyReport {
+        /// The history directory.
+        history: PathBuf,
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// K: compare each night with the median of the last K good nights (default:
+        /// each entry's own).
+        #[arg(long, value_parser = at_least_one)]
+        baseline_nights: Option<usize>,
+    },
     /// Re-run a job's saved policy on its point MDP and record the rollout (no retraining).
     Replay {
         /// A `famjoco run` results directory.
@@ -278,6 +292,46 @@ pub struct RunCmd {
     /// Per-job rerun recording: save (jobs/KEY/recording.rrd), spawn (a live viewer), off.
     #[arg(long, default_value = "save", value_parser = recording_mode())]
     rerun: crate::recording::Mode,
+    /// Random streams of seed s: `shared` by every point (common random numbers; the
+    /// default) or `per-point` (mixed from seed and point: independent points).
+    #[arg(long, default_value = "shared", value_parser = seed_scheme())]
+    seed_scheme: crate::run::record::SeedScheme,
+}
+
+/// Where jobs run.
+#[derive(Clone, Copy, ValueEnum)]
+pub enum ExecutorKind {
+    /// Worker processes on this machine.
+    Local,
+}
+
+#[derive(Args)]
+pub struct NightlyCmd {
+    /// The suite file (e.g. benchmarks/nightly.toml).
+    pub suite: PathBuf,
+    /// The history directory (history.jsonl, nights/, report/); created if missing.
+    #[arg(long, value_name = "DIR")]
+    pub history: PathBuf,
+    #[arg(long, value_enum, default_value = "local")]
+    pub executor: ExecutorKind,
+    /// Jobs in parallel (default: one per core).
+    #[arg(long, value_parser = at_least_one)]
+    pub workers: Option<usize>,
+    /// A label for the night (e.g. a branch or a change under test).
+    #[arg(long)]
+    pub label: Option<String>,
+    /// The night's name (default: today's UTC date, YYYY-MM-DD); the same night rerun
+    /// resumes its jobs and replaces its records.
+    #[arg(long)]
+    pub night: Option<String>,
+    /// Only check the suite (families, methods, selections, overrides, every selected
+    /// point's model) and exit; nothing is written.
+    #[arg(long)]
+    pub check: bool,
+    /// Per-job rerun recordings of the night's jobs (off by default: a nightly job
+    /// wants numbers, not files).
+    #[arg(long, default_value = "off", value_parser = recording_mode())]
+    pub rerun: crate::recording::Mode,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -321,5 +375,7 @@ pub fn run() -> Result<(), Error> {
             commands::replay(out, &results, &point, method, seed, episodes, &file)
         }
         Cmd::FamilyView { results, x, y, out: file } => commands::family_view(out, &results, &x, &y, &file),
+        Cmd::Nightly(n) => commands::nightly(out, &n),
+        Cmd::NightlyReport { history, out: dir, baseline_nights } => commands::nightly_report(out, &history, &dir, baseline_nights),
     }
 }

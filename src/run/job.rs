@@ -197,7 +197,7 @@ pub fn run_job(spec_path: &Path) -> Result<(), Error> {
     tch::set_num_threads(spec.threads as i32);
     tch::set_num_interop_threads(1);
     let device = spec.device.tch()?;
-    let mut env = j.model.env(&j.family, spec.seed)?;
+    let mut env = j.model.env(&j.family, spec.stream_seed())?;
     let key = spec.key();
     let mut recording = Recording::open(spec.rerun, &j.layout.job_recording(&key), &format!("{} {key}", j.family.name))?;
     recording.context(&j.family, &j.point, Some(spec.method.name()), Some(spec.seed));
@@ -209,7 +209,8 @@ pub fn run_job(spec_path: &Path) -> Result<(), Error> {
         rec: &recording,
         clock: (Instant::now(), 0),
     };
-    let trained = agents::train(&j.hyper, &mut env, TrainSpec { steps: spec.settings.steps, seed: spec.seed, device }, &mut observer);
+    let trained =
+        agents::train(&j.hyper, &mut env, TrainSpec { steps: spec.settings.steps, seed: spec.stream_seed(), device }, &mut observer);
     let mut rec = JobRecord::blank(&j.family, spec);
     rec.train_seconds = t0.elapsed().as_secs_f64();
     rec.warnings_train = env.warnings_total();
@@ -256,7 +257,7 @@ fn save_artifacts(j: &Loaded, t: &Trained, rec: &mut JobRecord) -> Result<(), Er
 /// is none) into the record.
 fn evaluate(j: &Loaded, t: &Trained, recording: &mut Recording, rec: &mut JobRecord) -> Result<(), Error> {
     let t1 = Instant::now();
-    let mut eval_env = j.model.env(&j.family, eval_seed(j.spec.seed))?;
+    let mut eval_env = j.model.env(&j.family, eval_seed(j.spec.stream_seed()))?;
     let eps = evaluate_recorded(&mut eval_env, j.spec.settings.eval_episodes, &t.policy, recording, &j.model.model, j.spec.settings.steps);
     rec.eval_seconds = t1.elapsed().as_secs_f64();
     let ev = summarize(&j.family, &eps);

@@ -195,6 +195,9 @@ fn settings_diff(old: &Settings, new: &Settings) -> String {
     if old.eval_episodes != new.eval_episodes {
         d.push(format!("eval episodes {} → {}", old.eval_episodes, new.eval_episodes));
     }
+    if old.seed_scheme != new.seed_scheme {
+        d.push(format!("seed scheme {} → {}", old.seed_scheme.name(), new.seed_scheme.name()));
+    }
     let none = serde_json::Value::String("(absent)".into());
     match (old.hyper.as_object(), new.hyper.as_object()) {
         (Some(o), Some(n)) => {

@@ -39,6 +39,7 @@ pub struct RunArgs {
     pub sets: Vec<String>,
     pub retry_failed: bool,
     pub rerun: Mode,
+    pub seed_scheme: super::record::SeedScheme,
 }
 
 /// A `--selection` run: the file's text (copied into the results) and its weights.
@@ -95,7 +96,9 @@ impl Plan {
         }
         let settings = hyper
             .iter()
-            .map(|(&m, h): (&Method, &Hyper)| (m, Settings { steps: a.steps, eval_episodes: a.eval_episodes, hyper: h.to_json() }))
+            .map(|(&m, h): (&Method, &Hyper)| {
+                (m, Settings { steps: a.steps, eval_episodes: a.eval_episodes, hyper: h.to_json(), seed_scheme: a.seed_scheme })
+            })
             .collect();
         Ok(Plan {
             family: f.clone(),

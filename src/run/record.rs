@@ -17,6 +17,51 @@ pub struct Settings {
     pub eval_episodes: usize,
     /// The method's hyper-parameters, every field.
     pub hyper: serde_json::Value,
+    /// Which random streams a job's seed index selects (absent = shared, so earlier
+    /// records read back and resume).
+    #[serde(default, skip_serializing_if = "SeedScheme::is_shared")]
+    pub seed_scheme: SeedScheme,
+}
+
+/// How seed index s becomes a job's random streams (training, environment resets,
+/// evaluation).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SeedScheme {
+    /// Every point's seed s uses the same streams (common random numbers: differences
+    /// between methods at a point are not seed luck, but results at different points
+    /// are correlated through their shared streams).
+    #[default]
+    Shared,
+    /// Seed s at point i uses streams of its own, mixed from (s, i): points are
+    /// independent samples.
+    PerPoint,
+}
+
+impl SeedScheme {
+    fn is_shared(&self) -> bool {
+        *self == SeedScheme::Shared
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            SeedScheme::Shared => "shared",
+            SeedScheme::PerPoint => "per-point",
+        }
+    }
+
+    /// The stream seed of seed index `seed` at `point`.
+    pub fn stream(self, seed: u64, point: usize) -> u64 {
+        match self {
+            SeedScheme::Shared => seed,
+            // SplitMix64's finalizer of (seed, point): distinct points, distinct streams.
+            SeedScheme::PerPoint => {
+                let mut z = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ (point as u64).wrapping_add(0x632b_e59b_d9b4_e019);
+                z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+                z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+                z ^ (z >> 31)
+            }
+        }
+    }
 }
 
 /// Everything a job process needs.
@@ -167,6 +212,10 @@ impl JobSpec {
     pub fn key(&self) -> String {
         job_key(self.point, self.method.name(), self.seed)
     }
+    /// The seed of the job's random streams (see [`SeedScheme`]).
+    pub fn stream_seed(&self) -> u64 {
+        self.settings.seed_scheme.stream(self.seed, self.point)
+    }
 }
 
 pub fn now() -> u64 {
@@ -176,11 +225,37 @@ pub fn now() -> u64 {
 /// FNV-1a, 64 bits, of a file's bytes, as 16 hex digits: a cheap identity check for a
 /// saved policy (not a security hash; it detects a swapped or damaged file).
 pub fn file_digest(path: &Path) -> std::io::Result<String> {
-    let bytes = std::fs::read(path)?;
+    Ok(fnv_hex(&std::fs::read(path)?))
+}
+
+/// FNV-1a, 64 bits, of `bytes`, as 16 hex digits.
+pub fn fnv_hex(bytes: &[u8]) -> String {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in bytes {
+    for &b in bytes {
         h ^= b as u64;
         h = h.wrapping_mul(0x0000_0100_0000_01b3);
     }
-    Ok(format!("{h:016x}"))
+    format!("{h:016x}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seed_schemes_share_or_separate_the_streams() {
+        assert_eq!(SeedScheme::Shared.stream(3, 0), 3);
+        assert_eq!(SeedScheme::Shared.stream(3, 17), 3);
+        let mut seen = std::collections::BTreeSet::new();
+        for seed in 0..50 {
+            for point in 0..200 {
+                assert!(seen.insert(SeedScheme::PerPoint.stream(seed, point)), "collision at seed {seed}, point {point}");
+            }
+        }
+        // Shared is the default and is left out of saved settings (older records resume).
+        let s = Settings { steps: 1, eval_episodes: 1, hyper: serde_json::json!({}), seed_scheme: SeedScheme::default() };
+        assert!(serde_json::to_value(&s).unwrap().get("seed_scheme").is_none());
+        let back: Settings = serde_json::from_str(r#"{"steps":1,"eval_episodes":1,"hyper":{},"seed_scheme":"per-point"}"#).unwrap();
+        assert_eq!(back.seed_scheme, SeedScheme::PerPoint);
+    }
 }

@@ -42,7 +42,7 @@ pub fn replay(results: &Path, point: &str, method: Method, seed: u64, episodes: 
     let (r, policy) = load_job(&l, &key, (p.id, method, seed))?;
     let base = compile_base(&family)?;
     let pm = compile_point(&family, &base, &p)?;
-    let mut env = pm.env(&family, eval_seed(seed))?;
+    let mut env = pm.env(&family, eval_seed(r.settings.seed_scheme.stream(seed, p.id)))?;
     if policy.obs_dim() != env.obs_dim() || policy.act_dim() != env.act_dim() {
         return Err(Error::Usage(format!(
             "{}: the policy takes {} observations and gives {} actions, the task has {} and {}",

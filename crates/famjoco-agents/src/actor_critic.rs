@@ -125,6 +125,15 @@ impl ActorCritic {
         }
     }
 
+    /// The number of dimensions the mean KL averages over: a Gaussian head's action
+    /// dimensions, one for a categorical distribution.
+    pub fn kl_dims(&self) -> i64 {
+        match &self.head {
+            Head::Gaussian { log_std } => log_std.numel() as i64,
+            Head::Categorical { .. } => 1,
+        }
+    }
+
     /// The mean standard deviation of a Gaussian head (logged as `std`); None for a categorical.
     pub fn mean_std(&self) -> Option<f64> {
         match &self.head {

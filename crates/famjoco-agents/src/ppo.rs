@@ -53,6 +53,12 @@ pub struct Config {
     /// Stop an update's epochs early when the approximate KL exceeds 1.5 × this.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub target_kl: Option<f64>,
+    /// Anneal the learning rate linearly from `lr` to 0 over the training budget, set
+    /// before each rollout's update (CleanRL's `anneal_lr`, on by default there). Off
+    /// by default: SB3's PPO keeps it constant. (Left out of saved settings when off, so
+    /// earlier results directories resume.)
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub anneal_lr: bool,
 }
 
 impl Default for Config {
@@ -76,6 +82,7 @@ impl Default for Config {
             clip_reward: 10.0,
             log_std_init: 0.0,
             target_kl: None,
+            anneal_lr: false,
         }
     }
 }
@@ -183,6 +190,11 @@ fn update(
 
 // ---------------------------------------------------------------- training loop
 
+/// CleanRL's schedule: `lr · (1 − done / steps)` for the update after `done` env-steps.
+pub fn annealed_lr(lr: f64, done: u64, steps: u64) -> f64 {
+    lr * (1.0 - done as f64 / steps.max(1) as f64)
+}
+
 pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Observer) -> Result<Trained, AgentError> {
     let od = env.obs_dim();
     let (low, high): (Vec<f64>, Vec<f64>) = {
@@ -203,6 +215,9 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
     );
     let (mut done, mut updates) = (0u64, 0u64);
     while done < spec.steps {
+        if c.anneal_lr {
+            opt.lr = annealed_lr(c.lr, done, spec.steps);
+        }
         let n = c.n_steps.min((spec.steps - done) as usize).max(2);
         let host = ac.host_policy(&low, &high);
         let r = col.collect(env, &host, &ac.sampler(), n, done, &mut rng, observer)?;
@@ -222,6 +237,9 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
             ("clip_fraction", st.clip_fraction / k),
         ];
         scalars.extend(ac.mean_std().map(|s| ("std", s)));
+        if c.anneal_lr {
+            scalars.push(("lr", opt.lr));
+        }
         observer.scalars(done, &scalars);
     }
 
@@ -233,6 +251,21 @@ pub fn train(c: &Config, env: &mut Env, spec: TrainSpec, observer: &mut dyn Obse
 mod tests {
     use super::*;
     use crate::nets;
+
+    #[test]
+    fn the_annealed_learning_rate_falls_linearly_to_zero_over_the_budget() {
+        // CleanRL: frac = 1 − (iteration − 1) / num_iterations, before each rollout.
+        let (lr, steps, n) = (3e-4, 8192u64, 2048u64);
+        let got: Vec<f64> = (0..4).map(|i| annealed_lr(lr, i * n, steps)).collect();
+        let want = [3e-4, 2.25e-4, 1.5e-4, 0.75e-4];
+        for (g, w) in got.iter().zip(want) {
+            assert!((g - w).abs() < 1e-12, "{got:?}");
+        }
+        // Off by default (SB3), and then not in the saved settings.
+        let c = Config::default();
+        assert!(!c.anneal_lr);
+        assert!(serde_json::to_value(&c).unwrap().get("anneal_lr").is_none());
+    }
 
     #[test]
     fn one_ppo_update_raises_the_log_probability_of_positive_advantage_actions() {

@@ -31,8 +31,16 @@ pub struct Config {
     pub gamma: f64,
     pub gae_lambda: f64,
     /// KL bound δ of each policy step, on the KL averaged over samples and action
-    /// dimensions (SB3-contrib's convention; see `ActorCritic::mean_kl`).
+    /// dimensions (SB3-contrib's convention; see `ActorCritic::mean_kl`), or summed over
+    /// the dimensions with `kl_form = "sum"`.
     pub target_kl: f64,
+    /// Which KL `target_kl` bounds and the Fisher matrix is the Hessian of: `mean` over
+    /// action dimensions (SB3-contrib, the default) or their `sum` (the paper's KL of the
+    /// joint Gaussian). On d action dimensions, `sum` with d·δ and d·λ (`cg_damping`)
+    /// takes exactly the steps of `mean` with δ and λ; a categorical policy has one.
+    /// (Left out of saved settings at the default, so earlier results resume.)
+    #[serde(skip_serializing_if = "KlForm::is_mean")]
+    pub kl_form: KlForm,
     /// Conjugate-gradient iterations and the damping added to the Fisher matrix.
     pub cg_iters: usize,
     pub cg_damping: f64,
@@ -51,6 +59,20 @@ pub struct Config {
     pub log_std_init: f64,
 }
 
+/// See [`Config::kl_form`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum KlForm {
+    Mean,
+    Sum,
+}
+
+impl KlForm {
+    fn is_mean(&self) -> bool {
+        *self == KlForm::Mean
+    }
+}
+
 impl Default for Config {
     fn default() -> Self {
         Config {
@@ -59,6 +81,7 @@ impl Default for Config {
             gamma: 0.99,
             gae_lambda: 0.95,
             target_kl: 0.01,
+            kl_form: KlForm::Mean,
             cg_iters: 15,
             cg_damping: 0.1,
             line_search_shrink: 0.8,
@@ -173,12 +196,17 @@ fn policy_step(
         (ac.snapshot(&out), lp)
     });
     let surrogate = |out: &Tensor| -> Tensor { ((ac.log_prob(out, act) - &old_logp).exp() * adv).mean(Kind::Float) };
+    let dims = match c.kl_form {
+        KlForm::Mean => 1.0,
+        KlForm::Sum => ac.kl_dims() as f64,
+    };
+    let kl_of = |out: &Tensor| ac.mean_kl(&old, out) * dims;
     let mean = ac.pi.forward(obs);
     let l0 = surrogate(&mean);
     let l0_v = finite("surrogate", step, &l0)?;
     let g = flat.grad(&l0, false);
-    // Fisher-vector products: the Hessian of the mean KL at the old policy.
-    let kl = ac.mean_kl(&old, &mean);
+    // Fisher-vector products: the Hessian of the KL at the old policy.
+    let kl = kl_of(&mean);
     let grad_kl = flat.grad(&kl, true);
     let fvp = |v: &Tensor| -> Tensor { flat.grad(&grad_kl.dot(v), false) + v * c.cg_damping };
     let dir = conjugate_gradient(fvp, &g, c.cg_iters);
@@ -189,13 +217,13 @@ fn policy_step(
     let full = &dir * (2.0 * c.target_kl / shs).sqrt();
     let start = flat.get();
     flat.set(&(&start + &full));
-    let full_kl = tch::no_grad(|| ac.mean_kl(&old, &ac.pi.forward(obs)).double_value(&[]));
+    let full_kl = tch::no_grad(|| kl_of(&ac.pi.forward(obs)).double_value(&[]));
     let found = line_search(c.target_kl, c.line_search_shrink, c.line_search_max_iter, |frac| {
         flat.set(&(&start + &full * frac));
         tch::no_grad(|| {
             let m = ac.pi.forward(obs);
             let improve = surrogate(&m).double_value(&[]) - l0_v;
-            (improve, ac.mean_kl(&old, &m).double_value(&[]))
+            (improve, kl_of(&m).double_value(&[]))
         })
     });
     match found {
@@ -403,6 +431,36 @@ mod tests {
         let st = policy_step(&c, &ac, &flat, &obs, &act, &adv, 1).unwrap();
         assert!((st.full_kl / 1e-4 - 1.0).abs() < 0.02, "KL at the full step {} vs δ = 1e-4", st.full_kl);
         assert!(st.accepted && st.kl <= 1e-4 && st.kl >= 0.8f64.powi(2) * 0.98e-4, "accepted KL {}", st.kl);
+    }
+
+    #[test]
+    fn the_summed_kl_form_with_scaled_bound_and_damping_takes_the_mean_forms_step() {
+        let d = 3usize;
+        let step_of = |c: &Config| {
+            let mut rng = StdRng::seed_from_u64(9);
+            let (ac, flat, obs) = linear_gaussian(4, d, &mut rng);
+            let act = tch::no_grad(|| ac.pi.forward(&obs) + normal(&mut rng, &[16, d as i64]));
+            let adv = normal(&mut rng, &[16, 1]);
+            let before = nets::to_vec(&flat.get());
+            let st = policy_step(c, &ac, &flat, &obs, &act, &adv, 1).unwrap();
+            let after = nets::to_vec(&flat.get());
+            (before.iter().zip(&after).map(|(a, b)| b - a).collect::<Vec<f32>>(), st.kl)
+        };
+        let mean = Config { target_kl: 0.01, cg_damping: 0.1, ..Config::default() };
+        let sum = Config { target_kl: 0.03, cg_damping: 0.3, kl_form: KlForm::Sum, ..Config::default() };
+        let (a, kl_a) = step_of(&mean);
+        let (b, kl_b) = step_of(&sum);
+        assert!(a.iter().any(|x| x.abs() > 1e-4), "the step moved the policy");
+        for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert!((x - y).abs() < 1e-5 * (1.0 + x.abs()), "parameter {i}: {x} vs {y}");
+        }
+        // The same step, its KL reported in each form: summed = d × mean.
+        assert!((kl_b / kl_a - d as f64).abs() < 1e-3, "{kl_b} vs {d} × {kl_a}");
+        // With the same δ, the summed form's trust region is d times smaller.
+        let tight = Config { kl_form: KlForm::Sum, ..mean.clone() };
+        let (c, _) = step_of(&tight);
+        let norm = |v: &[f32]| v.iter().map(|x| (x * x) as f64).sum::<f64>().sqrt();
+        assert!(norm(&c) < 0.75 * norm(&a), "{} vs {}", norm(&c), norm(&a));
     }
 
     #[test]

@@ -375,3 +375,102 @@ where
         .draw()?;
     Ok(())
 }
+
+/// One night of a trend: its value, its interval, the baseline it was compared with,
+/// and whether it was flagged.
+#[derive(Debug, Clone, Copy)]
+pub struct TrendPoint {
+    pub value: f64,
+    pub interval: Option<(f64, f64)>,
+    pub baseline: Option<f64>,
+    pub flagged: bool,
+}
+
+/// A value over nights (x = night, labelled by name): points with their intervals as
+/// error bars, the baseline each night was compared with as a grey step line, flagged
+/// nights in red.
+pub fn trend_chart(stem: &Path, title: &str, y_desc: &str, nights: &[String], points: &[TrendPoint]) -> Result<Vec<PathBuf>, ChartError> {
+    render(stem, (900, 360), &|area| on_area!(area, |root| draw_trend(&root, title, y_desc, nights, points)))
+}
+
+fn draw_trend<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    y_desc: &str,
+    nights: &[String],
+    points: &[TrendPoint],
+) -> Result<(), DynErr>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE)?;
+    let lo =
+        points.iter().map(|p| p.interval.map_or(p.value, |i| i.0).min(p.baseline.unwrap_or(f64::INFINITY))).fold(f64::INFINITY, f64::min);
+    let hi = points
+        .iter()
+        .map(|p| p.interval.map_or(p.value, |i| i.1).max(p.baseline.unwrap_or(f64::NEG_INFINITY)))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let (lo, hi) = if lo.is_finite() && hi > lo { (lo, hi) } else { (lo - 1.0, lo + 1.0) };
+    let pad = (hi - lo) * 0.1;
+    let n = nights.len().max(1);
+    let mut chart = ChartBuilder::on(root)
+        .margin(10)
+        .caption(title, ("sans-serif", 16))
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(-0.5f64..(n as f64 - 0.5), (lo - pad)..(hi + pad))?;
+    let labels = nights.to_vec();
+    chart
+        .configure_mesh()
+        .x_labels(n.min(10))
+        .x_label_formatter(&|x| {
+            let i = x.round();
+            if (x - i).abs() < 1e-6 && i >= 0.0 {
+                labels.get(i as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        })
+        .x_desc("night")
+        .y_desc(y_desc)
+        .label_style(("sans-serif", 11))
+        .axis_desc_style(("sans-serif", 13))
+        .draw()?;
+    // Each night's baseline as a grey dash across its slot: it is a different median
+    // for every night (and absent for the first ones).
+    let grey = RGBColor(150, 150, 150);
+    let dashes: Vec<PathElement<(f64, f64)>> = points
+        .iter()
+        .enumerate()
+        .filter_map(|(i, p)| p.baseline.map(|b| PathElement::new(vec![(i as f64 - 0.35, b), (i as f64 + 0.35, b)], grey.stroke_width(3))))
+        .collect();
+    chart
+        .draw_series(dashes)?
+        .label("baseline: median of the last K good nights")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], grey.stroke_width(3)));
+    let red = RGBColor(214, 39, 40);
+    let blue = RGBColor(31, 119, 180);
+    for (flagged, c, name) in [(false, blue, "night (with its 95 % interval)"), (true, red, "flagged regression")] {
+        let mine: Vec<(usize, &TrendPoint)> = points.iter().enumerate().filter(|(_, p)| p.flagged == flagged).collect();
+        if mine.is_empty() {
+            continue;
+        }
+        let bars: Vec<PathElement<(f64, f64)>> = mine
+            .iter()
+            .filter_map(|(i, p)| p.interval.map(|(a, b)| PathElement::new(vec![(*i as f64, a), (*i as f64, b)], c.stroke_width(2))))
+            .collect();
+        chart.draw_series(bars)?;
+        chart
+            .draw_series(mine.iter().map(|(i, p)| Circle::new((*i as f64, p.value), if flagged { 6 } else { 4 }, c.filled())))?
+            .label(name)
+            .legend(move |(x, y)| Circle::new((x + 9, y), 4, c.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 11))
+        .draw()?;
+    Ok(())
+}
