@@ -306,7 +306,39 @@ pub fn run(out: &mut Out, r: RunCmd) -> Result<(), Error> {
         seed_scheme: r.seed_scheme,
     };
     let workers = r.workers.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
-    let outcome = crate::run::run(&args, &crate::run::Local { workers })?;
+    let outcome = if r.executor == super::RunExecutor::Slurm {
+        let slurm = crate::run::Slurm {
+            options: crate::run::SlurmOptions {
+                partition: r.slurm_partition.clone(),
+                time: r.slurm_time.clone(),
+                cpus_per_task: r.slurm_cpus_per_task.unwrap_or(args.threads),
+                mem: r.slurm_mem.clone(),
+                max_running: r.slurm_max_running,
+                extra: r.slurm_args.clone(),
+            },
+            family: args.family.name.clone(),
+        };
+        slurm.check()?;
+        crate::run::run(&args, &slurm)?
+    } else {
+        crate::run::run(&args, &crate::run::Local { workers })?
+    };
+    if !outcome.queued.is_empty() {
+        let submitted = outcome.queued.iter().filter(|q| q.contains("submitted as task")).count();
+        writeln!(
+            out,
+            "{} job(s) queued on Slurm ({} submitted now, {} already queued), {} finished; follow them with `famjoco status {} --wait`",
+            outcome.queued.len(),
+            submitted,
+            outcome.queued.len() - submitted,
+            outcome.records.len(),
+            args.out.display()
+        )?;
+        if let Some(problems) = outcome.problems() {
+            return Err(Error::Incomplete(problems));
+        }
+        return Ok(());
+    }
     text::run_table(out, &args.family, &outcome)?;
     if let Some(problems) = outcome.problems() {
         return Err(Error::Incomplete(problems));
@@ -415,4 +447,22 @@ pub fn nightly_report(out: &mut Out, history: &Path, dir: &Path, k: Option<usize
     writeln!(out, "{} series over {} records, {flags} flagged night(s); wrote {} files", series.len(), h.records.len(), files.len())?;
     writeln!(out, "report: {}", dir.join("README.md").display())?;
     Ok(())
+}
+
+pub fn status(out: &mut Out, results: &Path, wait: bool, poll: usize) -> Result<(), Error> {
+    loop {
+        let st = crate::run::status::Status::read(results)?;
+        if !wait || st.queued.is_empty() {
+            crate::run::status::print(out, &st)?;
+            if wait {
+                let outcome = st.outcome()?;
+                text::run_table(out, &st.family, &outcome)?;
+                if let Some(problems) = outcome.problems() {
+                    return Err(Error::Incomplete(problems));
+                }
+            }
+            return Ok(());
+        }
+        std::thread::sleep(std::time::Duration::from_secs(poll as u64));
+    }
 }

@@ -91,6 +91,18 @@ enum Cmd {
     /// Train and evaluate methods on the points of a family (one model per point MDP,
     /// method and seed), resumably, and print the scores.
     Run(RunCmd),
+    /// Done / running / pending / failed counts of a results directory and, for Slurm
+    /// runs, the arrays' states; --wait blocks until nothing is queued, then prints the
+    /// score table.
+    Status {
+        /// The results directory.
+        results: PathBuf,
+        #[arg(long)]
+        wait: bool,
+        /// Seconds between checks with --wait.
+        #[arg(long, default_value_t = 5, value_parser = at_least_one)]
+        poll: usize,
+    },
     /// Run a nightly benchmark suite, append the night to a history, write the report;
     /// exit 1 on a flagged regression.
     Nightly(NightlyCmd),
@@ -292,17 +304,48 @@ pub struct RunCmd {
     /// Per-job rerun recording: save (jobs/KEY/recording.rrd), spawn (a live viewer), off.
     #[arg(long, default_value = "save", value_parser = recording_mode())]
     rerun: crate::recording::Mode,
+    /// Where the jobs run: `local` worker processes, or a `slurm` job array (the run
+    /// submits and returns; `famjoco status OUT --wait` follows it).
+    #[arg(long, value_enum, default_value = "local")]
+    executor: RunExecutor,
+    /// Slurm partition of the array (checked against `sinfo`).
+    #[arg(long, value_name = "P")]
+    slurm_partition: Option<String>,
+    /// Time limit of each array task (HH:MM:SS).
+    #[arg(long, value_name = "HH:MM:SS")]
+    slurm_time: Option<String>,
+    /// CPUs per array task (default: --threads).
+    #[arg(long, value_name = "N", value_parser = at_least_one)]
+    slurm_cpus_per_task: Option<usize>,
+    /// Memory per array task (sbatch's --mem, e.g. 4G).
+    #[arg(long, value_name = "M")]
+    slurm_mem: Option<String>,
+    /// At most K array tasks at once (--array=…%K).
+    #[arg(long, value_name = "K", value_parser = at_least_one)]
+    slurm_max_running: Option<usize>,
+    /// Another #SBATCH argument, verbatim (repeatable), e.g. --slurm-arg=--account=rl.
+    #[arg(long = "slurm-arg", value_name = "ARG", allow_hyphen_values = true)]
+    slurm_args: Vec<String>,
     /// Random streams of seed s: `shared` by every point (common random numbers; the
     /// default) or `per-point` (mixed from seed and point: independent points).
     #[arg(long, default_value = "shared", value_parser = seed_scheme())]
     seed_scheme: crate::run::record::SeedScheme,
 }
 
-/// Where jobs run.
+/// Where a night's jobs run.
 #[derive(Clone, Copy, ValueEnum)]
 pub enum ExecutorKind {
     /// Worker processes on this machine.
     Local,
+}
+
+/// Where a run's jobs run.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RunExecutor {
+    /// Worker processes on this machine (`--workers`).
+    Local,
+    /// One Slurm job array (`--slurm-*`); see `famjoco status`.
+    Slurm,
 }
 
 #[derive(Args)]
@@ -376,6 +419,7 @@ pub fn run() -> Result<(), Error> {
         }
         Cmd::FamilyView { results, x, y, out: file } => commands::family_view(out, &results, &x, &y, &file),
         Cmd::Nightly(n) => commands::nightly(out, &n),
+        Cmd::Status { results, wait, poll } => commands::status(out, &results, wait, poll),
         Cmd::NightlyReport { history, out: dir, baseline_nights } => commands::nightly_report(out, &history, &dir, baseline_nights),
     }
 }

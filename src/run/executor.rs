@@ -27,6 +27,8 @@ pub enum Ended {
     Failed(String),
     /// It was killed before it finished: no record, a rerun redoes it.
     Killed,
+    /// It was handed to a batch system (why, in words): its record comes later.
+    Queued(String),
 }
 
 /// Runs jobs. `jobs` are the specs of the jobs still to do (saved in their job
@@ -34,6 +36,11 @@ pub enum Ended {
 pub trait Executor {
     /// Where the jobs run, for the run's opening line (`on 2 worker(s)`).
     fn describe(&self, jobs: usize) -> String;
+    /// Whether the run may start while job processes of this results directory are
+    /// alive (a batch system's tasks: the executor knows which jobs they are).
+    fn tolerates_live_jobs(&self) -> bool {
+        false
+    }
     fn execute(&self, dir: &ResultsDir, jobs: Vec<JobSpec>, progress: &Progress<'_>) -> Result<Vec<(JobSpec, Ended)>, Error>;
 }
 
@@ -83,6 +90,7 @@ impl<'a> Progress<'a> {
             Ended::Record(r) => r.describe(),
             Ended::Failed(why) => format!("failed: {why}"),
             Ended::Killed => "killed before it finished (no record; a rerun redoes it)".into(),
+            Ended::Queued(why) => why.clone(),
         };
         let t = self.started.elapsed().as_secs_f64();
         self.bar.suspend(|| eprintln!("[{k}/{}] {key}: {line} ({t:.0} s into the run)", self.total));

@@ -32,6 +32,8 @@ struct Progress {
 /// 1 000 steps).
 struct JobObserver<'a> {
     progress: Progress,
+    /// Whether a run reads the `progress` lines (not under a batch system).
+    reports: bool,
     rec: &'a Recording,
     clock: (Instant, u64),
 }
@@ -39,7 +41,8 @@ struct JobObserver<'a> {
 impl Observer for JobObserver<'_> {
     fn steps(&mut self, done: u64) {
         let p = &mut self.progress;
-        if done >= p.next {
+        // Progress lines are for the run that reads this process's stdout.
+        if done >= p.next && self.reports {
             let mut o = std::io::stdout().lock();
             let _ = writeln!(o, "progress {done}");
             let _ = o.flush();
@@ -136,12 +139,14 @@ pub const RUN_PID_ENV: &str = "FAMJOCO_RUN_PID";
 /// - belt and braces, EOF on stdin (the run holds the pipe open) ends the process with
 ///   SIGKILL too: no destructors run, so libtorch is never torn down under the training
 ///   thread, and the message to a possibly closed stderr cannot panic.
+///
+/// A job started by a batch system (no run pid in the environment: a Slurm array task)
+/// has no run to follow; it dies with its parent (the batch step) only.
 fn die_with_the_run() {
     let _ = rustix::process::set_parent_process_death_signal(Some(rustix::process::Signal::KILL));
-    if let Some(run) = std::env::var(RUN_PID_ENV).ok().and_then(|v| v.parse::<i32>().ok()) {
-        if rustix::process::getppid().map(|p| p.as_raw_nonzero().get()) != Some(run) {
-            kill_self("the run that started this job is gone before it began");
-        }
+    let Some(run) = std::env::var(RUN_PID_ENV).ok().and_then(|v| v.parse::<i32>().ok()) else { return };
+    if rustix::process::getppid().map(|p| p.as_raw_nonzero().get()) != Some(run) {
+        kill_self("the run that started this job is gone before it began");
     }
     std::thread::spawn(|| {
         let mut sink = [0u8; 64];
@@ -192,6 +197,20 @@ fn load(spec_path: &Path) -> Result<Loaded, Error> {
 pub fn run_job(spec_path: &Path) -> Result<(), Error> {
     die_with_the_run();
     let j = load(spec_path)?;
+    if std::env::var_os(RUN_PID_ENV).is_some() {
+        return train_and_record(&j);
+    }
+    // Started by a batch system: no run reads this process's exit status, so a failure
+    // is recorded here, as a local run records it for its workers.
+    let result = train_and_record(&j);
+    if let Err(e) = &result {
+        let r = JobRecord::failed(&j.family, &j.spec, format!("{e}"));
+        let _ = super::results_dir::write_record(&j.spec.record, &r);
+    }
+    result
+}
+
+fn train_and_record(j: &Loaded) -> Result<(), Error> {
     let _jobs_lock = hold_jobs_lock(&j.layout)?;
     let spec = &j.spec;
     tch::set_num_threads(spec.threads as i32);
@@ -206,6 +225,7 @@ pub fn run_job(spec_path: &Path) -> Result<(), Error> {
     let t0 = Instant::now();
     let mut observer = JobObserver {
         progress: Progress { every: (spec.settings.steps / 100).clamp(1, 2000), next: 0 },
+        reports: std::env::var_os(RUN_PID_ENV).is_some(),
         rec: &recording,
         clock: (Instant::now(), 0),
     };
@@ -216,8 +236,8 @@ pub fn run_job(spec_path: &Path) -> Result<(), Error> {
     rec.warnings_train = env.warnings_total();
     match trained {
         Ok(t) => {
-            save_artifacts(&j, &t, &mut rec)?;
-            evaluate(&j, &t, &mut recording, &mut rec)?;
+            save_artifacts(j, &t, &mut rec)?;
+            evaluate(j, &t, &mut recording, &mut rec)?;
         }
         Err(AgentError::Diverged(reason)) => {
             rec.status = JobStatus::Diverged;

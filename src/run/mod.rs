@@ -16,10 +16,13 @@ pub mod plan;
 pub mod record;
 pub mod replay;
 pub mod results_dir;
+pub mod slurm;
+pub mod status;
 
 pub use executor::{Ended, Executor, Local, Progress};
 pub use plan::{Plan, Points, RunArgs};
 pub use results_dir::ResultsDir;
+pub use slurm::{Slurm, SlurmOptions};
 
 use crate::agents::Method;
 use crate::recording::RunView;
@@ -38,6 +41,8 @@ pub struct Outcome {
     pub failed: Vec<String>,
     /// Jobs killed before they finished.
     pub unfinished: Vec<String>,
+    /// Jobs handed to a batch system, with what it said (`key: why`).
+    pub queued: Vec<String>,
 }
 
 impl Outcome {
@@ -68,7 +73,8 @@ impl Outcome {
 /// Run `a` on `executor`.
 pub fn run(a: &RunArgs, executor: &dyn Executor) -> Result<Outcome, Error> {
     let plan = Plan::new(a)?;
-    let dir = ResultsDir::open(&a.out, &plan.family, plan.selection.as_ref().map(|s| s.text.as_str()))?;
+    let dir =
+        ResultsDir::open_with(&a.out, &plan.family, plan.selection.as_ref().map(|s| s.text.as_str()), executor.tolerates_live_jobs())?;
     let (mut records, todo) = triage(&plan, &dir, a.retry_failed)?;
     // Jobs that failed in an earlier run (and are not redone now) still make the run
     // incomplete: the exit status says so every time, not only the first.
@@ -78,6 +84,7 @@ pub fn run(a: &RunArgs, executor: &dyn Executor) -> Result<Outcome, Error> {
         .map(|r| format!("{}: {} (an earlier run)", r.key(), r.reason.clone().unwrap_or_default()))
         .collect();
     let mut unfinished = Vec::new();
+    let mut queued = Vec::new();
     if !todo.is_empty() {
         eprintln!(
             "famjoco run: {} — {} jobs ({} points × {} methods × {} seeds), {} already finished, {} to run {} × {} torch thread(s), {} env-steps each → {}",
@@ -136,6 +143,10 @@ pub fn run(a: &RunArgs, executor: &dyn Executor) -> Result<Outcome, Error> {
                 unfinished.push(key);
                 continue;
             }
+            Ended::Queued(why) => {
+                queued.push(format!("{key}: {why}"));
+                continue;
+            }
         };
         if record.status.needs_attention() {
             failed.push(format!("{key}: {}", record.reason.clone().unwrap_or_default()));
@@ -144,7 +155,7 @@ pub fn run(a: &RunArgs, executor: &dyn Executor) -> Result<Outcome, Error> {
     }
     records.sort_by_key(|r| (r.point, r.method, r.seed));
     let weights = plan.selection.map(|s| s.weights);
-    Ok(Outcome { records, points: plan.points, methods: plan.methods, weights, failed, unfinished })
+    Ok(Outcome { records, points: plan.points, methods: plan.methods, weights, failed, unfinished, queued })
 }
 
 /// Add a finished job to the run's recording.

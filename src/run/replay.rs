@@ -15,7 +15,7 @@ use crate::Error;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-fn results_family(l: &Layout) -> Result<Family, Error> {
+pub(crate) fn results_family(l: &Layout) -> Result<Family, Error> {
     let f = l.family_file();
     if !f.exists() {
         return Err(Error::Usage(format!("{}: not a famjoco run results directory (no family.toml)", l.root().display())));

@@ -23,6 +23,13 @@ impl ResultsDir {
     /// another run holds, one with live jobs of an earlier run, or one of another
     /// family; then copy the family (and selection), and sweep interrupted writes.
     pub fn open(out: &Path, family: &Family, selection: Option<&str>) -> Result<ResultsDir, Error> {
+        ResultsDir::open_with(out, family, selection, false)
+    }
+
+    /// As [`ResultsDir::open`]; with `live_ok`, job processes still running (a batch
+    /// system's, which hold the jobs lock) do not stop the run, and the sweep of
+    /// temporary files is skipped while they do (they may be writing them).
+    pub fn open_with(out: &Path, family: &Family, selection: Option<&str>, live_ok: bool) -> Result<ResultsDir, Error> {
         let layout = Layout::new(out);
         adopt(&layout)?;
         real_dir(&layout.records_dir())?;
@@ -32,14 +39,22 @@ impl ResultsDir {
         if lock.try_lock().is_err() {
             return Err(Error::Usage(format!("{}: another famjoco run is using this results directory", out.display())));
         }
-        no_live_jobs(&layout)?;
+        let live = no_live_jobs(&layout);
+        match (live, live_ok) {
+            (Ok(()), _) => {}
+            (Err(_), true) => {}
+            (Err(e), false) => return Err(e),
+        }
+        let quiet = no_live_jobs(&layout).is_ok();
         let marker = format!("famjoco results directory (famjoco {})\n", env!("CARGO_PKG_VERSION"));
         write_atomic(&layout.marker(), marker.as_bytes()).map_err(|e| Error::io(out, e))?;
         copy_family(&layout, family)?;
         if let Some(sel) = selection {
             write_atomic(&layout.selection_file(), sel.as_bytes()).map_err(|e| Error::io(out, e))?;
         }
-        sweep(&layout);
+        if quiet {
+            sweep(&layout);
+        }
         Ok(ResultsDir { layout, _lock: lock })
     }
 

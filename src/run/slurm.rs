@@ -1,0 +1,231 @@
+//! `--executor slurm`: the run's pending jobs as one Slurm job array.
+//!
+//! The run plans and saves every job's spec exactly as for the local executor; this
+//! executor writes `OUT/slurm/array-<n>.jobs` (one spec path per line: array task i runs
+//! line i + 1) and `OUT/slurm/array-<n>.sbatch` (readable, resubmittable by hand), and
+//! submits the script with `sbatch --parsable` as `--array=0-(N-1)%K`. Each array task
+//! runs `famjoco job SPEC` and writes its record exactly as a local worker's job does
+//! (a job that fails records its failure itself: no run is waiting for it). The run
+//! then returns: `famjoco status OUT [--wait]` follows the array.
+//!
+//! No duplicates: every submitted array is listed in `OUT/slurm/arrays.jsonl`
+//! (Slurm's id, the keys of its tasks); a job is submitted again only when it has no
+//! record and none of its tasks is pending or running in `squeue`.
+//!
+//! The results directory must be on a filesystem the cluster's nodes share.
+
+use super::executor::{Ended, Executor, Progress};
+use super::record::JobSpec;
+use super::results_dir::ResultsDir;
+use crate::aggregate::results::Layout;
+use crate::Error;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// What `--slurm-*` asked for.
+#[derive(Debug, Clone, Default)]
+pub struct SlurmOptions {
+    pub partition: Option<String>,
+    /// `--time` of each array task, HH:MM:SS (or any form sbatch accepts).
+    pub time: Option<String>,
+    pub cpus_per_task: usize,
+    pub mem: Option<String>,
+    /// At most this many array tasks at once (`%K`).
+    pub max_running: Option<usize>,
+    /// More `#SBATCH` arguments, verbatim.
+    pub extra: Vec<String>,
+}
+
+/// One submitted array, as `arrays.jsonl` lists it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ArrayRecord {
+    /// Slurm's job id of the array.
+    pub id: String,
+    /// Its number under `OUT/slurm/` (`array-<n>.sbatch`).
+    pub n: usize,
+    /// The job key of each task, by task index.
+    pub keys: Vec<String>,
+    pub submitted_at: u64,
+}
+
+/// The arrays famjoco submitted for a results directory.
+pub fn arrays(layout: &Layout) -> Result<Vec<ArrayRecord>, Error> {
+    let path = slurm_dir(layout).join("arrays.jsonl");
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(Error::io(&path, e)),
+    };
+    text.lines()
+        .filter(|l| !l.trim().is_empty())
+        .enumerate()
+        .map(|(i, l)| serde_json::from_str(l).map_err(|e| Error::Usage(format!("{}: line {}: {e}", path.display(), i + 1))))
+        .collect()
+}
+
+pub fn slurm_dir(layout: &Layout) -> PathBuf {
+    layout.root().join("slurm")
+}
+
+/// Whether `program` is an executable on PATH.
+pub fn on_path(program: &str) -> bool {
+    std::env::var_os("PATH").is_some_and(|paths| std::env::split_paths(&paths).any(|d| d.join(program).is_file()))
+}
+
+/// The state of every task of `arrays` that Slurm still holds (pending, running,
+/// requeued, …), by job key. Finished tasks have left the queue: their records say how
+/// they ended.
+pub fn queued(arrays: &[ArrayRecord]) -> Result<BTreeMap<String, String>, Error> {
+    let mut out = BTreeMap::new();
+    if arrays.is_empty() {
+        return Ok(out);
+    }
+    let o = Command::new("squeue")
+        .args(["-h", "-r", "-o", "%i %T"])
+        .output()
+        .map_err(|e| Error::Usage(format!("cannot run squeue (is Slurm's client installed?): {e}")))?;
+    if !o.status.success() {
+        return Err(Error::Usage(format!("squeue failed: {}", String::from_utf8_lossy(&o.stderr).trim())));
+    }
+    for line in String::from_utf8_lossy(&o.stdout).lines() {
+        let mut it = line.split_whitespace();
+        let (Some(id), Some(state)) = (it.next(), it.next()) else { continue };
+        let Some((array, task)) = id.split_once('_') else { continue };
+        let Ok(task) = task.parse::<usize>() else { continue };
+        if let Some(a) = arrays.iter().find(|a| a.id == array) {
+            if let Some(k) = a.keys.get(task) {
+                out.insert(k.clone(), state.to_string());
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Jobs on a Slurm cluster.
+pub struct Slurm {
+    pub options: SlurmOptions,
+    /// The family's name, for the array's job name.
+    pub family: String,
+}
+
+impl Slurm {
+    /// Refuse before anything is written: no `sbatch`, or a partition Slurm does not have.
+    pub fn check(&self) -> Result<(), Error> {
+        for tool in ["sbatch", "squeue", "sinfo"] {
+            if !on_path(tool) {
+                return Err(Error::Usage(format!(
+                    "--executor slurm: no `{tool}` on PATH (install Slurm's client, e.g. Debian's slurm-client, or run where it is)"
+                )));
+            }
+        }
+        if let Some(p) = &self.options.partition {
+            let o = Command::new("sinfo").args(["-h", "-o", "%R"]).output().map_err(|e| Error::Usage(format!("cannot run sinfo: {e}")))?;
+            let known: Vec<String> = String::from_utf8_lossy(&o.stdout).lines().map(|l| l.trim().to_string()).collect();
+            if !known.iter().any(|k| k == p) {
+                return Err(Error::Usage(format!("--slurm-partition {p}: no such partition (sinfo lists: {})", known.join(", "))));
+            }
+        }
+        Ok(())
+    }
+
+    /// The batch script of array `n` over `count` tasks.
+    fn script(&self, layout: &Layout, n: usize, count: usize, exe: &Path) -> String {
+        let dir = slurm_dir(layout);
+        let o = &self.options;
+        let mut s = String::from("#!/bin/bash\n");
+        s += &format!(
+            "# famjoco run — {} jobs of family `{}` in {} as one Slurm array ({}).\n",
+            count,
+            self.family,
+            layout.root().display(),
+            crate::version_string()
+        );
+        s += "# Task i runs the job on line i + 1 of the .jobs file next to this script and\n";
+        s += "# writes its record into the results directory; resubmit by hand with `sbatch` this file.\n";
+        s += &format!("#SBATCH --job-name=famjoco-{}\n", self.family);
+        let limit = o.max_running.map(|k| format!("%{k}")).unwrap_or_default();
+        s += &format!("#SBATCH --array=0-{}{limit}\n", count - 1);
+        s += &format!("#SBATCH --output={}/array-{n}-%a.out\n", dir.display());
+        s += &format!("#SBATCH --cpus-per-task={}\n", o.cpus_per_task.max(1));
+        if let Some(t) = &o.time {
+            s += &format!("#SBATCH --time={t}\n");
+        }
+        if let Some(p) = &o.partition {
+            s += &format!("#SBATCH --partition={p}\n");
+        }
+        if let Some(m) = &o.mem {
+            s += &format!("#SBATCH --mem={m}\n");
+        }
+        // A task killed by a node failure or preemption is requeued and redone.
+        s += "#SBATCH --requeue\n";
+        for a in &o.extra {
+            s += &format!("#SBATCH {a}\n");
+        }
+        s += "set -euo pipefail\n";
+        s += &format!("spec=$(sed -n \"$((SLURM_ARRAY_TASK_ID + 1))p\" '{}/array-{n}.jobs')\n", dir.display());
+        s += &format!("exec '{}' job \"$spec\"\n", exe.display());
+        s
+    }
+}
+
+impl Executor for Slurm {
+    fn describe(&self, jobs: usize) -> String {
+        format!("as a Slurm array of up to {jobs} task(s)")
+    }
+
+    fn tolerates_live_jobs(&self) -> bool {
+        true
+    }
+
+    fn execute(&self, dir: &ResultsDir, jobs: Vec<JobSpec>, _progress: &Progress<'_>) -> Result<Vec<(JobSpec, Ended)>, Error> {
+        let layout = dir.layout();
+        let known = arrays(layout)?;
+        let held = queued(&known)?;
+        let (todo, waiting): (Vec<JobSpec>, Vec<JobSpec>) = jobs.into_iter().partition(|s| !held.contains_key(&s.key()));
+        let mut out: Vec<(JobSpec, Ended)> = waiting
+            .into_iter()
+            .map(|s| {
+                let state = held[&s.key()].clone();
+                (s, Ended::Queued(format!("already queued ({state})")))
+            })
+            .collect();
+        if todo.is_empty() {
+            return Ok(out);
+        }
+        let exe = std::env::current_exe().map_err(|e| Error::Usage(format!("cannot find the famjoco executable: {e}")))?;
+        let sd = slurm_dir(layout);
+        std::fs::create_dir_all(&sd).map_err(|e| Error::io(&sd, e))?;
+        let n = known.iter().map(|a| a.n).max().unwrap_or(0) + 1;
+        let list = sd.join(format!("array-{n}.jobs"));
+        let script = sd.join(format!("array-{n}.sbatch"));
+        let lines: String = todo.iter().map(|s| format!("{}\n", layout.job_spec(&s.key()).display())).collect();
+        crate::atomic::write(&list, lines.as_bytes()).map_err(|e| Error::io(&list, e))?;
+        crate::atomic::write(&script, self.script(layout, n, todo.len(), &exe).as_bytes()).map_err(|e| Error::io(&script, e))?;
+        let undo = || {
+            let _ = std::fs::remove_file(&list);
+            let _ = std::fs::remove_file(&script);
+        };
+        let o = match Command::new("sbatch").arg("--parsable").arg(&script).output() {
+            Ok(o) => o,
+            Err(e) => {
+                undo();
+                return Err(Error::Usage(format!("cannot run sbatch: {e}")));
+            }
+        };
+        if !o.status.success() {
+            undo();
+            return Err(Error::Usage(format!("sbatch rejected {}: {}", script.display(), String::from_utf8_lossy(&o.stderr).trim())));
+        }
+        // `--parsable` prints `id` or `id;cluster`.
+        let id = String::from_utf8_lossy(&o.stdout).trim().split(';').next().unwrap_or("").to_string();
+        let rec = ArrayRecord { id: id.clone(), n, keys: todo.iter().map(|s| s.key()).collect(), submitted_at: super::record::now() };
+        let path = sd.join("arrays.jsonl");
+        let mut text = std::fs::read_to_string(&path).unwrap_or_default();
+        text += &format!("{}\n", serde_json::to_string(&rec).expect("serializes"));
+        crate::atomic::write(&path, text.as_bytes()).map_err(|e| Error::io(&path, e))?;
+        out.extend(todo.into_iter().map(|s| (s, Ended::Queued(format!("submitted as task of Slurm array {id} ({})", script.display())))));
+        Ok(out)
+    }
+}

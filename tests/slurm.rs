@@ -1,0 +1,141 @@
+//! `famjoco run --executor slurm` and `famjoco status` against a real Slurm cluster
+//! (`scripts/slurm-test-cluster.sh start`, which `.ci/run` uses). Where no cluster answers
+//! `sinfo`, each test says it is skipped and passes — unless FAMJOCO_REQUIRE_SLURM is
+//! set (the CI sets it), then it fails.
+use assert_cmd::Command;
+use predicates::prelude::*;
+use std::path::Path;
+
+fn famjoco() -> Command {
+    Command::cargo_bin("famjoco").unwrap()
+}
+
+fn cluster(test: &str) -> bool {
+    let up =
+        std::process::Command::new("sinfo").args(["-h", "-o", "%T"]).output().is_ok_and(|o| o.status.success() && !o.stdout.is_empty());
+    if !up {
+        assert!(
+            std::env::var_os("FAMJOCO_REQUIRE_SLURM").is_none(),
+            "{test}: FAMJOCO_REQUIRE_SLURM is set but no Slurm cluster answers sinfo"
+        );
+        eprintln!("{test}: SKIPPED — no Slurm cluster answers `sinfo` (start one with `bash scripts/slurm-test-cluster.sh start` and export SLURM_CONF)");
+    }
+    up
+}
+
+const JOBS: &[&str] = &[
+    "run",
+    "pendulum5",
+    "--points",
+    "0,1",
+    "--methods",
+    "ppo",
+    "--steps",
+    "1024",
+    "--set",
+    "ppo.n_steps=512",
+    "--eval-episodes",
+    "2",
+    "--rerun",
+    "off",
+];
+
+fn records(out: &Path) -> Vec<(String, serde_json::Value)> {
+    let mut v: Vec<(String, serde_json::Value)> = std::fs::read_dir(out.join("records"))
+        .unwrap()
+        .flatten()
+        .filter(|e| !e.file_name().to_string_lossy().starts_with('.'))
+        .map(|e| (e.file_name().to_string_lossy().to_string(), serde_json::from_slice(&std::fs::read(e.path()).unwrap()).unwrap()))
+        .collect();
+    v.sort_by(|a, b| a.0.cmp(&b.0));
+    v
+}
+
+#[test]
+fn a_family_runs_as_one_array_with_the_records_of_a_local_run_and_is_never_submitted_twice() {
+    if !cluster("slurm array") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (local, remote) = (dir.path().join("local"), dir.path().join("slurm"));
+    famjoco().args(JOBS).arg("--out").arg(&local).assert().success();
+    // Held: the tasks stay pending, so the second submission surely finds them queued.
+    let submit = || {
+        famjoco().args(JOBS).args(["--executor", "slurm", "--slurm-time", "00:10:00", "--slurm-arg=--hold", "--out"]).arg(&remote).assert()
+    };
+    submit().success().stdout(predicate::str::contains("2 job(s) queued on Slurm (2 submitted now, 0 already queued), 0 finished"));
+    submit().success().stdout(predicate::str::contains("2 job(s) queued on Slurm (0 submitted now, 2 already queued)"));
+    let arrays = std::fs::read_to_string(remote.join("slurm/arrays.jsonl")).unwrap();
+    assert_eq!(arrays.lines().count(), 1, "{arrays}");
+    let id = serde_json::from_str::<serde_json::Value>(arrays.lines().next().unwrap()).unwrap()["id"].as_str().unwrap().to_string();
+    let script = std::fs::read_to_string(remote.join("slurm/array-1.sbatch")).unwrap();
+    assert!(
+        script.contains("#SBATCH --array=0-1\n") && script.contains("#SBATCH --time=00:10:00") && script.contains("#SBATCH --requeue"),
+        "{script}"
+    );
+    assert_eq!(std::fs::read_to_string(remote.join("slurm/array-1.jobs")).unwrap().lines().count(), 2);
+    famjoco().args(["status", remote.to_str().unwrap()]).assert().success().stdout(
+        predicate::str::contains("2 jobs: 0 done, 0 failed or unstable, 0 running, 2 pending on Slurm")
+            .and(predicate::str::contains(format!("slurm array {id} (slurm/array-1.sbatch): 2 tasks — 2 PENDING"))),
+    );
+    assert!(std::process::Command::new("scontrol").args(["release", &id]).status().unwrap().success());
+    famjoco()
+        .args(["status", remote.to_str().unwrap(), "--wait", "--poll", "1"])
+        .timeout(std::time::Duration::from_secs(300))
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("2 jobs: 2 done").and(predicate::str::contains("importance-weighted mean")));
+    // The same jobs, the same results: Slurm only changed where they ran.
+    let (a, b) = (records(&local), records(&remote));
+    assert_eq!(a.len(), 2);
+    for ((ka, ra), (kb, rb)) in a.iter().zip(&b) {
+        assert_eq!(ka, kb);
+        for field in ["eval_returns", "score", "train_steps", "train_episodes", "status"] {
+            assert_eq!(ra[field], rb[field], "{ka}: {field}");
+        }
+    }
+    assert!(remote.join("slurm/array-1-0.out").exists());
+    // Finished: a third submission has nothing to do and prints the table.
+    famjoco()
+        .args(JOBS)
+        .args(["--executor", "slurm", "--out"])
+        .arg(&remote)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("importance-weighted mean"));
+    assert_eq!(std::fs::read_to_string(remote.join("slurm/arrays.jsonl")).unwrap().lines().count(), 1);
+}
+
+#[test]
+fn slurm_errors_are_clear_and_leave_no_array_behind() {
+    if !cluster("slurm errors") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("res");
+    famjoco()
+        .args(JOBS)
+        .args(["--executor", "slurm", "--slurm-partition", "nope", "--out"])
+        .arg(&out)
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("--slurm-partition nope: no such partition (sinfo lists: "));
+    assert!(!out.exists(), "nothing written before the check");
+    famjoco()
+        .args(JOBS)
+        .args(["--executor", "slurm", "--out"])
+        .arg(&out)
+        .env("PATH", "/nonexistent")
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("--executor slurm: no `sbatch` on PATH"));
+    famjoco()
+        .args(JOBS)
+        .args(["--executor", "slurm", "--slurm-arg=--no-such-sbatch-option", "--out"])
+        .arg(&out)
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("sbatch rejected").and(predicate::str::contains("no-such-sbatch-option")));
+    let left: Vec<_> = std::fs::read_dir(out.join("slurm")).map(|d| d.flatten().map(|e| e.file_name()).collect()).unwrap_or_default();
+    assert!(left.is_empty(), "a rejected array leaves nothing: {left:?}");
+}
