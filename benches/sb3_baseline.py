@@ -22,8 +22,12 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 class HalfCheetah(gym.Env):
     """famjoco's half_cheetah task (src/tasks/half_cheetah.rs) in Python."""
 
-    def __init__(self, frame_skip=5, episode_steps=1000, seed=0):
-        self.model = mujoco.MjModel.from_xml_path(str(ROOT / "models" / "half_cheetah.xml"))
+    def __init__(self, frame_skip=5, episode_steps=1000, seed=0, xml=None):
+        # famjoco's base model, or a point's rewritten MJCF (`famjoco mjcf … --point P`).
+        if xml is None:
+            self.model = mujoco.MjModel.from_xml_path(str(ROOT / "models" / "half_cheetah.xml"))
+        else:
+            self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         self.frame_skip, self.episode_steps = frame_skip, episode_steps
         self.dt = self.model.opt.timestep * frame_skip

@@ -11,45 +11,20 @@ The task is famjoco's half_cheetah (crates/famjoco-sim/src/tasks/half_cheetah.rs
 """
 import argparse
 import json
+import pathlib
+import sys
 import time
 
-import gymnasium as gym
-import mujoco
 import numpy as np
 import torch
 
 
-class HalfCheetah(gym.Env):
-    def __init__(self, xml, seed, frame_skip=5, episode_steps=1000):
-        self.model = mujoco.MjModel.from_xml_string(xml)
-        self.data = mujoco.MjData(self.model)
-        self.frame_skip, self.episode_steps = frame_skip, episode_steps
-        self.dt = self.model.opt.timestep * frame_skip
-        lo, hi = self.model.actuator_ctrlrange.T.astype(np.float32)
-        self.action_space = gym.spaces.Box(lo, hi, dtype=np.float32)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (17,), dtype=np.float32)
-        self.rng = np.random.default_rng(seed)
-        self.t = 0
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from sb3_baseline import HalfCheetah as _Base  # noqa: E402  (the same task, one definition)
 
-    def _obs(self):
-        return np.concatenate([self.data.qpos[1:], self.data.qvel]).astype(np.float32)
 
-    def reset(self, seed=None, options=None):
-        super().reset(seed=seed)
-        mujoco.mj_resetData(self.model, self.data)
-        self.data.qpos[:] += self.rng.uniform(-0.1, 0.1, self.model.nq)
-        self.data.qvel[:] += 0.1 * self.rng.standard_normal(self.model.nv)
-        self.t = 0
-        return self._obs(), {}
-
-    def step(self, action):
-        a = np.clip(action, self.action_space.low, self.action_space.high)
-        x0 = self.data.qpos[0]
-        self.data.ctrl[:] = a
-        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
-        reward = (self.data.qpos[0] - x0) / self.dt - 0.1 * float(np.square(a).sum())
-        self.t += 1
-        return self._obs(), reward, False, self.t >= self.episode_steps, {}
+def HalfCheetah(xml, seed):
+    return _Base(seed=seed, xml=xml)
 
 
 def main():

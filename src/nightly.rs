@@ -197,7 +197,13 @@ pub struct NightArgs {
     pub label: Option<String>,
     pub workers: usize,
     pub rerun: Mode,
+    /// Run the jobs as Slurm arrays (one per entry) instead of local workers, and wait
+    /// for them.
+    pub slurm: Option<crate::run::SlurmOptions>,
 }
+
+/// How often a night on Slurm checks its arrays.
+const SLURM_POLL: std::time::Duration = std::time::Duration::from_secs(5);
 
 /// What a night did.
 pub struct Night {
@@ -252,7 +258,22 @@ pub fn nightly(a: &NightArgs) -> Result<Night, Error> {
         );
         let out = night_dir.join(&e.name);
         let t0 = Instant::now();
-        let outcome = crate::run::run(&e.run_args(&out, a.rerun), &Local { workers: a.workers })?;
+        let outcome = match &a.slurm {
+            None => crate::run::run(&e.run_args(&out, a.rerun), &Local { workers: a.workers })?,
+            Some(o) => {
+                let slurm = crate::run::Slurm { options: o.clone(), family: e.family.name.clone() };
+                slurm.check()?;
+                crate::run::run(&e.run_args(&out, a.rerun), &slurm)?;
+                // Wait for the array: the night's record needs every job's.
+                loop {
+                    let st = crate::run::status::Status::read(&out)?;
+                    if st.queued.is_empty() {
+                        break st.outcome()?;
+                    }
+                    std::thread::sleep(SLURM_POLL);
+                }
+            }
+        };
         let wall = t0.elapsed().as_secs_f64();
         let record = night_record(a, e, &out, &outcome, wall, &prov)?;
         if !record.complete {

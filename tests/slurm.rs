@@ -139,3 +139,37 @@ fn slurm_errors_are_clear_and_leave_no_array_behind() {
     let left: Vec<_> = std::fs::read_dir(out.join("slurm")).map(|d| d.flatten().map(|e| e.file_name()).collect()).unwrap_or_default();
     assert!(left.is_empty(), "a rejected array leaves nothing: {left:?}");
 }
+
+/// A night on Slurm: the entry's jobs as an array, the night waits for it and records
+/// the same estimate as a local night of the same suite.
+#[test]
+fn a_nightly_suite_runs_on_slurm_with_the_estimates_of_a_local_night() {
+    if !cluster("nightly on slurm") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    famjoco().args(["select", "cartpole", "--budget", "1", "--method", "m3", "--out"]).arg(dir.path().join("cp-1.toml")).assert().success();
+    let suite = dir.path().join("suite.toml");
+    std::fs::write(
+        &suite,
+        "name = \"t\"\n[[entry]]\nname = \"cp\"\nfamily = \"cartpole\"\nselection = \"cp-1.toml\"\nmethods = [\"ppo\"]\nseeds = 2\n\
+         steps = 2048\neval_episodes = 2\nmin_effect = 0.05\nset = [\"ppo.n_steps=512\"]\n",
+    )
+    .unwrap();
+    let night = |h: &Path, extra: &[&str]| {
+        famjoco()
+            .args(["nightly", suite.to_str().unwrap(), "--history", h.to_str().unwrap(), "--night", "2026-12-01"])
+            .args(extra)
+            .timeout(std::time::Duration::from_secs(300))
+            .assert()
+            .success();
+        let text = std::fs::read_to_string(h.join("history.jsonl")).unwrap();
+        let r: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+        r["methods"]["ppo"].clone()
+    };
+    let (local, remote) = (night(&dir.path().join("hl"), &[]), night(&dir.path().join("hs"), &["--executor", "slurm"]));
+    for f in ["estimate", "ci_low", "ci_high", "seed_estimates", "jobs"] {
+        assert_eq!(local[f], remote[f], "{f}");
+    }
+    assert!(dir.path().join("hs/nights/2026-12-01/cp/slurm/array-1.sbatch").exists());
+}

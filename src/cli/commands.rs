@@ -374,7 +374,6 @@ pub fn family_view(out: &mut Out, results: &Path, x: &str, y: &str, file: &Path)
 }
 
 pub fn nightly(out: &mut Out, n: &NightlyCmd) -> Result<(), Error> {
-    let super::ExecutorKind::Local = n.executor;
     if n.check {
         let s = crate::nightly::load_suite(&n.suite)?;
         for e in &s.entries {
@@ -400,6 +399,11 @@ pub fn nightly(out: &mut Out, n: &NightlyCmd) -> Result<(), Error> {
         label: n.label.clone(),
         workers: n.workers.unwrap_or_else(|| std::thread::available_parallelism().map(|x| x.get()).unwrap_or(1)),
         rerun: n.rerun,
+        slurm: (n.executor == super::ExecutorKind::Slurm).then(|| crate::run::SlurmOptions {
+            cpus_per_task: 1,
+            extra: n.slurm_args.clone(),
+            ..Default::default()
+        }),
     };
     let night = crate::nightly::nightly(&a)?;
     for r in &night.records {

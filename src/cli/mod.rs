@@ -333,10 +333,13 @@ pub struct RunCmd {
 }
 
 /// Where a night's jobs run.
-#[derive(Clone, Copy, ValueEnum)]
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ExecutorKind {
     /// Worker processes on this machine.
     Local,
+    /// A Slurm job array per entry (default Slurm options, plus --slurm-arg); the night
+    /// waits for each.
+    Slurm,
 }
 
 /// Where a run's jobs run.
@@ -357,6 +360,9 @@ pub struct NightlyCmd {
     pub history: PathBuf,
     #[arg(long, value_enum, default_value = "local")]
     pub executor: ExecutorKind,
+    /// With --executor slurm: another #SBATCH argument, verbatim (repeatable).
+    #[arg(long = "slurm-arg", value_name = "ARG", allow_hyphen_values = true)]
+    pub slurm_args: Vec<String>,
     /// Jobs in parallel (default: one per core).
     #[arg(long, value_parser = at_least_one)]
     pub workers: Option<usize>,
