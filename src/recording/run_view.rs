@@ -13,7 +13,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-/// How often a run's recording is rewritten while its jobs finish.
+/// How often, at most, a run's recording is rewritten while its jobs finish; a large
+/// run's file is rewritten less often (see [`RunView::maybe_write`]).
 pub const REWRITE_EVERY: Duration = Duration::from_secs(30);
 
 /// One finished job, as the run recording shows it.
@@ -31,12 +32,21 @@ pub struct RunView {
     family: Family,
     jobs: BTreeMap<String, Job>,
     written: Option<Instant>,
+    /// How long the last write took.
+    took: Duration,
     changed: bool,
 }
 
 impl RunView {
     pub fn new(path: &Path, family: &Family) -> RunView {
-        RunView { path: path.to_path_buf(), family: family.clone(), jobs: BTreeMap::new(), written: None, changed: false }
+        RunView {
+            path: path.to_path_buf(),
+            family: family.clone(),
+            jobs: BTreeMap::new(),
+            written: None,
+            took: Duration::ZERO,
+            changed: false,
+        }
     }
 
     /// A finished job (`key`), with its normalized score (None if it has none) and its
@@ -47,9 +57,12 @@ impl RunView {
         self.changed = true;
     }
 
-    /// Rewrite the file if jobs were added and [`REWRITE_EVERY`] passed since the last write.
+    /// Rewrite the file if jobs were added and [`REWRITE_EVERY`] — or 20 times the last
+    /// write's duration, for a run whose file has grown large — passed since the last
+    /// write, so rewriting costs the run at most ~5 % of its time.
     pub fn maybe_write(&mut self) -> Result<(), RecordingError> {
-        if self.changed && self.written.is_none_or(|t| t.elapsed() >= REWRITE_EVERY) {
+        let every = REWRITE_EVERY.max(self.took * 20);
+        if self.changed && self.written.is_none_or(|t| t.elapsed() >= every) {
             self.write()?;
         }
         Ok(())
@@ -60,14 +73,17 @@ impl RunView {
         if self.jobs.is_empty() {
             return Ok(None);
         }
+        let t0 = Instant::now();
         let name = format!("{} run", self.family.name);
         let rec = Recording::open(Mode::Save, &self.path, &name)?;
         if let Some(s) = rec.stream() {
             self.log(s);
         }
+        let done = rec.finish();
         self.written = Some(Instant::now());
+        self.took = t0.elapsed();
         self.changed = false;
-        rec.finish()
+        done
     }
 
     /// Per method: mean normalized score per point over its seeds with a score.
