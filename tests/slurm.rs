@@ -78,6 +78,14 @@ fn a_family_runs_as_one_array_with_the_records_of_a_local_run_and_is_never_submi
         predicate::str::contains("2 jobs: 0 done, 0 failed or unstable, 0 running, 2 pending on Slurm")
             .and(predicate::str::contains(format!("slurm array {id} (slurm/array-1.sbatch): 2 tasks — 2 PENDING"))),
     );
+    // A local run of the same directory would redo what Slurm holds: refused.
+    famjoco()
+        .args(JOBS)
+        .arg("--out")
+        .arg(&remote)
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("2 of these jobs are queued on Slurm (p0000-ppo-s0, p0001-ppo-s0; arrays"));
     assert!(std::process::Command::new("scontrol").args(["release", &id]).status().unwrap().success());
     famjoco()
         .args(["status", remote.to_str().unwrap(), "--wait", "--poll", "1"])

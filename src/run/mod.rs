@@ -76,6 +76,9 @@ pub fn run(a: &RunArgs, executor: &dyn Executor) -> Result<Outcome, Error> {
     let dir =
         ResultsDir::open_with(&a.out, &plan.family, plan.selection.as_ref().map(|s| s.text.as_str()), executor.tolerates_live_jobs())?;
     let (mut records, todo) = triage(&plan, &dir, a.retry_failed)?;
+    if !executor.tolerates_live_jobs() {
+        refuse_jobs_queued_on_slurm(&dir, &todo)?;
+    }
     // Jobs that failed in an earlier run (and are not redone now) still make the run
     // incomplete: the exit status says so every time, not only the first.
     let mut failed: Vec<String> = records
@@ -156,6 +159,30 @@ pub fn run(a: &RunArgs, executor: &dyn Executor) -> Result<Outcome, Error> {
     records.sort_by_key(|r| (r.point, r.method, r.seed));
     let weights = plan.selection.map(|s| s.weights);
     Ok(Outcome { records, points: plan.points, methods: plan.methods, weights, failed, unfinished, queued })
+}
+
+/// A local run must not redo jobs a Slurm array of this directory still holds (pending
+/// tasks hold no lock yet): both would write the same record.
+fn refuse_jobs_queued_on_slurm(dir: &ResultsDir, todo: &[JobSpec]) -> Result<(), Error> {
+    let arrays = slurm::arrays(dir.layout())?;
+    if arrays.is_empty() || !slurm::on_path("squeue") {
+        return Ok(());
+    }
+    let held = slurm::queued(&arrays)?;
+    let clash: Vec<String> = todo.iter().map(|s| s.key()).filter(|k| held.contains_key(k)).collect();
+    if clash.is_empty() {
+        return Ok(());
+    }
+    let ids: Vec<&str> = arrays.iter().map(|a| a.id.as_str()).collect();
+    Err(Error::Usage(format!(
+        "{}: {} of these jobs are queued on Slurm ({}{}; arrays {}): wait for them (`famjoco status {} --wait`), resume with --executor slurm, or scancel them first",
+        dir.layout().root().display(),
+        clash.len(),
+        clash.iter().take(5).cloned().collect::<Vec<_>>().join(", "),
+        if clash.len() > 5 { ", …" } else { "" },
+        ids.join(", "),
+        dir.layout().root().display()
+    )))
 }
 
 /// Add a finished job to the run's recording.
