@@ -349,6 +349,30 @@ pub fn quaternion(xmat: &[f64]) -> [f32; 4] {
 mod tests {
     use super::*;
 
+    /// Scalars logged over longer than rerun's batcher tick (200 ms) still land in one
+    /// chunk per series (each chunk costs ~1 KB of metadata on disk).
+    #[test]
+    fn a_series_is_one_chunk_however_long_it_is_logged() {
+        use rerun::external::re_log_encoding::rrd::DecoderApp;
+        use rerun::external::re_log_types::LogMsg;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("r.rrd");
+        let rec = Recording::open(Mode::Save, &path, "chunks").unwrap();
+        for t in 0..60u64 {
+            rec.scalar("env_step", t, "train/loss/x", t as f64);
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        rec.finish().unwrap();
+        let chunks = DecoderApp::decode_lazy(std::io::BufReader::new(std::fs::File::open(&path).unwrap()))
+            .filter_map(|m| match m.unwrap() {
+                LogMsg::ArrowMsg(_, a) => Some(rerun::log::Chunk::from_arrow_msg(&a).unwrap()),
+                _ => None,
+            })
+            .filter(|c| c.entity_path().to_string().trim_start_matches('/') == "train/loss/x")
+            .count();
+        assert_eq!(chunks, 1);
+    }
+
     /// What a 1M-step SAC job on half_cheetah logs — 1 000 training episodes, five
     /// statistics every 1 000 updates, steps/s every 1 000 steps, the final evaluation
     /// with its 1 000 frames of every geom — fits in 1.5 MB, with the layout, the
