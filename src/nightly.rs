@@ -88,7 +88,6 @@ pub struct Entry {
 }
 
 pub struct Suite {
-    pub path: PathBuf,
     pub name: String,
     pub description: String,
     pub entries: Vec<Entry>,
@@ -164,7 +163,7 @@ pub fn load_suite(path: &Path) -> Result<Suite, Error> {
         crate::run::Plan::new(&entry.run_args(Path::new("unused"), Mode::Off)).map_err(|x| at(x.to_string()))?;
         entries.push(entry);
     }
-    Ok(Suite { path: path.to_path_buf(), name: s.name, description: s.description, entries })
+    Ok(Suite { name: s.name, description: s.description, entries })
 }
 
 impl Entry {

@@ -324,13 +324,12 @@ pub fn run(out: &mut Out, r: RunCmd) -> Result<(), Error> {
         crate::run::run(&args, &crate::run::Local { workers })?
     };
     if !outcome.queued.is_empty() {
-        let submitted = outcome.queued.iter().filter(|q| q.contains("submitted as task")).count();
         writeln!(
             out,
             "{} job(s) queued on Slurm ({} submitted now, {} already queued), {} finished; follow them with `famjoco status {} --wait`",
             outcome.queued.len(),
-            submitted,
-            outcome.queued.len() - submitted,
+            outcome.submitted,
+            outcome.queued.len() - outcome.submitted,
             outcome.records.len(),
             args.out.display()
         )?;
@@ -389,7 +388,7 @@ pub fn nightly(out: &mut Out, n: &NightlyCmd) -> Result<(), Error> {
                 e.steps
             )?;
         }
-        writeln!(out, "suite `{}` ({}): {} entries, all checked", s.name, n.suite.display(), s.entries.len())?;
+        writeln!(out, "suite `{}` ({}): {} entries, all checked; {}", s.name, n.suite.display(), s.entries.len(), s.description)?;
         return Ok(());
     }
     let a = crate::nightly::NightArgs {

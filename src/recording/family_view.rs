@@ -12,6 +12,7 @@
 
 use super::layout::{grid, space2d, vertical, Node};
 use crate::family::{Direction, Family};
+use std::collections::BTreeMap;
 
 /// Panel width and height in view units (the x feature spans the width).
 const W: f32 = 1.6;
@@ -134,7 +135,7 @@ fn ticks(lo: f64, hi: f64) -> Vec<f64> {
 
 /// Log the family view of `methods` (name, per-point normalized scores) under
 /// `family/` and return the layout showing it: rows of panels, one row per method.
-pub fn log(rec: &rerun::RecordingStream, family: &Family, methods: &[(String, Vec<(usize, f64)>)], x: usize, y: usize) -> Node {
+pub fn log(rec: &rerun::RecordingStream, family: &Family, methods: &BTreeMap<String, Vec<(usize, f64)>>, x: usize, y: usize) -> Node {
     let (fx, fy) = (&family.features[x], &family.features[y]);
     let all: Vec<usize> = family.points.iter().map(|p| p.id).collect();
     let range = |i: usize| {

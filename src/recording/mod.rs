@@ -87,7 +87,7 @@ impl std::fmt::Display for Mode {
 
 /// Whether a `rerun` viewer executable is on PATH (what `--rerun spawn` starts).
 pub fn viewer_on_path() -> bool {
-    std::env::var_os("PATH").is_some_and(|paths| std::env::split_paths(&paths).any(|d| d.join("rerun").is_file()))
+    crate::on_path("rerun")
 }
 
 #[cfg(feature = "rerun")]

@@ -36,7 +36,7 @@ impl Recording {
     pub fn model(&mut self, _model: &Model) {}
     pub fn frame(&self, _k: u64, _data: &Data) {}
     pub fn pose(&self, _timeline: &'static str, _t: u64, _data: &Data) {}
-    pub fn family_views(&self, _family: &Family, _methods: &[(String, Vec<(usize, f64)>)], _x: usize, _y: usize) {}
+    pub fn family_views(&self, _family: &Family, _methods: &std::collections::BTreeMap<String, Vec<(usize, f64)>>, _x: usize, _y: usize) {}
     pub fn finish(self) -> Result<Option<PathBuf>, RecordingError> {
         Ok(None)
     }

@@ -147,7 +147,7 @@ impl RunView {
         let _ = rec.log_static("info/summary", &rerun::TextDocument::from_markdown(self.summary(&scores)));
         let x = 0;
         let y = if self.family.features.len() > 1 { 1 } else { 0 };
-        let family = super::family_view::log(rec, &self.family, &scores.clone().into_iter().collect::<Vec<_>>(), x, y);
+        let family = super::family_view::log(rec, &self.family, &scores, x, y);
         let per = |group: &str, title: &str| {
             grid(methods.iter().map(|m| series(&format!("{m}: {title}"), &format!("/{group}/{m}")).node()).collect(), 2)
         };

@@ -199,7 +199,7 @@ impl Recording {
 
     /// The family view of `methods` (name, per-point normalized scores) at features
     /// `x`, `y`, with the layout showing it (see [`super::family_view`]).
-    pub fn family_views(&self, family: &Family, methods: &[(String, Vec<(usize, f64)>)], x: usize, y: usize) {
+    pub fn family_views(&self, family: &Family, methods: &BTreeMap<String, Vec<(usize, f64)>>, x: usize, y: usize) {
         let Some(rec) = &self.rec else { return };
         let node = super::family_view::log(rec, family, methods, x, y);
         let _ = super::layout::send(rec, node, "env_step");

@@ -27,8 +27,9 @@ pub enum Ended {
     Failed(String),
     /// It was killed before it finished: no record, a rerun redoes it.
     Killed,
-    /// It was handed to a batch system (why, in words): its record comes later.
-    Queued(String),
+    /// It is with a batch system — submitted by this run (`now`) or earlier — and its
+    /// record comes later; `why` says where, in words.
+    Queued { now: bool, why: String },
 }
 
 /// Runs jobs. `jobs` are the specs of the jobs still to do (saved in their job
@@ -90,7 +91,7 @@ impl<'a> Progress<'a> {
             Ended::Record(r) => r.describe(),
             Ended::Failed(why) => format!("failed: {why}"),
             Ended::Killed => "killed before it finished (no record; a rerun redoes it)".into(),
-            Ended::Queued(why) => why.clone(),
+            Ended::Queued { why, .. } => why.clone(),
         };
         let t = self.started.elapsed().as_secs_f64();
         self.bar.suspend(|| eprintln!("[{k}/{}] {key}: {line} ({t:.0} s into the run)", self.total));

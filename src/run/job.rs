@@ -131,6 +131,12 @@ pub fn eval_seed(seed: u64) -> u64 {
 /// The environment variable through which a run tells its job processes its pid.
 pub const RUN_PID_ENV: &str = "FAMJOCO_RUN_PID";
 
+/// Whether a run started this job process (it reads its progress lines and records
+/// its failure), not a batch system.
+fn under_a_run() -> bool {
+    std::env::var_os(RUN_PID_ENV).is_some()
+}
+
 /// Tie this job process's life to the run that started it, so no job outlives its run
 /// and writes into a directory a resumed run already owns:
 /// - the kernel sends SIGKILL when the run's spawning thread dies (`PR_SET_PDEATHSIG`;
@@ -197,7 +203,7 @@ fn load(spec_path: &Path) -> Result<Loaded, Error> {
 pub fn run_job(spec_path: &Path) -> Result<(), Error> {
     die_with_the_run();
     let j = load(spec_path)?;
-    if std::env::var_os(RUN_PID_ENV).is_some() {
+    if under_a_run() {
         return train_and_record(&j);
     }
     // Started by a batch system: no run reads this process's exit status, so a failure
@@ -225,7 +231,7 @@ fn train_and_record(j: &Loaded) -> Result<(), Error> {
     let t0 = Instant::now();
     let mut observer = JobObserver {
         progress: Progress { every: (spec.settings.steps / 100).clamp(1, 2000), next: 0 },
-        reports: std::env::var_os(RUN_PID_ENV).is_some(),
+        reports: under_a_run(),
         rec: &recording,
         clock: (Instant::now(), 0),
     };

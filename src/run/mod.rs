@@ -41,8 +41,10 @@ pub struct Outcome {
     pub failed: Vec<String>,
     /// Jobs killed before they finished.
     pub unfinished: Vec<String>,
-    /// Jobs handed to a batch system, with what it said (`key: why`).
+    /// Jobs with a batch system, with what it said (`key: why`), and how many of them
+    /// this run submitted.
     pub queued: Vec<String>,
+    pub submitted: usize,
 }
 
 impl Outcome {
@@ -87,7 +89,7 @@ pub fn run(a: &RunArgs, executor: &dyn Executor) -> Result<Outcome, Error> {
         .map(|r| format!("{}: {} (an earlier run)", r.key(), r.reason.clone().unwrap_or_default()))
         .collect();
     let mut unfinished = Vec::new();
-    let mut queued = Vec::new();
+    let (mut queued, mut submitted) = (Vec::new(), 0);
     if !todo.is_empty() {
         eprintln!(
             "famjoco run: {} — {} jobs ({} points × {} methods × {} seeds), {} already finished, {} to run {} × {} torch thread(s), {} env-steps each → {}",
@@ -146,7 +148,8 @@ pub fn run(a: &RunArgs, executor: &dyn Executor) -> Result<Outcome, Error> {
                 unfinished.push(key);
                 continue;
             }
-            Ended::Queued(why) => {
+            Ended::Queued { now, why } => {
+                submitted += now as usize;
                 queued.push(format!("{key}: {why}"));
                 continue;
             }
@@ -158,14 +161,14 @@ pub fn run(a: &RunArgs, executor: &dyn Executor) -> Result<Outcome, Error> {
     }
     records.sort_by_key(|r| (r.point, r.method, r.seed));
     let weights = plan.selection.map(|s| s.weights);
-    Ok(Outcome { records, points: plan.points, methods: plan.methods, weights, failed, unfinished, queued })
+    Ok(Outcome { records, points: plan.points, methods: plan.methods, weights, failed, unfinished, queued, submitted })
 }
 
 /// A local run must not redo jobs a Slurm array of this directory still holds (pending
 /// tasks hold no lock yet): both would write the same record.
 fn refuse_jobs_queued_on_slurm(dir: &ResultsDir, todo: &[JobSpec]) -> Result<(), Error> {
     let arrays = slurm::arrays(dir.layout())?;
-    if arrays.is_empty() || !slurm::on_path("squeue") {
+    if arrays.is_empty() || !crate::on_path("squeue") {
         return Ok(());
     }
     let held = slurm::queued(&arrays)?;

@@ -139,7 +139,7 @@ pub fn family_view(results: &Path, x: &str, y: &str, out: &Path) -> Result<BTree
     let rec = Recording::open(Mode::Save, out, &format!("{} family view", family.name))?;
     let by_method: BTreeMap<String, Vec<(usize, f64)>> =
         sums.into_iter().map(|(m, pts)| (m, pts.into_iter().map(|(p, (s, n))| (p, s / n as f64)).collect())).collect();
-    rec.family_views(&family, &by_method.clone().into_iter().collect::<Vec<_>>(), xi, yi);
+    rec.family_views(&family, &by_method, xi, yi);
     rec.finish()?;
     Ok(by_method)
 }

@@ -39,13 +39,10 @@ impl ResultsDir {
         if lock.try_lock().is_err() {
             return Err(Error::Usage(format!("{}: another famjoco run is using this results directory", out.display())));
         }
-        let live = no_live_jobs(&layout);
-        match (live, live_ok) {
-            (Ok(()), _) => {}
-            (Err(_), true) => {}
-            (Err(e), false) => return Err(e),
-        }
-        let quiet = no_live_jobs(&layout).is_ok();
+        let quiet = match no_live_jobs(&layout) {
+            Err(e) if !live_ok => return Err(e),
+            r => r.is_ok(),
+        };
         let marker = format!("famjoco results directory (famjoco {})\n", env!("CARGO_PKG_VERSION"));
         write_atomic(&layout.marker(), marker.as_bytes()).map_err(|e| Error::io(out, e))?;
         copy_family(&layout, family)?;

@@ -18,7 +18,7 @@ use super::executor::{Ended, Executor, Progress};
 use super::record::JobSpec;
 use super::results_dir::ResultsDir;
 use crate::aggregate::results::Layout;
-use crate::Error;
+use crate::{on_path, Error};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -67,11 +67,6 @@ pub fn arrays(layout: &Layout) -> Result<Vec<ArrayRecord>, Error> {
 
 pub fn slurm_dir(layout: &Layout) -> PathBuf {
     layout.root().join("slurm")
-}
-
-/// Whether `program` is an executable on PATH.
-pub fn on_path(program: &str) -> bool {
-    std::env::var_os("PATH").is_some_and(|paths| std::env::split_paths(&paths).any(|d| d.join(program).is_file()))
 }
 
 /// The state of every task of `arrays` that Slurm still holds (pending, running,
@@ -188,7 +183,7 @@ impl Executor for Slurm {
             .into_iter()
             .map(|s| {
                 let state = held[&s.key()].clone();
-                (s, Ended::Queued(format!("already queued ({state})")))
+                (s, Ended::Queued { now: false, why: format!("already queued ({state})") })
             })
             .collect();
         if todo.is_empty() {
@@ -225,7 +220,8 @@ impl Executor for Slurm {
         let mut text = std::fs::read_to_string(&path).unwrap_or_default();
         text += &format!("{}\n", serde_json::to_string(&rec).expect("serializes"));
         crate::atomic::write(&path, text.as_bytes()).map_err(|e| Error::io(&path, e))?;
-        out.extend(todo.into_iter().map(|s| (s, Ended::Queued(format!("submitted as task of Slurm array {id} ({})", script.display())))));
+        let why = format!("submitted as task of Slurm array {id} ({})", script.display());
+        out.extend(todo.into_iter().map(|s| (s, Ended::Queued { now: true, why: why.clone() })));
         Ok(out)
     }
 }

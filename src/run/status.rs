@@ -60,7 +60,6 @@ impl Status {
     /// methods, the selection's weights, and what failed or has no record.
     pub fn outcome(&self) -> Result<Outcome, Error> {
         let mut points: Vec<usize> = self.specs.iter().map(|s| s.point).collect();
-        points.dedup();
         points.sort();
         points.dedup();
         let mut methods: Vec<crate::agents::Method> = self.specs.iter().map(|s| s.method).collect();
@@ -79,7 +78,7 @@ impl Status {
             .map(|r| format!("{}: {}", r.key(), r.reason.clone().unwrap_or_default()))
             .collect();
         let unfinished = self.specs.iter().map(|s| s.key()).filter(|k| !self.has_record(k) && !self.queued.contains_key(k)).collect();
-        Ok(Outcome { records: self.records.clone(), points, methods, weights, failed, unfinished, queued: Vec::new() })
+        Ok(Outcome { records: self.records.clone(), points, methods, weights, failed, unfinished, queued: Vec::new(), submitted: 0 })
     }
 }
 
@@ -111,7 +110,7 @@ pub fn print(out: &mut impl Write, st: &Status) -> std::io::Result<()> {
         let parts: Vec<String> = states.iter().map(|(s, n)| format!("{n} {s}")).collect();
         writeln!(out, "slurm array {} (slurm/array-{}.sbatch): {} tasks — {}", a.id, a.n, a.keys.len(), parts.join(", "))?;
     }
-    if !st.arrays.is_empty() && slurm::on_path("sacct") {
+    if !st.arrays.is_empty() && crate::on_path("sacct") {
         let ids: Vec<&str> = st.arrays.iter().map(|a| a.id.as_str()).collect();
         match std::process::Command::new("sacct").args(["-n", "-X", "-P", "-o", "JobID,State", "-j", &ids.join(",")]).output() {
             Ok(o) if o.status.success() => {

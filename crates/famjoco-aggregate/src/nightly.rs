@@ -352,47 +352,38 @@ pub fn write_report(series: &[Series], out: &Path, last_rows: usize) -> Result<V
             s.entry, s.method, s.family, s.rule.min_effect, s.rule.throughput_threshold, s.rule.baseline_nights
         );
         let names: Vec<String> = s.steps.iter().map(|st| st.night.clone()).collect();
-        let score: Vec<crate::charts::TrendPoint> = s
+        use crate::charts::TrendPoint;
+        let score: Vec<TrendPoint> = s
             .steps
             .iter()
-            .map(|st| crate::charts::TrendPoint {
+            .map(|st| TrendPoint {
                 value: st.estimate,
                 interval: Some((st.ci_low, st.ci_high)),
                 baseline: st.score_baseline,
                 flagged: st.score_flag.is_some(),
             })
             .collect();
-        let sps: Vec<crate::charts::TrendPoint> = s
+        let sps: Vec<TrendPoint> = s
             .steps
             .iter()
-            .map(|st| crate::charts::TrendPoint {
+            .map(|st| TrendPoint {
                 value: st.steps_per_second,
                 interval: None,
                 baseline: st.throughput_baseline,
                 flagged: st.throughput_flag.is_some(),
             })
             .collect();
-        let chart_err = |e: crate::charts::ChartError| HistoryError::Bad { file: e.file, msg: e.msg };
-        written.extend(
-            crate::charts::trend_chart(
-                &charts_dir.join(format!("{stem}-score")),
-                &format!("{} / {}: normalized estimate, 95 % interval", s.entry, s.method),
-                "normalized score",
-                &names,
-                &score,
-            )
-            .map_err(chart_err)?,
-        );
-        written.extend(
-            crate::charts::trend_chart(
-                &charts_dir.join(format!("{stem}-throughput")),
-                &format!("{} / {}: training throughput", s.entry, s.method),
-                "env-steps/s",
-                &names,
-                &sps,
-            )
-            .map_err(chart_err)?,
-        );
+        let charts = [
+            ("score", "normalized estimate, 95 % interval", "normalized score", &score),
+            ("throughput", "training throughput", "env-steps/s", &sps),
+        ];
+        for (suffix, title, y, points) in charts {
+            let stem_path = charts_dir.join(format!("{stem}-{suffix}"));
+            let title = format!("{} / {}: {title}", s.entry, s.method);
+            let files = crate::charts::trend_chart(&stem_path, &title, y, &names, points)
+                .map_err(|e| HistoryError::Bad { file: e.file, msg: e.msg })?;
+            written.extend(files);
+        }
         md += &format!("![score](charts/{stem}-score.svg) ![throughput](charts/{stem}-throughput.svg)\n\n");
         md += "| night | estimate [95 % interval] | baseline | env-steps/s | baseline | machine | |\n|---|---|---|---|---|---|---|\n";
         for st in s.steps.iter().rev().take(last_rows) {
