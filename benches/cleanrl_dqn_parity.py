@@ -4,7 +4,8 @@ the budget, learning starts 10 000, a gradient step every 10, MSE TD loss, termi
 masked and truncations bootstrapped) — the reference famjoco's DQN follows — on
 famjoco's own discrete cart-pole model of one point (the MJCF `famjoco mjcf … --point P`
 prints, loaded by the PyPI MuJoCo). Evaluates the greedy policy for 10 episodes and
-prints one JSON line {"method", "seed", "steps", "seconds", "eval_returns", "eval_mean"}.
+prints one JSON line {"method", "seed", "steps", "seconds", "eval_returns", "eval_mean",
+"curve"}; "curve" is [env-steps done, return] at the end of every training episode.
 
 The task is famjoco's cartpole (crates/famjoco-sim/src/tasks/cartpole.rs): obs
 (x, ẋ, θ, θ̇), actions push left / right with the full gear, one MuJoCo step of the
@@ -90,6 +91,7 @@ def main():
     size = pos = 0
     t0 = time.perf_counter()
     obs = env.reset()
+    ep_ret, curve = 0.0, []
     for step in range(a.steps):
         eps = linear_schedule(1.0, 0.05, 0.5 * a.steps, step)
         if random.random() < eps:
@@ -99,6 +101,10 @@ def main():
                 act = int(torch.argmax(q(torch.from_numpy(obs))).item())
         nxt, r, term, trunc = env.step(act)
         B_o[pos], B_n[pos], B_a[pos], B_r[pos], B_d[pos] = obs, nxt, act, r, float(term)
+        ep_ret += r
+        if term or trunc:
+            curve.append([step + 1, ep_ret])
+            ep_ret = 0.0
         pos, size = (pos + 1) % n, min(size + 1, n)
         obs = env.reset() if (term or trunc) else nxt
         if step > 10_000:
@@ -128,7 +134,7 @@ def main():
             ret += r
             done = term or trunc
         rets.append(ret)
-    print(json.dumps({"method": "dqn", "seed": a.seed, "steps": a.steps, "seconds": seconds, "eval_returns": rets, "eval_mean": float(np.mean(rets))}))
+    print(json.dumps({"method": "dqn", "seed": a.seed, "steps": a.steps, "seconds": seconds, "eval_returns": rets, "eval_mean": float(np.mean(rets)), "curve": curve}))
 
 
 if __name__ == "__main__":

@@ -4,7 +4,9 @@ famjoco's defaults on famjoco's own compiled model of one point (the MJCF that
 `famjoco mjcf FAMILY --point P` prints, loaded by the PyPI MuJoCo), then evaluate the
 final policy as famjoco does — 10 deterministic episodes, observations normalized with
 the frozen training statistics, raw rewards — and print one JSON line:
-{"method", "seed", "steps", "seconds", "eval_returns", "eval_mean"}.
+{"method", "seed", "steps", "seconds", "eval_returns", "eval_mean", "curve"}, where
+"curve" is the learning curve: [env-steps done, raw return] at the end of every
+training episode, as famjoco's record keeps it (`train_curve`).
 
 The task is famjoco's half_cheetah (crates/famjoco-sim/src/tasks/half_cheetah.rs):
 17-D observation (qpos[1:], qvel), reward = forward velocity − 0.1 |a|², frame skip 5,
@@ -24,8 +26,21 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 from sb3_baseline import HalfCheetah as _Base  # noqa: E402  (the same task, one definition)
 
 
-def HalfCheetah(xml, seed):
-    return _Base(seed=seed, xml=xml)
+class HalfCheetah(_Base):
+    """The task, keeping the learning curve of the raw (unnormalized) training returns."""
+
+    def __init__(self, xml, seed):
+        super().__init__(seed=seed, xml=xml)
+        self.done_steps, self.ret, self.curve = 0, 0.0, []
+
+    def step(self, action):
+        obs, r, term, trunc, info = super().step(action)
+        self.done_steps += 1
+        self.ret += r
+        if term or trunc:
+            self.curve.append([self.done_steps, self.ret])
+            self.ret = 0.0
+        return obs, r, term, trunc, info
 
 
 def main():
@@ -42,8 +57,9 @@ def main():
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     t0 = time.perf_counter()
+    train_env = HalfCheetah(xml, a.seed)
     if a.method == "ppo":
-        venv = VecNormalize(DummyVecEnv([lambda: HalfCheetah(xml, a.seed)]), norm_obs=True, norm_reward=True,
+        venv = VecNormalize(DummyVecEnv([lambda: train_env]), norm_obs=True, norm_reward=True,
                             clip_obs=10.0, clip_reward=10.0, gamma=0.99)
         model = PPO("MlpPolicy", venv, n_steps=2048, batch_size=64, n_epochs=10, learning_rate=3e-4,
                     gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, vf_coef=0.5,
@@ -52,7 +68,7 @@ def main():
     elif a.method == "trpo":
         from sb3_contrib import TRPO
         # famjoco's TRPO defaults are SB3-contrib's (KL averaged over action dimensions).
-        venv = VecNormalize(DummyVecEnv([lambda: HalfCheetah(xml, a.seed)]), norm_obs=True, norm_reward=True,
+        venv = VecNormalize(DummyVecEnv([lambda: train_env]), norm_obs=True, norm_reward=True,
                             clip_obs=10.0, clip_reward=10.0, gamma=0.99)
         model = TRPO("MlpPolicy", venv, n_steps=2048, batch_size=128, learning_rate=1e-3, gamma=0.99,
                      gae_lambda=0.95, cg_max_steps=15, cg_damping=0.1, line_search_shrinking_factor=0.8,
@@ -60,7 +76,7 @@ def main():
                      device="cpu", seed=a.seed, policy_kwargs=dict(net_arch=dict(pi=[64, 64], vf=[64, 64])))
     else:
         venv = None
-        model = SAC("MlpPolicy", HalfCheetah(xml, a.seed), learning_starts=5000, batch_size=256,
+        model = SAC("MlpPolicy", train_env, learning_starts=5000, batch_size=256,
                     learning_rate=3e-4, buffer_size=1_000_000, tau=0.005, gamma=0.99, train_freq=1,
                     gradient_steps=1, ent_coef="auto", device="cpu", seed=a.seed,
                     policy_kwargs=dict(net_arch=[256, 256]))
@@ -81,7 +97,8 @@ def main():
             done = term or trunc
         returns.append(ret)
     print(json.dumps({"method": a.method, "seed": a.seed, "steps": a.steps, "seconds": seconds,
-                      "eval_returns": returns, "eval_mean": float(np.mean(returns))}))
+                      "eval_returns": returns, "eval_mean": float(np.mean(returns)),
+                      "curve": train_env.curve}))
 
 
 if __name__ == "__main__":

@@ -1,28 +1,42 @@
 #!/usr/bin/env bash
 # Learning parity with the reference implementations, side by side on famjoco's own
 # compiled models (loaded by the PyPI MuJoCo on the reference side), SEEDS seeds each,
-# both evaluated on 10 deterministic episodes of the final policy:
+# both evaluated on 10 deterministic episodes of the final policy, both keeping their
+# learning curves (the return of every training episode):
 #   ppo — famjoco PPO vs Stable-Baselines3 PPO (famjoco's defaults are SB3's) on
 #         half_cheetah at its nominal point, STEPS default 1 000 000;
+#   sac — famjoco SAC vs Stable-Baselines3 SAC (famjoco's defaults are SB3's, with
+#         learning_starts 5 000) on half_cheetah at its nominal point, STEPS default
+#         300 000;
 #   trpo — famjoco TRPO vs SB3-contrib's TRPO (famjoco's defaults are SB3-contrib's) on
 #         half_cheetah at its nominal point, STEPS default 1 000 000;
 #   dqn — famjoco DQN vs CleanRL's dqn.py (the reference famjoco's DQN follows; the
 #         loop reproduced in benches/cleanrl_dqn_parity.py) on the classic cart-pole
 #         (tests/fixtures/cartpole_classic.toml: 10 N), STEPS default 200 000.
-# Prints per-seed returns and the means; writes OUT/<method>/parity.{md,json}. Usage:
-#   bash scripts/bench_parity.sh ppo|trpo|dqn [SEEDS=3] [STEPS] [OUT=/var/tmp/famjoco-parity]
-# Cost on one core: PPO famjoco ≈ 3 min and SB3 ≈ 17 min per 1M-step seed; DQN ≈ 1 min
-# each per 200k-step seed; two processes run at a time.
+# Prints the table (per-seed returns, mean ± sd, 95 % bootstrap interval, Welch t) and
+# writes it to OUT/<method>/parity.md; stores the summary with binned learning curves as
+# STORE/<method>.json and redraws STORE/curves.png from every stored method
+# (benches/parity_report.py; STORE default benches/parity, the README's figures); the
+# reference's per-seed results are kept under STORE/reference/. Usage:
+#   bash scripts/bench_parity.sh ppo|sac|trpo|dqn [SEEDS=3] [STEPS] [OUT=/var/tmp/famjoco-parity] [STORE]
+# Resumable: famjoco's run resumes (records, checkpoints), each reference seed's result
+# is kept once written. Cost per seed on one core of the 2-core machine: PPO famjoco
+# 5–15 min, SB3 ≈ 40 min; SAC famjoco ≈ 35–50 min, SB3 ≈ 85 min; TRPO famjoco 4 min,
+# SB3-contrib 25–35 min; DQN famjoco 20 s, CleanRL 2–3 min; two processes at a time.
 set -euo pipefail
-METHOD="${1:?ppo, trpo or dqn}"; SEEDS="${2:-3}"; OUT="${4:-/var/tmp/famjoco-parity}/$METHOD"
+METHOD="${1:?ppo, sac, trpo or dqn}"; SEEDS="${2:-3}"; OUT="${4:-/var/tmp/famjoco-parity}/$METHOD"
+HC="half_cheetah nominal"
 case "$METHOD" in
-  ppo) STEPS="${3:-1000000}"; FAMILY=(half_cheetah); POINT=nominal; REF="SB3 PPO" ;;
-  trpo) STEPS="${3:-1000000}"; FAMILY=(half_cheetah); POINT=nominal; REF="SB3-contrib TRPO" ;;
-  dqn) STEPS="${3:-200000}"; FAMILY=(--family-file tests/fixtures/cartpole_classic.toml); POINT=0; REF="CleanRL DQN" ;;
-  *) echo "bench_parity: METHOD is ppo, trpo or dqn" >&2; exit 2 ;;
+  ppo) STEPS="${3:-1000000}"; FAMILY=(half_cheetah); POINT=nominal; REF="SB3 2.7.1 PPO"; TASK="$HC" ;;
+  sac) STEPS="${3:-300000}"; FAMILY=(half_cheetah); POINT=nominal; REF="SB3 2.7.1 SAC"; TASK="$HC" ;;
+  trpo) STEPS="${3:-1000000}"; FAMILY=(half_cheetah); POINT=nominal; REF="SB3-contrib 2.7.1 TRPO"; TASK="$HC" ;;
+  dqn) STEPS="${3:-200000}"; FAMILY=(--family-file tests/fixtures/cartpole_classic.toml); POINT=0; REF="CleanRL DQN loop"
+    TASK="classic cart-pole (10 N)" ;;
+  *) echo "bench_parity: METHOD is ppo, sac, trpo or dqn" >&2; exit 2 ;;
 esac
 source "$(dirname "${BASH_SOURCE[0]}")/setup.sh"
 cd "$ROOT"
+STORE="${5:-$ROOT/benches/parity}"
 if ! "$VENV/bin/python" -c "import stable_baselines3, sb3_contrib, gymnasium" >/dev/null 2>&1; then
   echo "parity: installing stable-baselines3 and sb3-contrib into $VENV"
   "$VENV/bin/pip" install -q --disable-pip-version-check "stable-baselines3==2.7.1" "sb3-contrib==2.7.1" "gymnasium>=1.0"
@@ -33,32 +47,24 @@ mkdir -p "$OUT"
 "$BIN" mjcf "${FAMILY[@]}" --point "$POINT" > "$OUT/model.xml"
 # famjoco: one run of SEEDS seeds (resumable).
 "$BIN" run "${FAMILY[@]}" --points "$POINT" --methods "$METHOD" --seeds "$SEEDS" --steps "$STEPS" --workers 2 --rerun off --out "$OUT/famjoco" > "$OUT/famjoco.txt"
-# The reference: one process per seed, two at a time, each result kept once written.
+# The reference: one process per seed, two at a time. Its results do not depend on
+# famjoco's code, so each is kept once written, in OUT and in the repository
+# (STORE/reference/METHOD-STEPS-sK.json): a later measurement reruns only famjoco.
 ref() {
-  local s="$1" f="$OUT/ref-s$1.json"
-  [[ -s "$f" ]] && return
-  if [[ "$METHOD" != dqn ]]; then
-    "$VENV/bin/python" benches/sb3_parity.py --method "$METHOD" --xml "$OUT/model.xml" --steps "$STEPS" --seed "$s" > "$f.tmp"
-  else
-    "$VENV/bin/python" benches/cleanrl_dqn_parity.py --xml "$OUT/model.xml" --steps "$STEPS" --seed "$s" > "$f.tmp"
+  local s="$1" f="$OUT/ref-s$1.json" kept="$STORE/reference/$METHOD-$STEPS-s$1.json"
+  [[ -s "$f" || ! -s "$kept" ]] || cp "$kept" "$f"
+  if [[ ! -s "$f" ]]; then
+    if [[ "$METHOD" != dqn ]]; then
+      "$VENV/bin/python" benches/sb3_parity.py --method "$METHOD" --xml "$OUT/model.xml" --steps "$STEPS" --seed "$s" > "$f.tmp"
+    else
+      "$VENV/bin/python" benches/cleanrl_dqn_parity.py --xml "$OUT/model.xml" --steps "$STEPS" --seed "$s" > "$f.tmp"
+    fi
+    mv "$f.tmp" "$f"
   fi
-  mv "$f.tmp" "$f"
+  [[ -s "$kept" ]] || { mkdir -p "$STORE/reference" && cp "$f" "$kept"; }
 }
-export -f ref; export METHOD OUT STEPS VENV
+export -f ref; export METHOD OUT STEPS VENV STORE
 seq 0 $((SEEDS - 1)) | xargs -P 2 -I{} bash -c 'ref {}'
-"$VENV/bin/python" - "$OUT" "$SEEDS" "$STEPS" "$METHOD" "$REF" <<'PY'
-import glob, json, statistics, sys
-out, seeds, steps, method, ref = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4], sys.argv[5]
-fam = sorted((r["seed"], r["mean_return"], r["train_seconds"]) for r in (json.load(open(f)) for f in glob.glob(f"{out}/famjoco/records/*.json")))
-refs = [json.load(open(f"{out}/ref-s{s}.json")) for s in range(seeds)]
-sd = lambda v: statistics.stdev(v) if len(v) > 1 else 0.0
-fr, rr = [x[1] for x in fam], [x["eval_mean"] for x in refs]
-rows = [f"| seed | famjoco {method.upper()} | {ref} |", "|---|---|---|"]
-rows += [f"| {s} | {fr[s]:.1f} | {rr[s]:.1f} |" for s in range(seeds)]
-rows.append(f"| mean ± sd | {statistics.mean(fr):.1f} ± {sd(fr):.1f} | {statistics.mean(rr):.1f} ± {sd(rr):.1f} |")
-rows.append(f"| training time per seed | {statistics.mean(x[2] for x in fam):.0f} s | {statistics.mean(x['seconds'] for x in refs):.0f} s |")
-md = f"{method.upper()}: {steps} env-steps, {seeds} seeds, final policy over 10 deterministic episodes\n\n" + "\n".join(rows) + "\n"
-open(f"{out}/parity.md", "w").write(md)
-json.dump({"famjoco": fam, "reference": refs}, open(f"{out}/parity.json", "w"))
-print(md)
-PY
+"$VENV/bin/python" benches/parity_report.py summarize "$OUT" --method "$METHOD" --ref "$REF" --task "$TASK" \
+  --steps "$STEPS" --seeds "$SEEDS" --store "$STORE"
+"$VENV/bin/python" benches/parity_report.py chart "$STORE" --png "$STORE/curves.png"

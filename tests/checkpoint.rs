@@ -69,6 +69,7 @@ fn result_of(r: &serde_json::Value) -> Vec<serde_json::Value> {
         "score_raw",
         "mean_return",
         "eval_returns",
+        "train_curve",
         "metrics",
         "train_steps",
         "train_episodes",

@@ -57,6 +57,11 @@ fn a_run_writes_one_complete_record_per_job_and_a_rerun_skips_them() {
         assert_eq!(r["status"], "ok", "{name}");
         assert_eq!(r["train_steps"], 1024);
         assert_eq!(r["eval_returns"].as_array().unwrap().len(), 2);
+        // The learning curve: one (env-steps, return) per training episode, in order.
+        let curve: Vec<(u64, f64)> = serde_json::from_value(r["train_curve"].clone()).unwrap();
+        assert_eq!(curve.len() as u64, r["train_episodes"].as_u64().unwrap(), "{name}");
+        assert!(!curve.is_empty() && curve.windows(2).all(|w| w[0].0 < w[1].0) && curve.last().unwrap().0 <= 1024, "{name}: {curve:?}");
+        assert!(curve.iter().all(|c| c.1.is_finite() && c.1 <= 0.0), "{name}: pendulum returns are costs: {curve:?}");
         assert!(r["score"].as_f64().unwrap().is_finite());
         assert!(r["metrics"]["swing_up_steps"].as_f64().is_some());
         assert_eq!(r["settings"]["hyper"]["n_steps"], 512, "the hyper-parameters used are recorded");

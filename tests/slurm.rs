@@ -210,7 +210,10 @@ fn in_background(args: &[String]) -> std::process::Child {
 
 /// The fields a stop and resume must not change.
 fn result_of(r: &serde_json::Value) -> Vec<serde_json::Value> {
-    ["status", "score", "eval_returns", "train_steps", "train_episodes", "updates", "policy_digest"].iter().map(|k| r[*k].clone()).collect()
+    ["status", "score", "eval_returns", "train_curve", "train_steps", "train_episodes", "updates", "policy_digest"]
+        .iter()
+        .map(|k| r[*k].clone())
+        .collect()
 }
 
 fn wait(out: &Path, secs: u64) {

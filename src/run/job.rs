@@ -30,11 +30,13 @@ struct Progress {
     next: u64,
 }
 
-/// What a job observes of its training: progress for the run, the recording's scalars
-/// (episode returns, the algorithm's losses at its own rate, steps/s every 1 000
-/// steps), and when to checkpoint.
+/// What a job observes of its training: progress for the run, the learning curve for
+/// the record, the recording's scalars (episode returns, the algorithm's losses at its
+/// own rate, steps/s every 1 000 steps), and when to checkpoint.
 struct JobObserver<'a> {
     progress: Progress,
+    /// (env-steps done, return) of every training episode so far.
+    curve: Vec<(u64, f64)>,
     /// Whether a run reads the `progress` lines (not under a batch system).
     reports: bool,
     rec: &'a Recording,
@@ -101,6 +103,8 @@ impl Observer for JobObserver<'_> {
         ck.put("job/checkpoints", &(c.saved + 1));
         ck.put("job/resumed_at", &c.resumed_at);
         ck.put("job/progress_next", &self.progress.next);
+        // Steps as f64 are exact far beyond any budget (2^53).
+        ck.put_f64s("job/curve", &self.curve.iter().flat_map(|&(t, r)| [t as f64, r]).collect::<Vec<_>>());
         let series = self.rec.unsent_scalars();
         ck.put("job/recording", &series.iter().map(|(k, tl, t, _)| (k, tl, t)).collect::<Vec<_>>());
         ck.put_f64s("job/recording/values", &series.iter().flat_map(|s| s.3.iter().copied()).collect::<Vec<_>>());
@@ -130,6 +134,7 @@ impl Observer for JobObserver<'_> {
         }
     }
     fn episode(&mut self, step: u64, ret: f64, _len: usize) {
+        self.curve.push((step, ret));
         self.rec.scalar("env_step", step, "train/episode_return", ret);
     }
     fn scalars(&mut self, step: u64, values: &[(&'static str, f64)]) {
@@ -357,19 +362,20 @@ fn train_and_record(j: &Loaded, stop: Arc<AtomicBool>) -> Result<(), Error> {
     };
     let mut progress = Progress { every: (spec.settings.steps / 100).clamp(1, 2000), next: 0 };
     let mut start = 0;
+    let mut curve = Vec::new();
     if let Some(ck) = &resume {
         start = ck.step;
-        restore_job_state(ck, &mut ckpt, &mut progress, &recording)?;
+        curve = restore_job_state(ck, &mut ckpt, &mut progress, &recording)?;
         eprintln!("famjoco job {key}: resuming from {} at env-step {start}", ckpt_path.display());
     }
     ckpt.schedule(start);
-    let mut observer = JobObserver { progress, reports: under_a_run(), rec: &recording, clock: (Instant::now(), start), ckpt };
+    let mut observer = JobObserver { progress, curve, reports: under_a_run(), rec: &recording, clock: (Instant::now(), start), ckpt };
     if observer.reports && start > 0 {
         println!("progress {start}");
     }
     let train_spec = TrainSpec { steps: spec.settings.steps, seed: spec.stream_seed(), device };
     let trained = agents::resume(&j.hyper, &mut env, train_spec, resume, &mut observer);
-    let JobObserver { ckpt, .. } = observer;
+    let JobObserver { ckpt, curve, .. } = observer;
     if let Err(AgentError::Checkpointed { step }) = trained {
         recording.abandon();
         println!("checkpointed {step}");
@@ -385,6 +391,7 @@ fn train_and_record(j: &Loaded, stop: Arc<AtomicBool>) -> Result<(), Error> {
     rec.checkpoints = ckpt.saved;
     rec.checkpoint_seconds = ckpt.seconds;
     rec.resumed_at = ckpt.resumed_at.clone();
+    rec.train_curve = curve;
     rec.warnings_train = env.warnings_total();
     match trained {
         Ok(t) => {
@@ -411,8 +418,9 @@ fn train_and_record(j: &Loaded, stop: Arc<AtomicBool>) -> Result<(), Error> {
 }
 
 /// The job's own part of a checkpoint: counts and times of the earlier segments, the
-/// progress line schedule, the recording's unsent samples.
-fn restore_job_state(ck: &Checkpoint, c: &mut Checkpointing, progress: &mut Progress, rec: &Recording) -> Result<(), Error> {
+/// progress line schedule, the recording's unsent samples; returns the learning curve
+/// so far.
+fn restore_job_state(ck: &Checkpoint, c: &mut Checkpointing, progress: &mut Progress, rec: &Recording) -> Result<Vec<(u64, f64)>, Error> {
     let bad = |e: crate::agents::checkpoint::CheckpointError| Error::Usage(format!("checkpoint {}: {e}", c.path.display()));
     let secs = ck.f64s("job/seconds").map_err(bad)?;
     (c.train_seconds_before, c.seconds) = (secs[0], secs[1]);
@@ -420,6 +428,7 @@ fn restore_job_state(ck: &Checkpoint, c: &mut Checkpointing, progress: &mut Prog
     c.resumed_at = ck.get("job/resumed_at").map_err(bad)?;
     c.resumed_at.push(ck.step);
     progress.next = ck.get("job/progress_next").map_err(bad)?;
+    let curve = ck.f64s("job/curve").map_err(bad)?.chunks_exact(2).map(|p| (p[0] as u64, p[1])).collect();
     let heads: Vec<(String, String, Vec<i64>)> = ck.get("job/recording").map_err(bad)?;
     let values = ck.f64s("job/recording/values").map_err(bad)?;
     let mut at = 0;
@@ -432,7 +441,7 @@ fn restore_job_state(ck: &Checkpoint, c: &mut Checkpointing, progress: &mut Prog
         at += n;
     }
     rec.restore_scalars(series);
-    Ok(())
+    Ok(curve)
 }
 
 /// Save the policy (with its digest in the record) and the full network state.

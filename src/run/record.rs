@@ -157,6 +157,10 @@ pub struct JobRecord {
     pub metrics: BTreeMap<String, f64>,
     #[serde(default)]
     pub eval_returns: Vec<f64>,
+    /// The learning curve: `[env-steps done, return]` at the end of every training
+    /// episode (raw rewards; the exploring policy), across every resumed segment.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub train_curve: Vec<(u64, f64)>,
     pub family: String,
     pub context: Vec<f64>,
     /// Feature name → value.
@@ -216,6 +220,7 @@ impl JobRecord {
             mean_return: None,
             metrics: BTreeMap::new(),
             eval_returns: vec![],
+            train_curve: vec![],
             family: family.name.clone(),
             context: p.context.clone(),
             context_named: family.features.iter().map(|f| f.name.clone()).zip(p.context.iter().copied()).collect(),
