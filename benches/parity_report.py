@@ -133,8 +133,9 @@ def chart(a):
         ax.set_title(f"{s['method'].upper()} — {s['task']}", fontsize=10)
         ax.set_xlabel("env-steps")
         ax.set_ylabel("training episode return")
+        # The unit is bound now: the formatter runs at savefig, after the loop.
         ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(
-            lambda v, _: "0" if v == 0 else f"{v / 1e6:g}M" if s["steps"] >= 1_000_000 else f"{v / 1e3:g}k"))
+            lambda v, _, mega=s["steps"] >= 1_000_000: "0" if v == 0 else f"{v / 1e6:g}M" if mega else f"{v / 1e3:g}k"))
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()

@@ -25,7 +25,7 @@ if [ ! -x "$VENV/bin/python" ]; then
 fi
 if ! "$VENV/bin/python" -c "import mujoco" >/dev/null 2>&1; then
   echo "setup: installing the PyPI mujoco into $VENV"
-  "$VENV/bin/pip" install -q --disable-pip-version-check "mujoco>=3" numpy
+  "$VENV/bin/pip" install -q --disable-pip-version-check "mujoco==4.0.1" numpy
 fi
 if ! "$VENV/bin/python" -c "import torch" >/dev/null 2>&1; then
   echo "setup: installing PyPI torch==2.13.0 into $VENV (libtorch for tch; large download)"

@@ -120,6 +120,19 @@ fn a_run_stopped_with_sigterm_checkpoints_its_job_and_resumes_to_the_uninterrupt
     let a = args(&out, "500");
     let mut run = start(&a);
     wait_for_checkpoint(&out, 1000);
+    // While it trains, `status` sees the live job (it holds its job's lock) and the run.
+    famjoco().args(["status", out.to_str().unwrap()]).assert().success().stdout(
+        predicate::str::contains("1 jobs: 0 done, 0 failed or unstable, 1 running, 0 pending on Slurm, 0 checkpointed")
+            .and(predicate::str::contains("a `famjoco run` holds the directory now"))
+            .and(predicate::str::contains(format!("running: {JOB}, last checkpoint"))),
+    );
+    // A second process of the same job is refused before it writes anything.
+    let spec = out.join("jobs").join(JOB).join("spec.json");
+    famjoco().args(["job", spec.to_str().unwrap()]).assert().failure().stderr(predicate::str::contains(format!(
+        "job {JOB}: another process is running it (it holds {})",
+        out.join("jobs").join(JOB).join("job.lock").display()
+    )));
+    assert!(!out.join("records").join(format!("{JOB}.json")).exists(), "the refused process wrote a record");
     rustix::process::kill_process(rustix::process::Pid::from_child(&run), rustix::process::Signal::TERM).unwrap();
     let status = run.wait().unwrap();
     let mut err = String::new();
@@ -135,7 +148,9 @@ fn a_run_stopped_with_sigterm_checkpoints_its_job_and_resumes_to_the_uninterrupt
         .args(["status", out.to_str().unwrap()])
         .assert()
         .success()
-        .stdout(predicate::str::contains("1 jobs: 0 done, 0 failed or unstable, 0 running, 0 pending on Slurm, 1 checkpointed"));
+        .stdout(predicate::str::contains(
+            "1 jobs: 0 done, 0 failed or unstable, 0 running, 0 pending on Slurm, 1 checkpointed (unfinished, resume from their checkpoint), 0 not started",
+        ));
 
     famjoco().args(&a).assert().success();
     let got = record(&out);
@@ -185,7 +200,15 @@ fn a_job_process_asked_to_stop_exits_checkpointed_and_a_damaged_checkpoint_is_an
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(1500));
+    // Signal it once it holds its job lock (its handlers are installed before it loads;
+    // a fixed sleep lost that race on a loaded machine: SIGUSR1's default kills).
+    let lock = out.join("jobs").join(JOB).join("job.lock");
+    let t0 = Instant::now();
+    while !std::fs::File::open(&lock).is_ok_and(|f| f.try_lock_shared().is_err()) {
+        assert!(t0.elapsed() < Duration::from_secs(120), "the job never took {}", lock.display());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(300));
     rustix::process::kill_process(rustix::process::Pid::from_child(&job), rustix::process::Signal::USR1).unwrap();
     let o = job.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);

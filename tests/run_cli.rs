@@ -74,7 +74,7 @@ fn a_run_writes_one_complete_record_per_job_and_a_rerun_skips_them() {
     fails_with(&["aggregate", out.to_str().unwrap()], "method `ppo` has no score for 3 of 5 points (ids 1, 3, 4)");
     // Status: every job done; no Slurm involved.
     famjoco().args(["status", out.to_str().unwrap()]).assert().success().stdout(predicate::str::contains(
-        "family pendulum5 — 8 jobs: 8 done, 0 failed or unstable, 0 running, 0 pending on Slurm, 0 checkpointed (unfinished, resume from their checkpoint), 0 without a record and not queued",
+        "family pendulum5 — 8 jobs: 8 done, 0 failed or unstable, 0 running, 0 pending on Slurm, 0 checkpointed (unfinished, resume from their checkpoint), 0 not started and not queued",
     ));
     // Rerun: nothing to do, the records are untouched.
     famjoco().args(&args).assert().success();

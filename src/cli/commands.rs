@@ -458,7 +458,7 @@ pub fn nightly_report(out: &mut Out, history: &Path, dir: &Path, k: Option<usize
 pub fn status(out: &mut Out, results: &Path, wait: bool, poll: usize) -> Result<(), Error> {
     loop {
         let st = crate::run::status::Status::read(results)?;
-        if !wait || st.queued.is_empty() {
+        if !wait || !st.busy() {
             crate::run::status::print(out, &st)?;
             if wait {
                 let outcome = st.outcome()?;

@@ -92,8 +92,8 @@ enum Cmd {
     /// method and seed), resumably, and print the scores.
     Run(Box<RunCmd>),
     /// Done / running / pending / failed counts of a results directory and, for Slurm
-    /// runs, the arrays' states; --wait blocks until nothing is queued, then prints the
-    /// score table.
+    /// runs, the arrays' states; --wait blocks until nothing is queued or running, then
+    /// prints the score table.
     Status {
         /// The results directory.
         results: PathBuf,

@@ -7,7 +7,7 @@
 //! its own partial training.
 
 use super::record::{now, CheckpointEvery, JobRecord, JobSpec, JobStatus};
-use super::results_dir::{hold_jobs_lock, write_record};
+use super::results_dir::{hold_job_lock, hold_jobs_lock, write_record};
 use crate::agents::checkpoint::{Boundary, Checkpoint};
 use crate::agents::{self, AgentError, Hyper, Method, Observer, TrainSpec, Trained};
 use crate::aggregate::results::Layout;
@@ -288,6 +288,9 @@ pub fn run_job(spec_path: &Path) -> Result<(), Error> {
     use signal_hook::consts::{SIGINT, SIGTERM, SIGUSR1};
     let stop = super::stop_flag(&[SIGTERM, SIGUSR1, SIGINT], false)?;
     let j = load(spec_path)?;
+    // Before anything is written: a second process of a live job is refused, and records
+    // nothing (the job is not failed; its first process goes on).
+    let _job_lock = hold_job_lock(&j.layout, &j.spec.key())?;
     if under_a_run() {
         return train_and_record(&j, stop);
     }

@@ -124,6 +124,38 @@ pub fn hold_jobs_lock(layout: &Layout) -> Result<File, Error> {
     Ok(f)
 }
 
+/// Hold the job's own lock exclusively for the life of its process; a second process of
+/// the same job (an orphan, a duplicate submission) is refused before it touches the
+/// job's files.
+pub fn hold_job_lock(layout: &Layout, key: &str) -> Result<File, Error> {
+    let p = layout.job_lock(key);
+    let f = open_lock(&p)?;
+    match f.try_lock() {
+        Ok(()) => Ok(f),
+        Err(std::fs::TryLockError::WouldBlock) => Err(Error::Usage(format!(
+            "job {key}: another process is running it (it holds {}); wait for it to stop, or stop it, then resume",
+            p.display()
+        ))),
+        Err(std::fs::TryLockError::Error(e)) => Err(Error::io(&p, e)),
+    }
+}
+
+/// Whether a live process holds the job's lock (opened read-only: asking writes nothing).
+pub fn job_is_live(layout: &Layout, key: &str) -> bool {
+    match File::open(layout.job_lock(key)) {
+        Ok(f) => matches!(f.try_lock_shared(), Err(std::fs::TryLockError::WouldBlock)),
+        Err(_) => false,
+    }
+}
+
+/// Whether a `famjoco run` holds the directory's run lock now.
+pub fn run_is_live(layout: &Layout) -> bool {
+    match File::open(layout.run_lock()) {
+        Ok(f) => matches!(f.try_lock_shared(), Err(std::fs::TryLockError::WouldBlock)),
+        Err(_) => false,
+    }
+}
+
 /// Refuse to start while job processes of an earlier run are alive (they hold the jobs
 /// lock shared): a resume must not race an orphan for the same record.
 fn no_live_jobs(layout: &Layout) -> Result<(), Error> {

@@ -3,13 +3,14 @@
 //! for Slurm runs, from `squeue` (and `sacct` where accounting exists).
 
 use super::record::{JobRecord, JobSpec};
+use super::results_dir::{job_is_live, run_is_live};
 use super::slurm::{self, ArrayRecord};
 use super::Outcome;
 use crate::aggregate::results::Layout;
 use crate::aggregate::select::SelectionFile;
 use crate::family::Family;
 use crate::Error;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write;
 use std::path::Path;
 
@@ -24,6 +25,11 @@ pub struct Status {
     pub arrays: Vec<ArrayRecord>,
     /// Slurm's state of every queued task of this directory, by job key.
     pub queued: BTreeMap<String, String>,
+    /// Jobs without a record whose process is alive now (it holds the job's lock), local
+    /// or on a Slurm node.
+    pub live: BTreeSet<String>,
+    /// Whether a `famjoco run` holds the directory now.
+    pub run_live: bool,
 }
 
 impl Status {
@@ -49,11 +55,19 @@ impl Status {
         records.sort_by_key(|r| (r.point, r.method, r.seed));
         let arrays = slurm::arrays(&layout)?;
         let queued = if arrays.is_empty() { BTreeMap::new() } else { slurm::queued(&arrays)? };
-        Ok(Status { layout, family, specs, records, damaged, arrays, queued })
+        let has_record = |k: &str| records.iter().any(|r: &JobRecord| r.key() == k);
+        let live = specs.iter().map(|s| s.key()).filter(|k| !has_record(k) && job_is_live(&layout, k)).collect();
+        let run_live = run_is_live(&layout);
+        Ok(Status { layout, family, specs, records, damaged, arrays, queued, live, run_live })
     }
 
     fn has_record(&self, key: &str) -> bool {
         self.records.iter().any(|r| r.key() == key)
+    }
+
+    /// Whether some job is still queued or running: `status --wait` waits for none.
+    pub fn busy(&self) -> bool {
+        !self.queued.is_empty() || !self.live.is_empty()
     }
 
     /// The run's outcome as a local run reports it: the records, the planned points and
@@ -77,7 +91,12 @@ impl Status {
             .filter(|r| r.status.needs_attention())
             .map(|r| format!("{}: {}", r.key(), r.reason.clone().unwrap_or_default()))
             .collect();
-        let unfinished = self.specs.iter().map(|s| s.key()).filter(|k| !self.has_record(k) && !self.queued.contains_key(k)).collect();
+        let unfinished = self
+            .specs
+            .iter()
+            .map(|s| s.key())
+            .filter(|k| !self.has_record(k) && !self.queued.contains_key(k) && !self.live.contains(k))
+            .collect();
         Ok(Outcome { records: self.records.clone(), points, methods, weights, failed, unfinished, queued: Vec::new(), submitted: 0 })
     }
 }
@@ -86,19 +105,30 @@ impl Status {
 pub fn print(out: &mut impl Write, st: &Status) -> std::io::Result<()> {
     let ok = st.records.iter().filter(|r| !r.status.needs_attention()).count();
     let failed = st.records.len() - ok;
-    let running = st.queued.values().filter(|s| s.as_str() == "RUNNING" || s.as_str() == "COMPLETING").count();
-    let pending = st.queued.len() - running;
-    // Jobs without a record that saved a checkpoint (queued or not): a restart continues them.
-    let checkpointed = st.specs.iter().filter(|s| !st.has_record(&s.key()) && st.layout.job_checkpoint(&s.key()).is_file()).count();
-    let not_started = st.specs.iter().filter(|s| !st.has_record(&s.key()) && !st.queued.contains_key(&s.key())).count();
+    // Running: a live job process (it holds its job's lock), or a task Slurm says runs.
+    let slurm_running = |k: &String| st.queued.get(k).is_some_and(|s| s.as_str() == "RUNNING" || s.as_str() == "COMPLETING");
+    let running = st.specs.iter().map(|s| s.key()).filter(|k| !st.has_record(k) && (st.live.contains(k) || slurm_running(k))).count();
+    let pending = st.queued.keys().filter(|k| !st.has_record(k) && !st.live.contains(*k) && !slurm_running(k)).count();
+    // Every job is counted once. Neither running nor queued, without a record: with a
+    // checkpoint its next start continues from it, else it was never started.
+    let idle = |k: &String| !st.has_record(k) && !st.live.contains(k) && !st.queued.contains_key(k);
+    let checkpointed = st.specs.iter().map(|s| s.key()).filter(|k| idle(k) && st.layout.job_checkpoint(k).is_file()).count();
+    let not_started = st.specs.iter().map(|s| s.key()).filter(|k| idle(k) && !st.layout.job_checkpoint(k).is_file()).count();
     writeln!(
         out,
-        "{}: family {} — {} jobs: {ok} done, {failed} failed or unstable, {running} running, {pending} pending on Slurm, {checkpointed} checkpointed (unfinished, resume from their checkpoint), {not_started} without a record and not queued (a rerun of the same `famjoco run` continues them){}",
+        "{}: family {} — {} jobs: {ok} done, {failed} failed or unstable, {running} running, {pending} pending on Slurm, {checkpointed} checkpointed (unfinished, resume from their checkpoint), {not_started} not started and not queued (a rerun of the same `famjoco run` starts them){}{}",
         st.layout.root().display(),
         st.family.name,
         st.specs.len(),
+        if st.run_live { "; a `famjoco run` holds the directory now" } else { "" },
         if st.damaged.is_empty() { String::new() } else { format!("; {} damaged record(s): {}", st.damaged.len(), st.damaged.join(", ")) }
     )?;
+    // Each running job's progress as its last checkpoint saved it.
+    for k in st.specs.iter().map(|s| s.key()).filter(|k| st.live.contains(k)) {
+        let at = std::fs::metadata(st.layout.job_checkpoint(&k)).and_then(|m| m.modified()).ok();
+        let saved = at.map(|t| format!(", last checkpoint {} s ago", t.elapsed().map(|d| d.as_secs()).unwrap_or(0)));
+        writeln!(out, "running: {k}{}", saved.unwrap_or_default())?;
+    }
     for a in &st.arrays {
         let mut states: BTreeMap<&str, usize> = BTreeMap::new();
         for k in &a.keys {

@@ -115,11 +115,17 @@ impl Layout {
     pub fn job_state(&self, key: &str) -> PathBuf {
         self.job_dir(key).join("state.safetensors")
     }
-    /// The run's recording: every job's curves and the family view in one file.
     /// A job's mid-training checkpoint (removed once its record exists).
     pub fn job_checkpoint(&self, key: &str) -> PathBuf {
         self.job_dir(key).join("checkpoint.ckpt")
     }
+    /// Held exclusively by the job's process while it lives (local or on a Slurm node):
+    /// how `famjoco status` tells a running job, and what keeps a second process from
+    /// training the same job.
+    pub fn job_lock(&self, key: &str) -> PathBuf {
+        self.job_dir(key).join("job.lock")
+    }
+    /// The run's recording: every job's curves and the family view in one file.
     pub fn run_recording(&self) -> PathBuf {
         self.root.join("run.rrd")
     }
