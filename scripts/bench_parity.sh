@@ -20,7 +20,8 @@
 # reference's per-seed results are kept under STORE/reference/. Usage:
 #   bash scripts/bench_parity.sh ppo|sac|trpo|dqn [SEEDS=3] [STEPS] [OUT=/var/tmp/famjoco-parity] [STORE]
 # Resumable: famjoco's run resumes (records, checkpoints), each reference seed's result
-# is kept once written. Cost per seed on one core of the 2-core machine: PPO famjoco
+# is kept once written; famjoco's finished records are kept under STORE/famjoco/ and
+# reused while famjoco's code is the one that made them. Cost per seed on one core of the 2-core machine: PPO famjoco
 # 5–15 min, SB3 ≈ 40 min; SAC famjoco ≈ 35–50 min, SB3 ≈ 85 min; TRPO famjoco 4 min,
 # SB3-contrib 25–35 min; DQN famjoco 20 s, CleanRL 2–3 min; two processes at a time.
 set -euo pipefail
@@ -45,8 +46,48 @@ cargo build --release -q
 BIN="$CARGO_TARGET_DIR/release/famjoco"
 mkdir -p "$OUT"
 "$BIN" mjcf "${FAMILY[@]}" --point "$POINT" > "$OUT/model.xml"
-# famjoco: one run of SEEDS seeds (resumable).
-"$BIN" run "${FAMILY[@]}" --points "$POINT" --methods "$METHOD" --seeds "$SEEDS" --steps "$STEPS" --workers 2 --rerun off --out "$OUT/famjoco" > "$OUT/famjoco.txt"
+# famjoco's finished jobs are kept too (STORE/famjoco/METHOD-STEPS/: the results
+# directory without its unfinished jobs — marker, family and model copies, records, the
+# finished jobs' specs and policies — and the commit
+# that made them), so a measurement split over machines or sessions does not redo them.
+# A kept directory is used only while the code that decides a record's numbers (the
+# agents, the simulator, families, models, locked dependencies) is that commit's; the
+# run itself refuses it if the family or a job's settings differ.
+KEPT="$STORE/famjoco/$METHOD-$STEPS"
+CODE=(crates/famjoco-agents crates/famjoco-sim crates/famjoco-family models families Cargo.lock)
+if [[ ! -e "$OUT/famjoco" && -s "$KEPT/made_at" ]]; then
+  if git diff --quiet "$(cat "$KEPT/made_at")" -- "${CODE[@]}"; then
+    echo "parity: famjoco's kept records from $(cat "$KEPT/made_at") ($KEPT)"
+    mkdir -p "$OUT/famjoco" && cp -r "$KEPT/." "$OUT/famjoco/" && rm "$OUT/famjoco/made_at"
+  else
+    echo "parity: famjoco's code changed since $KEPT was made ($(cat "$KEPT/made_at")): every seed is measured again"
+  fi
+fi
+keep_famjoco() {
+  [[ -d "$OUT/famjoco/records" ]] || return 0
+  if [[ ! -s "$KEPT/made_at" ]]; then
+    git diff --quiet HEAD -- "${CODE[@]}" || { echo "parity: uncommitted changes to famjoco's code: its records are not kept"; return 0; }
+    rm -rf "$KEPT" && mkdir -p "$KEPT/records" && git rev-parse HEAD > "$KEPT/made_at"
+  fi
+  cp "$OUT/famjoco/.famjoco-results" "$OUT/famjoco/family.toml" "$KEPT/"
+  find "$OUT/famjoco" -maxdepth 1 -name '*.xml' -exec cp {} "$KEPT/" \;
+  local r k
+  for r in "$OUT/famjoco/records/"*.json; do
+    [[ -e "$r" ]] || continue
+    k="$(basename "$r" .json)"
+    cp "$r" "$KEPT/records/"
+    # Its spec and saved policy: `famjoco status` and `famjoco replay` work on a restored
+    # directory (the state file, larger, is not kept).
+    mkdir -p "$KEPT/jobs/$k"
+    cp "$OUT/famjoco/jobs/$k/spec.json" "$OUT/famjoco/jobs/$k/policy.safetensors" "$KEPT/jobs/$k/" 2>/dev/null || true
+  done
+}
+# famjoco: one run of SEEDS seeds (resumable; what finished is kept even when the run
+# is stopped).
+status=0
+"$BIN" run "${FAMILY[@]}" --points "$POINT" --methods "$METHOD" --seeds "$SEEDS" --steps "$STEPS" --workers 2 --rerun off --out "$OUT/famjoco" > "$OUT/famjoco.txt" || status=$?
+keep_famjoco
+[[ $status == 0 ]] || exit "$status"
 # The reference: one process per seed, two at a time. Its results do not depend on
 # famjoco's code, so each is kept once written, in OUT and in the repository
 # (STORE/reference/METHOD-STEPS-sK.json): a later measurement reruns only famjoco.
