@@ -142,15 +142,18 @@ pub fn hold_job_lock(layout: &Layout, key: &str) -> Result<File, Error> {
 
 /// Whether a live process holds the job's lock (opened read-only: asking writes nothing).
 pub fn job_is_live(layout: &Layout, key: &str) -> bool {
-    match File::open(layout.job_lock(key)) {
-        Ok(f) => matches!(f.try_lock_shared(), Err(std::fs::TryLockError::WouldBlock)),
-        Err(_) => false,
-    }
+    held_elsewhere(&layout.job_lock(key))
 }
 
 /// Whether a `famjoco run` holds the directory's run lock now.
 pub fn run_is_live(layout: &Layout) -> bool {
-    match File::open(layout.run_lock()) {
+    held_elsewhere(&layout.run_lock())
+}
+
+/// Whether another process holds the lock file `path` exclusively (a missing file is
+/// not held).
+fn held_elsewhere(path: &Path) -> bool {
+    match File::open(path) {
         Ok(f) => matches!(f.try_lock_shared(), Err(std::fs::TryLockError::WouldBlock)),
         Err(_) => false,
     }
