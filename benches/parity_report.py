@@ -5,7 +5,9 @@
       curve `train_curve`) and the reference's per-seed JSON lines (OUT/METHOD/ref-sK.json,
       each with "curve"), prints and writes OUT/METHOD/parity.md, and stores the summary —
       per-seed final returns and binned learning curves of both sides — as DIR/METHOD.json
-      (committed: the README's tables and charts are made from these files);
+      (committed: the README's tables and charts are made from these files), with the
+      mean training-episode return of every seed over five windows of env-steps (the
+      episodes ending in the N/15 steps before N/5, 2N/5, …, N);
   parity_report.py chart DIR --png FILE
       draws every DIR/*.json as one panel: the training-episode return over env-steps,
       mean over seeds with the seeds' range shaded, both sides in one panel, and the final
@@ -52,6 +54,21 @@ def binned(curve, steps, bins=BINS):
     return out
 
 
+def windows(steps):
+    """Five windows of env-steps, (start, end]: the N/15 steps before N/5, 2N/5, …, N."""
+    w = steps / 15
+    return [(q * steps / 5 - w, q * steps / 5) for q in range(1, 6)]
+
+
+def window_means(curve, steps):
+    """Mean return of the training episodes ending in each window (None if none did)."""
+    out = []
+    for lo, hi in windows(steps):
+        r = [ret for t, ret in curve if lo < t <= hi]
+        out.append(statistics.mean(r) if r else None)
+    return out
+
+
 def side(runs, steps):
     rets = [r["eval_mean"] for r in runs]
     return {
@@ -62,6 +79,7 @@ def side(runs, steps):
         "sd": statistics.stdev(rets) if len(rets) > 1 else 0.0,
         "bootstrap95": bootstrap(rets),
         "curves": [binned(r["curve"], steps) for r in runs],
+        "windows": [window_means(r["curve"], steps) for r in runs],
     }
 
 
@@ -94,8 +112,15 @@ def summarize(a):
         rows.append(f"| {name}, {a.task}, {n(a.steps)} steps | " + " | ".join(n(x) for x in sd["eval_mean"])
                     + f" | {n(sd['mean'])} ± {n(sd['sd'])} | [{n(sd['bootstrap95'][0])}, {n(sd['bootstrap95'][1])}]"
                     + f" | {n(min(t))}–{n(max(t))} s |")
+    k = lambda x: "0" if x == 0 else f"{x / 1e6:g}M" if a.steps >= 1_000_000 else f"{x / 1e3:g}k"
+    wrows = [f"| training episodes ending in | famjoco seeds {', '.join(map(str, f['seeds']))} "
+             f"| {a.ref} seeds {', '.join(map(str, r['seeds']))} |", "|---|---|---|"]
+    for i, (lo, hi) in enumerate(windows(a.steps)):
+        cell = lambda sd: ", ".join("—" if w[i] is None else n(w[i]) for w in sd["windows"])
+        wrows.append(f"| {k(lo)}–{k(hi)} env-steps | {cell(f)} | {cell(r)} |")
     md = (f"{a.method.upper()}: {a.steps} env-steps, {a.seeds} seeds, final policy over 10 deterministic episodes; "
-          f"Welch t = {welch:+.2f}\n\n" + "\n".join(rows) + "\n")
+          f"Welch t = {welch:+.2f}\n\n" + "\n".join(rows) + "\n\nTraining-episode returns, mean per window:\n\n"
+          + "\n".join(wrows) + "\n")
     (out / "parity.md").write_text(md)
     store = pathlib.Path(a.store)
     store.mkdir(parents=True, exist_ok=True)
@@ -116,8 +141,13 @@ def chart(a):
                   key=lambda s: order.get(s["method"], 9))
     if not runs:
         sys.exit(f"parity: no results in {a.dir}")
-    fig, axes = plt.subplots(1, len(runs), figsize=(4.6 * len(runs), 3.8), squeeze=False)
-    for ax, s in zip(axes[0], runs):
+    # Two panels a row: four stay readable at the README's width.
+    cols = min(2, len(runs))
+    rows = math.ceil(len(runs) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(5.6 * cols, 3.9 * rows), squeeze=False)
+    for ax in axes.flat[len(runs):]:
+        ax.set_visible(False)
+    for ax, s in zip(axes.flat, runs):
         width = s["steps"] / s["bins"]
         x = (np.arange(s["bins"]) + 0.5) * width
         for key, label, colour in [("famjoco", "famjoco", "tab:blue"), ("ref", s["reference"], "tab:orange")]:
