@@ -112,7 +112,7 @@ def summarize(a):
         rows.append(f"| {name}, {a.task}, {n(a.steps)} steps | " + " | ".join(n(x) for x in sd["eval_mean"])
                     + f" | {n(sd['mean'])} ± {n(sd['sd'])} | [{n(sd['bootstrap95'][0])}, {n(sd['bootstrap95'][1])}]"
                     + f" | {n(min(t))}–{n(max(t))} s |")
-    k = lambda x: "0" if x == 0 else f"{x / 1e6:g}M" if a.steps >= 1_000_000 else f"{x / 1e3:g}k"
+    k = lambda x: "0" if x == 0 else f"{x / 1e3:.0f}k"
     wrows = [f"| training episodes ending in | famjoco seeds {', '.join(map(str, f['seeds']))} "
              f"| {a.ref} seeds {', '.join(map(str, r['seeds']))} |", "|---|---|---|"]
     for i, (lo, hi) in enumerate(windows(a.steps)):
