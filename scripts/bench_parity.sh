@@ -22,9 +22,9 @@
 # Resumable: famjoco's run resumes (records, checkpoints), each reference seed's result
 # is kept once written; famjoco's finished records are kept under STORE/famjoco/ and
 # reused while famjoco's code is the one that made them. Cost per seed on one core of
-# the 2-core machine: PPO famjoco 5–15 min, SB3 ≈ 40 min; SAC famjoco 50–70 min (75–105
-# env-steps/s, by machine), SB3 ≈ 95 min of CPU; TRPO famjoco 4 min, SB3-contrib 25–35
-# min; DQN famjoco 20 s, CleanRL 2–3 min; two processes at a time.
+# the 2-core machine: PPO famjoco 7–16 min, SB3 24–45 min; SAC famjoco 50–70 min (75–105
+# env-steps/s, by machine), SB3 ≈ 95–105 min of CPU; TRPO famjoco 2–5 min, SB3-contrib
+# 18–35 min; DQN famjoco 20 s, CleanRL 2–3 min; two processes at a time.
 set -euo pipefail
 METHOD="${1:?ppo, sac, trpo or dqn}"; SEEDS="${2:-3}"; OUT="${4:-/var/tmp/famjoco-parity}/$METHOD"
 HC="half_cheetah nominal"
