@@ -286,4 +286,28 @@ mod tests {
         polyak_flat(&d.target_flat, &d.opt.p, 1.0);
         assert_eq!(nets::to_vec(&d.target.net.forward(&x)), nets::to_vec(&d.q.net.forward(&x)), "τ = 1 copies");
     }
+
+    #[test]
+    fn the_update_bootstraps_from_the_target_network_not_the_online_one() {
+        let c = Config::default();
+        let mut d = Dqn::new(&c, Device::Cpu, 4, 2).unwrap();
+        // A target network that outputs 0 everywhere, the online one not: with nothing
+        // terminated, y = r + γ·max Q_target = r only if the update asks the target.
+        tch::no_grad(|| {
+            let _ = d.target_flat.flat.shallow_clone().zero_();
+        });
+        let x = Tensor::ones([1, 4], (Kind::Float, Device::Cpu));
+        let q = nets::to_vec(&d.q.net.forward(&x));
+        assert!(q[0].max(q[1]).abs() > 1e-3, "the online net must differ from the zero target: {q:?}");
+        let b = Batch {
+            obs: x.repeat([8, 1]),
+            act: Tensor::zeros([8, 1], (Kind::Float, Device::Cpu)),
+            rew: Tensor::ones([8, 1], (Kind::Float, Device::Cpu)),
+            next: x.repeat([8, 1]),
+            term: Tensor::zeros([8, 1], (Kind::Float, Device::Cpu)),
+        };
+        let q0 = q[0] as f64;
+        let (loss, _) = d.update(&b, 1).unwrap();
+        assert!((loss - (q0 - 1.0).powi(2)).abs() < 1e-5, "loss {loss} vs (Q(s, 0) − r)² = {}", (q0 - 1.0).powi(2));
+    }
 }
