@@ -18,7 +18,13 @@
 //! budgets below on every seed, DQN 407–500).
 //!
 //! Half-cheetah (nominal, 6 action dimensions): the uniform random policy returns
-//! −286; PPO's median over 3 seeds after 100 000 steps must exceed 300.
+//! −286; PPO's median over 3 seeds after 100 000 steps must exceed 300. TRPO's must
+//! exceed 1 200: it reaches 1 623, 806, 1 620 (median 1 620), while a trust region 6×
+//! too small (the KL summed over the 6 dimensions) gives 5, 637, 218, one 6× too large
+//! 1 513, −288, 748, and 1 or 3 conjugate-gradient iterations 782, 1 228, 731 and
+//! 844, 1 396, 973 — mistakes the cart-pole test does not see (one CG iteration and
+//! the 6× larger bound reach 500 on its three seeds; with one action dimension the
+//! summed KL is the mean).
 use assert_cmd::Command;
 use std::path::Path;
 
@@ -86,12 +92,23 @@ fn ars_balances_the_cartpole() {
     cartpole_balance("ars", 60_000);
 }
 
+/// The median over 3 seeds of `method` on the nominal half_cheetah after 100k steps
+/// must exceed `bar` (the uniform random policy: −286).
+fn half_cheetah_forward(method: &str, bar: f64) {
+    let recs = train_seeds(&["half_cheetah"], method, 100_000, 3, 5);
+    let (med, all) = median_return(&recs);
+    eprintln!("{method} half_cheetah: mean returns {all:?}");
+    assert!(med > bar, "{method} on half_cheetah after 100k steps: median return {med:.1} (bar {bar}, random -286) over {all:?}");
+}
+
 #[test]
 fn ppo_runs_forward_on_the_six_dimensional_half_cheetah() {
-    let recs = train_seeds(&["half_cheetah"], "ppo", 100_000, 3, 5);
-    let (med, all) = median_return(&recs);
-    eprintln!("ppo half_cheetah: mean returns {all:?}");
-    assert!(med > 300.0, "PPO on half_cheetah after 100k steps: median return {med:.1} (random -286) over {all:?}");
+    half_cheetah_forward("ppo", 300.0);
+}
+
+#[test]
+fn trpo_runs_forward_on_the_six_dimensional_half_cheetah() {
+    half_cheetah_forward("trpo", 1200.0);
 }
 
 fn train(family: &str, method: &str, steps: u64, extra: &[&str]) -> serde_json::Value {

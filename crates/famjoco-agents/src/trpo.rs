@@ -20,8 +20,8 @@ use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
 
-/// TRPO hyper-parameters. Defaults are SB3-contrib's `TRPO` for MuJoCo, with 10
-/// conjugate-gradient iterations (OpenAI Baselines / the original paper).
+/// TRPO hyper-parameters. Defaults are SB3-contrib's `TRPO` for MuJoCo (15
+/// conjugate-gradient iterations: its `cg_max_steps`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
@@ -453,6 +453,36 @@ mod tests {
         let st = policy_step(&c, &ac, &flat, &obs, &act, &adv, 1).unwrap();
         assert!((st.full_kl / 1e-4 - 1.0).abs() < 0.02, "KL at the full step {} vs δ = 1e-4", st.full_kl);
         assert!(st.accepted && st.kl <= 1e-4 && st.kl >= 0.8f64.powi(2) * 0.98e-4, "accepted KL {}", st.kl);
+    }
+
+    #[test]
+    fn the_natural_step_solves_the_damped_fisher_system() {
+        // With observations of very different scales the Fisher matrix is badly
+        // conditioned, so the natural direction (F + λI)⁻¹g is far from the gradient g
+        // itself: the default 15 iterations solve the 10-parameter system (cos 1 − 2e-7);
+        // 5 iterations leave cos 0.99975, one (the gradient's direction) 0.946.
+        let mut rng = SeededRng::seed_from_u64(11);
+        let (ac, flat, obs) = linear_gaussian(3, 2, &mut rng);
+        let obs = obs * Tensor::from_slice(&[4.0f32, 1.0, 0.1]).view([1, 3]);
+        let act = tch::no_grad(|| ac.pi.forward(&obs) + normal(&mut rng, &[16, 2]));
+        let adv = normal(&mut rng, &[16, 1]);
+        let c = Config::default();
+        let before = flat.get();
+        let st = policy_step(&c, &ac, &flat, &obs, &act, &adv, 1).unwrap();
+        assert!(st.accepted, "the step was accepted");
+        let step = flat.get() - &before;
+        // g and (F + λI)·step at the old policy.
+        flat.set(&before);
+        let out = ac.pi.forward(&obs);
+        let (old, old_logp) = tch::no_grad(|| (ac.snapshot(&out), ac.log_prob(&out, &act)));
+        let g = flat.grad(&((ac.log_prob(&out, &act) - old_logp).exp() * &adv).mean(Kind::Float), false);
+        let grad_kl = flat.grad(&ac.mean_kl(&old, &ac.pi.forward(&obs)), true);
+        let fs = flat.grad(&grad_kl.dot(&step), false) + &step * c.cg_damping;
+        let cos = |a: &Tensor, b: &Tensor| a.dot(b).double_value(&[]) / (a.norm().double_value(&[]) * b.norm().double_value(&[]));
+        // The system is hard: the gradient is not itself a solution's direction.
+        let fg = flat.grad(&grad_kl.dot(&g), false) + &g * c.cg_damping;
+        assert!(cos(&fg, &g) < 0.99, "ill-conditioned: cos((F + λI)g, g) = {}", cos(&fg, &g));
+        assert!(cos(&fs, &g) > 0.99999, "(F + λI)·step is parallel to g: cos = {}", cos(&fs, &g));
     }
 
     #[test]
