@@ -476,7 +476,7 @@ mod tests {
         let out = ac.pi.forward(&obs);
         let (old, old_logp) = tch::no_grad(|| (ac.snapshot(&out), ac.log_prob(&out, &act)));
         let g = flat.grad(&((ac.log_prob(&out, &act) - old_logp).exp() * &adv).mean(Kind::Float), false);
-        let grad_kl = flat.grad(&ac.mean_kl(&old, &ac.pi.forward(&obs)), true);
+        let grad_kl = flat.grad(&ac.mean_kl(&old, &out), true);
         let fs = flat.grad(&grad_kl.dot(&step), false) + &step * c.cg_damping;
         let cos = |a: &Tensor, b: &Tensor| a.dot(b).double_value(&[]) / (a.norm().double_value(&[]) * b.norm().double_value(&[]));
         // The system is hard: the gradient is not itself a solution's direction.
