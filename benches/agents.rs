@@ -13,7 +13,7 @@
 //! Sizes: FAMJOCO_BENCH_SAC_STEPS (default 3000), FAMJOCO_BENCH_PPO_STEPS (default 3 × 2048),
 //! FAMJOCO_BENCH_WORKER_STEPS (steps per job of the workers comparison, default 16 × 2048).
 
-use famjoco::agents::{self, Hyper, Method, Observer, TrainSpec};
+use famjoco::agents::{self, Hyper, Observer, TrainSpec};
 use famjoco::family::Family;
 use famjoco::point_model::{compile_base, compile_point};
 use std::process::Command;
@@ -36,29 +36,29 @@ impl Observer for Clock {
     }
 }
 
-fn famjoco_rate(method: Method, learning_starts: u64, timed: u64) -> f64 {
+fn famjoco_rate(method: &str, learning_starts: u64, timed: u64) -> f64 {
     let f = Family::shipped("half_cheetah").unwrap();
     let base = compile_base(&f).unwrap();
     let pm = compile_point(&f, &base, f.point("nominal").unwrap()).unwrap();
     let mut env = pm.env(&f, 0).unwrap();
     let (hyper, total, start_at) = match method {
-        Method::Sac => {
+        "sac" => {
             let c = agents::sac::Config { learning_starts, ..Default::default() };
             (Hyper::Sac(c), learning_starts + 1 + timed, learning_starts + 1)
         }
-        Method::Ppo => (Hyper::Ppo(Default::default()), timed, 0),
+        "ppo" => (Hyper::Ppo(Default::default()), timed, 0),
         _ => unreachable!(),
     };
     let mut clock = Clock { start_at, start: None };
     let t0 = Instant::now();
-    agents::train(&hyper, &mut env, TrainSpec { steps: total, seed: 0, device: tch::Device::Cpu }, &mut clock).unwrap();
+    hyper.train(&mut env, TrainSpec { steps: total, seed: 0, device: tch::Device::Cpu }, None, &mut clock).unwrap();
     let t = clock.start.unwrap_or(t0).elapsed().as_secs_f64();
     timed as f64 / t
 }
 
 fn sb3_rate(method: &str, learning_starts: u64, timed: u64) -> Result<f64, String> {
     let py = std::env::var("FAMJOCO_PYTHON").unwrap_or_else(|_| concat!(env!("CARGO_MANIFEST_DIR"), "/.venv/bin/python").to_string());
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/sb3_baseline.py");
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/reference/sb3_baseline.py");
     let out = Command::new(&py)
         .args([script, "--method", method, "--steps", &timed.to_string(), "--learning-starts", &learning_starts.to_string()])
         .env("OMP_NUM_THREADS", "1")
@@ -124,8 +124,8 @@ fn main() {
     let ppo_steps = env_u64("FAMJOCO_BENCH_PPO_STEPS", 3 * 2048);
     let ls = 1000;
 
-    let ours_sac = famjoco_rate(Method::Sac, ls, sac_steps);
-    let ours_ppo = famjoco_rate(Method::Ppo, 0, ppo_steps);
+    let ours_sac = famjoco_rate("sac", ls, sac_steps);
+    let ours_ppo = famjoco_rate("ppo", 0, ppo_steps);
     let sb3_sac = sb3_rate("sac", ls, sac_steps);
     let sb3_ppo = sb3_rate("ppo", 0, ppo_steps);
     let wsteps = env_u64("FAMJOCO_BENCH_WORKER_STEPS", 16 * 2048);

@@ -54,7 +54,7 @@ fn main() {
     let mut grab = Grab { at: total - 1, ck: None, learning_from: learning_starts + 1, started: None };
     let mut env = pm.env(&f, 0).unwrap();
     let spec = TrainSpec { steps: total, seed: 0, device: tch::Device::Cpu };
-    agents::train(&Hyper::Sac(c), &mut env, spec, &mut grab).unwrap();
+    Hyper::Sac(c).train(&mut env, spec, None, &mut grab).unwrap();
     let sac_rate = (timed - 1) as f64 / grab.started.unwrap().elapsed().as_secs_f64();
     let mut ck = grab.ck.take().unwrap();
 

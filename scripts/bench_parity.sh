@@ -11,12 +11,12 @@
 #   trpo — famjoco TRPO vs SB3-contrib's TRPO (famjoco's defaults are SB3-contrib's) on
 #         half_cheetah at its nominal point, STEPS default 1 000 000;
 #   dqn — famjoco DQN vs CleanRL's dqn.py (the reference famjoco's DQN follows; the
-#         loop reproduced in benches/cleanrl_dqn_parity.py) on the classic cart-pole
+#         loop reproduced in reference/cleanrl_dqn_parity.py) on the classic cart-pole
 #         (tests/fixtures/cartpole_classic.toml: 10 N), STEPS default 200 000.
 # Prints the table (per-seed returns, mean ± sd, 95 % bootstrap interval, Welch t) and
 # writes it to OUT/<method>/parity.md; stores the summary with binned learning curves as
 # STORE/<method>.json and redraws STORE/curves.png from every stored method
-# (benches/parity_report.py; STORE default benches/parity, the README's figures); the
+# (scripts/parity_report.py; STORE default measured/parity, the README's figures); the
 # reference's per-seed results are kept under STORE/reference/. Usage:
 #   bash scripts/bench_parity.sh ppo|sac|trpo|dqn [SEEDS=3] [STEPS] [OUT=/var/tmp/famjoco-parity] [STORE]
 # Resumable: famjoco's run resumes (records, checkpoints), each reference seed's result
@@ -38,7 +38,7 @@ case "$METHOD" in
 esac
 source "$(dirname "${BASH_SOURCE[0]}")/setup.sh"
 cd "$ROOT"
-STORE="${5:-$ROOT/benches/parity}"
+STORE="${5:-$ROOT/measured/parity}"
 if ! "$VENV/bin/python" -c "import stable_baselines3, sb3_contrib, gymnasium" >/dev/null 2>&1; then
   echo "parity: installing stable-baselines3 and sb3-contrib into $VENV"
   "$VENV/bin/pip" install -q --disable-pip-version-check "stable-baselines3==2.7.1" "sb3-contrib==2.7.1" "gymnasium>=1.0"
@@ -97,9 +97,9 @@ ref() {
   [[ -s "$f" || ! -s "$kept" ]] || cp "$kept" "$f"
   if [[ ! -s "$f" ]]; then
     if [[ "$METHOD" != dqn ]]; then
-      "$VENV/bin/python" benches/sb3_parity.py --method "$METHOD" --xml "$OUT/model.xml" --steps "$STEPS" --seed "$s" > "$f.tmp"
+      "$VENV/bin/python" reference/sb3_parity.py --method "$METHOD" --xml "$OUT/model.xml" --steps "$STEPS" --seed "$s" > "$f.tmp"
     else
-      "$VENV/bin/python" benches/cleanrl_dqn_parity.py --xml "$OUT/model.xml" --steps "$STEPS" --seed "$s" > "$f.tmp"
+      "$VENV/bin/python" reference/cleanrl_dqn_parity.py --xml "$OUT/model.xml" --steps "$STEPS" --seed "$s" > "$f.tmp"
     fi
     mv "$f.tmp" "$f"
   fi
@@ -107,6 +107,6 @@ ref() {
 }
 export -f ref; export METHOD OUT STEPS VENV STORE
 seq 0 $((SEEDS - 1)) | xargs -P 2 -I{} bash -c 'ref {}'
-"$VENV/bin/python" benches/parity_report.py summarize "$OUT" --method "$METHOD" --ref "$REF" --task "$TASK" \
+"$VENV/bin/python" scripts/parity_report.py summarize "$OUT" --method "$METHOD" --ref "$REF" --task "$TASK" \
   --steps "$STEPS" --seeds "$SEEDS" --store "$STORE"
-"$VENV/bin/python" benches/parity_report.py chart "$STORE" --png "$STORE/curves.png"
+"$VENV/bin/python" scripts/parity_report.py chart "$STORE" --png "$STORE/curves.png"

@@ -3,14 +3,16 @@
 # total. Gates, in order (each fails the run):
 #   1. `cargo fmt --check` (rustfmt.toml);
 #   2. the crate boundaries (scripts/check_boundaries.sh);
-#   3. `cargo clippy --all-targets -- -D warnings` on the workspace, with the lint set
-#      of Cargo.toml's [workspace.lints], and on the build without the rerun feature;
+#   3. the lints, in the same compilation that builds the tests: every target of the
+#      workspace (libraries, the binary, the tests, the benches) is built once in the
+#      release profile with clippy as the workspace's compiler (RUSTC_WORKSPACE_WRAPPER,
+#      as `cargo clippy` itself runs it), the lint set of Cargo.toml's
+#      [workspace.lints] as errors (-D warnings) — no second compilation for linting;
+#      then clippy on the binary built without the `rerun` feature (its code only);
 #   4. `cargo test` of every crate, with a single-node Slurm cluster started for the
 #      Slurm tests (scripts/slurm-test-cluster.sh; stopped afterwards). Under CI
 #      (CI set) the cluster must start and the Slurm tests must run; elsewhere they are
 #      skipped, saying so, when it cannot start (e.g. not root and no Slurm installed).
-# Clippy runs in the release profile so it shares build scripts and proc macros with
-# the test build.
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/setup.sh"
 cd "$ROOT"
@@ -19,9 +21,16 @@ step "format"
 cargo fmt --all --check
 step "crate boundaries"
 bash scripts/check_boundaries.sh
-step "clippy"
-cargo clippy --release --workspace --all-targets -- -D warnings
-cargo clippy --release -p famjoco --no-default-features --all-targets -- -D warnings
+step "build and lint every target"
+# clippy-driver lints the workspace's crates while it compiles them; the dependencies
+# are compiled by rustc as in any build. CLIPPY_ARGS is how cargo-clippy passes flags.
+export RUSTC_WORKSPACE_WRAPPER="$(rustc --print sysroot)/bin/clippy-driver"
+export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
+cargo test --workspace --release --all-targets --no-run
+unset RUSTC_WORKSPACE_WRAPPER CLIPPY_ARGS
+cargo clippy --release -p famjoco --no-default-features --lib --bins -- -D warnings
+export RUSTC_WORKSPACE_WRAPPER="$(rustc --print sysroot)/bin/clippy-driver"
+export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 step "slurm test cluster"
 slurm_started=0
 if conf="$(bash scripts/slurm-test-cluster.sh start)"; then
@@ -43,6 +52,7 @@ cleanup() {
 }
 trap cleanup EXIT
 status=0
+# The same wrapper and flags as the build above: nothing is compiled again.
 cargo test --workspace --release --no-fail-fast "$@" 2>&1 | tee "$log" || status=$?
 awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
      END { printf "tests: %d passed, %d failed\n", p, f }' "$log"

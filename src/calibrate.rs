@@ -1,7 +1,7 @@
 //! `famjoco calibrate`: measure a family's normalization anchors on famjoco's own
 //! model and write them, with their provenance, into the family file.
 //!
-//! Anchors are per family (SPEC allows per family or per point; the family file says
+//! Anchors are per family (methodology §9 allows per family or per point; the family file says
 //! which): one `low` and one `high` for every point, both measured at one point (the
 //! nominal by default). So "0" means "the random policy's level at the nominal point"
 //! and "1" "the reference method's level at the nominal point"; other points are
@@ -16,10 +16,10 @@
 //!   each evaluated over `episodes` deterministic episodes; the value is the mean over
 //!   seeds, its interval Student-t over the seeds.
 
-use crate::agents::Method;
 use crate::evaluate::{run_episodes, RandomPolicy};
 use crate::family::{Anchor, Family, Normalization};
 use crate::point_model::{compile_base, compile_point};
+use crate::results::Method;
 use crate::Error;
 use std::path::{Path, PathBuf};
 
@@ -64,6 +64,7 @@ pub fn measure(r: &Request) -> Result<Anchor, Error> {
         )));
     }
     let point = f.point(r.point)?.id;
+    check_samples(r)?;
     let seeds: Vec<u64> = (0..r.seeds).collect();
     let (value, ci95, steps, policy) = match r.which {
         Which::Low => {
@@ -81,21 +82,13 @@ pub fn measure(r: &Request) -> Result<Anchor, Error> {
         }
         Which::High => {
             let args = crate::run::RunArgs {
-                family: f.clone(),
-                methods: vec![r.method],
-                points: crate::run::Points::Ids(point.to_string()),
+                methods: vec![r.method.clone()],
+                points: crate::run::Points::Some(vec![crate::run::PointRef::Id(point)]),
                 seeds: r.seeds,
                 steps: r.steps,
                 eval_episodes: r.episodes,
-                threads: 1,
-                out: r.out.clone(),
-                device: crate::agents::Device::Cpu,
-                hyper_file: None,
-                sets: Vec::new(),
-                retry_failed: false,
-                seed_scheme: Default::default(),
-                checkpoint_every: Default::default(),
                 rerun: crate::recording::Mode::Off,
+                ..crate::run::RunArgs::new(f.clone(), r.out.clone())
             };
             let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
             let outcome = crate::run::run(&args, &crate::run::Local { workers })?;
@@ -107,7 +100,7 @@ pub fn measure(r: &Request) -> Result<Anchor, Error> {
                 return Err(Error::Incomplete(format!("{} of {} calibration jobs have a score", raw.len(), seeds.len())));
             }
             let (m, sd) = mean_sd(&raw);
-            (m, t975(raw.len()) * sd / (raw.len() as f64).sqrt(), Some(r.steps), r.method.name().to_string())
+            (m, t975(raw.len()) * sd / (raw.len() as f64).sqrt(), Some(r.steps), r.method.to_string())
         }
     };
     if !value.is_finite() {
@@ -123,8 +116,24 @@ pub fn measure(r: &Request) -> Result<Anchor, Error> {
         steps,
         command: r.command.clone(),
         famjoco: crate::version_string(),
-        date: today(),
+        date: crate::results::record::today(),
     })
+}
+
+/// An anchor is written with its 95 % interval, which one sample does not give (it
+/// would be `ci95 = nan`): refused before anything is measured.
+fn check_samples(r: &Request) -> Result<(), Error> {
+    match r.which {
+        Which::High if r.seeds < 2 => Err(Error::Usage(format!(
+            "--seeds {}: the high anchor is the mean over trained seeds and its 95 % interval needs at least 2 (give --seeds 2 or more)",
+            r.seeds
+        ))),
+        Which::Low if (r.seeds as usize).saturating_mul(r.episodes) < 2 => Err(Error::Usage(format!(
+            "--seeds {} × --episodes {}: the low anchor's 95 % interval needs at least 2 episodes in all",
+            r.seeds, r.episodes
+        ))),
+        _ => Ok(()),
+    }
 }
 
 /// The family file's text with `anchor` in place: `score.normalization` becomes linear
@@ -206,23 +215,6 @@ fn round_sig(v: f64, digits: i32) -> f64 {
     (v * scale).round() / scale
 }
 
-/// Today's UTC date, YYYY-MM-DD.
-pub(crate) fn today() -> String {
-    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
-    let days = (secs / 86_400) as i64;
-    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + (m <= 2) as i64;
-    format!("{y:04}-{m:02}-{d:02}")
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -236,6 +228,5 @@ mod tests {
         assert_eq!(round_sig(0.0123456, 3), 0.0123);
         let (m, sd) = mean_sd(&[1.0, 2.0, 3.0]);
         assert_eq!((m, sd), (2.0, 1.0));
-        assert_eq!(today().len(), 10);
     }
 }

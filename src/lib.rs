@@ -3,9 +3,10 @@
 //! This crate is the command line and the run orchestration; the work lives in the
 //! workspace's crates, re-exported here under their short names:
 //! - [`family`] (`famjoco-family`): family files and, in [`mjcf`], the MJCF templating;
+//! - [`results`] (`famjoco-results`): the results directory, job specs and records;
 //! - [`aggregate`] (`famjoco-aggregate`): statistics over score tables, no torch or MuJoCo;
-//! - [`mujoco`], [`point_model`], [`tasks`], [`evaluate`] (`famjoco-sim`): simulation;
-//! - [`agents`] (`famjoco-agents`): the deep-RL methods on libtorch;
+//! - [`mujoco`], [`point_model`], [`tasks`], [`evaluate`], [`oracle`] (`famjoco-sim`): simulation;
+//! - [`agents`] (`famjoco-agents`): the deep-RL methods on libtorch, and their registry;
 //! - [`atomic`] (`famjoco-atomic`): the atomic writes every writer uses.
 
 pub use famjoco_agents as agents;
@@ -13,13 +14,16 @@ pub use famjoco_aggregate as aggregate;
 pub use famjoco_atomic as atomic;
 pub use famjoco_family as family;
 pub use famjoco_family::mjcf;
+pub use famjoco_results as results;
 pub use famjoco_sim::{evaluate, mujoco, oracle, point_model, tasks};
 
 pub mod calibrate;
 pub mod cli;
 pub mod error;
 pub mod export;
+pub mod methods;
 pub mod nightly;
+pub mod numerics;
 pub mod recording;
 pub mod run;
 

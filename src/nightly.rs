@@ -2,7 +2,7 @@
 //! same job machinery as `famjoco run`, append the night to the history with its
 //! provenance, write the report, and exit 1 on a regression.
 //!
-//! A suite file (`benchmarks/nightly.toml`) names entries; each is a family, a
+//! A suite file (`suites/nightly.toml`) names entries; each is a family, a
 //! published selection (a `famjoco select` file next to the suite, so every night
 //! trains the same points), methods, seeds, steps, evaluation episodes, `--set`
 //! overrides and the regression rule (`min_effect`, and the suite's or the entry's
@@ -13,12 +13,12 @@
 //! night rerun with the same `--night` redoes only what is missing, and its history
 //! record replaces the earlier one (see `famjoco_aggregate::nightly`).
 
-use crate::agents::Method;
 use crate::aggregate::nightly::{analyze, flags_of, write_report, History, MethodNight, NightRecord, Provenance, Rule};
 use crate::aggregate::select::SelectionFile;
 use crate::aggregate::{stats, ScoreTable};
 use crate::family::Family;
 use crate::recording::Mode;
+use crate::results::Method;
 use crate::run::{Local, Points, RunArgs};
 use crate::Error;
 use serde::Deserialize;
@@ -81,7 +81,8 @@ pub struct Entry {
     pub seeds: u64,
     pub steps: u64,
     pub eval_episodes: usize,
-    pub sets: Vec<String>,
+    /// The entry's `set` overrides, parsed.
+    pub overrides: Vec<crate::run::Override>,
     pub rule: Rule,
     /// Of everything that defines the entry's jobs.
     pub settings_hash: String,
@@ -117,9 +118,9 @@ pub fn load_suite(path: &Path) -> Result<Suite, Error> {
             (Some(_), Some(_)) | (None, None) => return Err(at("give one of `family` (a shipped name) or `family_file`".into())),
             (name, file) => Family::load(name.as_deref(), file.as_deref()).map_err(|x| at(x.to_string()))?,
         };
-        let mut methods = Vec::new();
+        let mut methods: Vec<Method> = Vec::new();
         for m in &e.methods {
-            methods.push(Method::parse(m).map_err(|x| at(x.to_string()))?);
+            methods.push(crate::methods::resolve(m).map_err(|x| at(x.to_string()))?);
         }
         if methods.is_empty() {
             return Err(at("`methods` is empty".into()));
@@ -142,7 +143,7 @@ pub fn load_suite(path: &Path) -> Result<Suite, Error> {
         }
         let selection_text = std::fs::read_to_string(&selection).map_err(|x| Error::io(&selection, x))?;
         let family_json = serde_json::to_string(&family).unwrap_or_default();
-        let settings_hash = crate::run::record::fnv_hex(
+        let settings_hash = crate::results::record::fnv_hex(
             format!("{family_json}\n{selection_text}\n{:?}\n{}\n{}\n{}\n{:?}", e.methods, e.seeds, e.steps, e.eval_episodes, e.set)
                 .as_bytes(),
         );
@@ -154,36 +155,31 @@ pub fn load_suite(path: &Path) -> Result<Suite, Error> {
             seeds: e.seeds,
             steps: e.steps,
             eval_episodes: e.eval_episodes,
-            sets: e.set.clone(),
+            overrides: e.set.iter().map(|s| s.parse().map_err(|m: String| at(format!("set: {m}")))).collect::<Result<_, _>>()?,
             rule,
             settings_hash,
         };
         // The planner checks the overrides, each method against the task's action
         // space, and compiles every selected point, writing nothing.
-        crate::run::Plan::new(&entry.run_args(Path::new("unused"), Mode::Off)).map_err(|x| at(x.to_string()))?;
+        crate::run::Plan::new(&entry.run_args(Path::new("unused"), Mode::Off, crate::results::Numerics::Reproducible))
+            .map_err(|x| at(x.to_string()))?;
         entries.push(entry);
     }
     Ok(Suite { name: s.name, description: s.description, entries })
 }
 
 impl Entry {
-    fn run_args(&self, out: &Path, rerun: Mode) -> RunArgs {
+    fn run_args(&self, out: &Path, rerun: Mode, numerics: crate::results::Numerics) -> RunArgs {
         RunArgs {
-            family: self.family.clone(),
             methods: self.methods.clone(),
             points: Points::Selection(self.selection.clone()),
             seeds: self.seeds,
             steps: self.steps,
             eval_episodes: self.eval_episodes,
-            threads: 1,
-            out: out.to_path_buf(),
-            device: crate::agents::Device::Cpu,
-            hyper_file: None,
-            sets: self.sets.clone(),
-            retry_failed: false,
-            seed_scheme: Default::default(),
-            checkpoint_every: Default::default(),
+            overrides: self.overrides.clone(),
             rerun,
+            numerics,
+            ..RunArgs::new(self.family.clone(), out.to_path_buf())
         }
     }
 }
@@ -197,6 +193,8 @@ pub struct NightArgs {
     pub label: Option<String>,
     pub workers: usize,
     pub rerun: Mode,
+    /// The numeric modes of the night's jobs.
+    pub numerics: crate::results::Numerics,
     /// Run the jobs as Slurm arrays (one per entry) instead of local workers, and wait
     /// for them.
     pub slurm: Option<crate::run::SlurmOptions>,
@@ -213,35 +211,31 @@ pub struct Night {
     pub incomplete: Vec<String>,
 }
 
-/// Where the machine and the build are.
-pub fn provenance() -> Provenance {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|t| {
-            t.lines().find_map(|l| l.strip_prefix("model name").map(|v| v.trim_start_matches([' ', '\t', ':']).trim().to_string()))
-        })
-        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
-    let host = std::fs::read_to_string("/proc/sys/kernel/hostname").map(|h| h.trim().to_string()).unwrap_or_else(|_| "unknown".into());
-    Provenance {
-        famjoco: env!("CARGO_PKG_VERSION").to_string(),
-        commit: option_env!("FAMJOCO_GIT_COMMIT").map(str::to_string),
-        mujoco: crate::mujoco::version(),
-        libtorch: option_env!("FAMJOCO_LIBTORCH_VERSION").map(str::to_string),
-        cpu,
-        cores: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
-        host,
+/// A night's or label's name names a directory under `--history/nights/`: a safe
+/// identifier, never a path.
+fn check_part(flag: &str, v: &str) -> Result<(), Error> {
+    let ok = |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.');
+    if v.is_empty() || v.len() > 64 || !v.chars().all(ok) || !v.starts_with(|c: char| c.is_ascii_alphanumeric()) {
+        return Err(Error::Usage(format!(
+            "{flag} {v:?}: must be 1-64 ASCII letters, digits, `_`, `-` and `.`, starting with a letter or digit (it names a directory under the history)"
+        )));
     }
+    Ok(())
 }
 
 /// Run every entry of the suite for one night, record it, write the report.
 pub fn nightly(a: &NightArgs) -> Result<Night, Error> {
+    check_part("--night", &a.night)?;
+    if let Some(l) = &a.label {
+        check_part("--label", l)?;
+    }
     let suite = load_suite(&a.suite)?;
     let night_dir = a.history.join("nights").join(match &a.label {
         Some(l) => format!("{}--{l}", a.night),
         None => a.night.clone(),
     });
-    let mut history = History::load(&a.history).map_err(|e| Error::Usage(e.to_string()))?;
-    let prov = provenance();
+    let mut history = History::load(&a.history)?;
+    let prov = crate::numerics::provenance(Some(a.numerics));
     let mut records = Vec::new();
     let mut incomplete = Vec::new();
     for (i, e) in suite.entries.iter().enumerate() {
@@ -252,18 +246,18 @@ pub fn nightly(a: &NightArgs) -> Result<Night, Error> {
             suite.entries.len(),
             e.name,
             e.family.name,
-            e.methods.iter().map(|m| m.name()).collect::<Vec<_>>().join(","),
+            e.methods.iter().map(|m| m.as_str()).collect::<Vec<_>>().join(","),
             e.seeds,
             e.steps
         );
         let out = night_dir.join(&e.name);
         let t0 = Instant::now();
         let outcome = match &a.slurm {
-            None => crate::run::run(&e.run_args(&out, a.rerun), &Local { workers: a.workers })?,
+            None => crate::run::run(&e.run_args(&out, a.rerun, a.numerics), &Local { workers: a.workers })?,
             Some(o) => {
                 let slurm = crate::run::Slurm { options: o.clone(), family: e.family.name.clone() };
                 slurm.check()?;
-                crate::run::run(&e.run_args(&out, a.rerun), &slurm)?;
+                crate::run::run(&e.run_args(&out, a.rerun, a.numerics), &slurm)?;
                 // Wait for the array: the night's record needs every job's.
                 loop {
                     let st = crate::run::status::Status::read(&out)?;
@@ -279,12 +273,12 @@ pub fn nightly(a: &NightArgs) -> Result<Night, Error> {
         if !record.complete {
             incomplete.push(format!("{}: {}", e.name, outcome.problems().unwrap_or_default()));
         }
-        history.upsert(record.clone()).map_err(|x| Error::Usage(x.to_string()))?;
+        history.upsert(record.clone())?;
         records.push(record);
     }
     let series = analyze(&history.records, None);
     let report = a.history.join("report");
-    write_report(&series, &report, 14).map_err(|x| Error::Usage(x.to_string()))?;
+    write_report(&series, &report, 14)?;
     let flags = flags_of(&series, &a.night, a.label.as_deref());
     Ok(Night { records, report, flags, incomplete })
 }
@@ -304,9 +298,9 @@ fn night_record(
     let mut methods = BTreeMap::new();
     let mut complete = outcome.problems().is_none();
     for m in &e.methods {
-        let name = m.name().to_string();
-        let mine: Vec<&crate::run::record::JobRecord> = outcome.records.iter().filter(|r| r.method == *m).collect();
-        let ok: Vec<&&crate::run::record::JobRecord> = mine.iter().filter(|r| !r.status.needs_attention()).collect();
+        let name = m.to_string();
+        let mine: Vec<&crate::results::JobRecord> = outcome.records.iter().filter(|r| r.method == *m).collect();
+        let ok: Vec<&&crate::results::JobRecord> = mine.iter().filter(|r| !r.status.needs_attention()).collect();
         let (steps, secs) = ok.iter().fold((0u64, 0f64), |(s, t), r| (s + r.train_steps, t + r.train_seconds));
         let Some(mi) = table.methods.iter().position(|x| *x == name) else {
             complete = false;
@@ -357,7 +351,7 @@ fn night_record(
 
 /// Now, UTC, RFC 3339 to the second.
 fn timestamp() -> String {
-    let secs = crate::run::record::now();
+    let secs = crate::results::record::now();
     let t = secs % 86_400;
-    format!("{}T{:02}:{:02}:{:02}Z", crate::calibrate::today(), t / 3600, t % 3600 / 60, t % 60)
+    format!("{}T{:02}:{:02}:{:02}Z", crate::results::record::today(), t / 3600, t % 3600 / 60, t % 60)
 }

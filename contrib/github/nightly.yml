@@ -29,7 +29,7 @@ jobs:
         run: bash -c 'source scripts/setup.sh && cargo build --release'
       - name: the night
         id: night
-        run: scripts/famjoco nightly benchmarks/nightly.toml --history history --label "${GITHUB_SHA::12}"
+        run: scripts/famjoco nightly suites/nightly.toml --history history --label "${GITHUB_SHA::12}"
       - name: publish the report
         if: always()
         run: cat history/report/README.md >> "$GITHUB_STEP_SUMMARY"

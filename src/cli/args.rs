@@ -4,6 +4,7 @@
 use crate::aggregate::select::{SelMethod, SelectionFile};
 use crate::aggregate::{self, ScoreTable};
 use crate::family::Family;
+use crate::results::limits::{self, Limit};
 use crate::Error;
 use clap::builder::TypedValueParser;
 use clap::Args;
@@ -71,7 +72,7 @@ pub struct Loaded {
 
 impl TableArgs {
     pub fn load(&self) -> Result<Loaded, Error> {
-        let recorded = aggregate::results::Layout::new(&self.results).family_file();
+        let recorded = crate::results::Layout::new(&self.results).family_file();
         let family = if self.family.is_some() || self.family_file.is_some() {
             Family::load(self.family.as_deref(), self.family_file.as_deref())?
         } else if self.results.is_dir() && recorded.exists() {
@@ -95,18 +96,60 @@ impl TableArgs {
     }
 }
 
-/// A count that must be at least 1.
-pub fn at_least_one(s: &str) -> Result<usize, String> {
-    match s.trim().parse::<usize>() {
-        Ok(n) if n >= 1 => Ok(n),
-        Ok(_) => Err("must be at least 1".into()),
-        Err(_) => Err(format!("`{s}` is not a whole number")),
+impl TableArgs {
+    /// The provenance groups of a results directory's records (none for a CSV table).
+    pub fn records_provenance(&self) -> Result<Vec<crate::results::provenance::Group>, Error> {
+        if !self.results.is_dir() {
+            return Ok(Vec::new());
+        }
+        let records = crate::results::read::scan(&crate::results::Layout::new(&self.results))?.records;
+        Ok(crate::results::provenance::groups(&records))
     }
 }
 
-/// A 64-bit count that must be at least 1 (seeds, env-steps).
-pub fn at_least_one_u64(s: &str) -> Result<u64, String> {
-    at_least_one(s).map(|n| n as u64)
+/// The command line's counts, each bounded ([`crate::results::limits`] has the run's;
+/// these are the analyses'): a typo is refused up front, not a loop that never ends.
+const REPS: Limit = Limit { what: "--reps", max: 1_000_000 };
+const RESTARTS: Limit = Limit { what: "--restarts", max: 10_000 };
+const POLL: Limit = Limit { what: "--poll", max: 86_400 };
+const NIGHTS: Limit = Limit { what: "--baseline-nights", max: 100_000 };
+const BUDGET: Limit = Limit { what: "--budgets", max: crate::family::MAX_POINTS as u64 };
+
+fn usize_of(l: Limit, s: &str) -> Result<usize, String> {
+    l.parse(s).map(|n| n as usize)
+}
+pub fn seeds(s: &str) -> Result<u64, String> {
+    limits::SEEDS.parse(s)
+}
+pub fn seeds_usize(s: &str) -> Result<usize, String> {
+    usize_of(limits::SEEDS, s)
+}
+pub fn steps(s: &str) -> Result<u64, String> {
+    limits::STEPS.parse(s)
+}
+pub fn episodes(s: &str) -> Result<usize, String> {
+    usize_of(limits::EVAL_EPISODES, s)
+}
+pub fn workers(s: &str) -> Result<usize, String> {
+    usize_of(limits::WORKERS, s)
+}
+pub fn threads(s: &str) -> Result<usize, String> {
+    usize_of(limits::THREADS, s)
+}
+pub fn reps(s: &str) -> Result<usize, String> {
+    usize_of(REPS, s)
+}
+pub fn restarts(s: &str) -> Result<usize, String> {
+    usize_of(RESTARTS, s)
+}
+pub fn poll(s: &str) -> Result<usize, String> {
+    usize_of(POLL, s)
+}
+pub fn nights(s: &str) -> Result<usize, String> {
+    usize_of(NIGHTS, s)
+}
+pub fn budget(s: &str) -> Result<usize, String> {
+    usize_of(BUDGET, s)
 }
 
 /// An interval level: a finite number strictly between 0 and 1 (0.95 = 95 %).
@@ -126,21 +169,23 @@ pub fn sel_method() -> impl TypedValueParser<Value = SelMethod> {
 
 /// `--rerun`: save, spawn or off.
 pub fn recording_mode() -> impl TypedValueParser<Value = crate::recording::Mode> {
-    clap::builder::PossibleValuesParser::new(["save", "spawn", "off"]).map(|s| crate::recording::Mode::parse(&s).expect("a possible value"))
+    use crate::recording::Mode;
+    clap::builder::PossibleValuesParser::new(Mode::ALL.map(Mode::name)).map(|s| Mode::parse(&s).expect("a possible value"))
 }
 
 /// `--checkpoint-every`: env-steps, a time, or off.
-pub fn checkpoint_every() -> impl TypedValueParser<Value = crate::run::record::CheckpointEvery> {
-    clap::builder::NonEmptyStringValueParser::new().try_map(|s| crate::run::record::CheckpointEvery::parse(&s))
+pub fn checkpoint_every() -> impl TypedValueParser<Value = crate::results::CheckpointEvery> {
+    clap::builder::NonEmptyStringValueParser::new().try_map(|s| crate::results::CheckpointEvery::parse(&s))
 }
 
-pub fn seed_scheme() -> impl TypedValueParser<Value = crate::run::record::SeedScheme> {
-    use crate::run::record::SeedScheme;
-    clap::builder::PossibleValuesParser::new(["shared", "per-point"]).map(|s| {
-        if s == "per-point" {
-            SeedScheme::PerPoint
-        } else {
-            SeedScheme::Shared
-        }
-    })
+pub fn seed_scheme() -> impl TypedValueParser<Value = crate::results::SeedScheme> {
+    use crate::results::SeedScheme;
+    clap::builder::PossibleValuesParser::new(SeedScheme::ALL.map(SeedScheme::name))
+        .map(|s| SeedScheme::from_name(&s).expect("a possible value"))
+}
+
+/// `--numerics`: reproducible or native.
+pub fn numerics() -> impl TypedValueParser<Value = crate::results::Numerics> {
+    use crate::results::Numerics;
+    clap::builder::PossibleValuesParser::new(Numerics::ALL.map(Numerics::name)).map(|s| Numerics::from_name(&s).expect("a possible value"))
 }

@@ -9,7 +9,7 @@ pub fn context(f: &Family, c: &[f64]) -> Map<String, Value> {
 }
 
 /// `famjoco show --json`: the family's definition.
-pub fn show(f: &Family) -> Value {
+pub fn show(f: &Family, methods: &[&str]) -> Value {
     let special: Map<String, Value> = f
         .special
         .iter()
@@ -22,6 +22,7 @@ pub fn show(f: &Family) -> Value {
         "task": f.task, "episode_steps": f.episode_steps, "frame_skip": f.frame_skip,
         "points": f.points.len(), "features": f.features, "special": special, "score": f.score,
         "importance_sum": f.points.iter().map(|p| p.importance).sum::<f64>(),
+        "methods": methods,
     })
 }
 

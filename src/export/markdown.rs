@@ -4,7 +4,7 @@ use crate::aggregate::report::{self, Headline};
 use crate::aggregate::sensitivity::{SensRow, Weighting};
 use crate::aggregate::ScoreTable;
 
-/// SPEC §3: M2's ratio estimator is biased when p is not uniform; say so where it is.
+/// methodology §3: M2's ratio estimator is biased when p is not uniform; say so where it is.
 fn m2_note(p: &[f64]) -> String {
     let pos: Vec<f64> = p.iter().copied().filter(|&x| x > 0.0).collect();
     let uniform = pos.iter().all(|&x| (x - pos[0]).abs() <= 1e-12 * pos[0]);
@@ -71,4 +71,21 @@ pub fn report(t: &ScoreTable, h: &Headline, sens: Option<&[SensRow]>, sens_reps:
         }
     }
     s
+}
+
+/// Where a report's scores were measured: one row per provenance group, and the
+/// warning when there is more than one.
+pub fn provenance(groups: &[crate::results::provenance::Group]) -> String {
+    if groups.is_empty() {
+        return String::new();
+    }
+    let mut md =
+        String::from("\n## Where these numbers come from\n\n| records | build, libraries and numeric mode | machines |\n|---|---|---|\n");
+    for g in groups {
+        md += &format!("| {} | {} | {} |\n", g.records, g.key, g.machines.iter().cloned().collect::<Vec<_>>().join("; "));
+    }
+    if let Some(w) = crate::results::provenance::mixed_warning(groups) {
+        md += &format!("\n**Warning:** {}\n", w.replace("\n  ", " — "));
+    }
+    md
 }

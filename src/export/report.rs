@@ -15,6 +15,9 @@ pub struct ReportSpec<'a> {
     /// scores are not the full family's, so there is no ground truth).
     pub sensitivity_reps: Option<usize>,
     pub seed: u64,
+    /// Where the scores were measured (a results directory's records' provenance
+    /// groups); empty for a score table from elsewhere.
+    pub provenance: Vec<crate::results::provenance::Group>,
 }
 
 /// Write the report of `t` into `dir`; returns the path of `report.md`.
@@ -35,7 +38,8 @@ pub fn write(dir: &Path, t: &ScoreTable, spec: &ReportSpec) -> Result<std::path:
         }
         None => None,
     };
-    let md = super::markdown::report(t, &h, sens.as_deref(), spec.sensitivity_reps.unwrap_or(0));
+    let mut md = super::markdown::report(t, &h, sens.as_deref(), spec.sensitivity_reps.unwrap_or(0));
+    md += &super::markdown::provenance(&spec.provenance);
     let files = [
         ("headline.json", serde_json::to_string_pretty(&h).expect("a headline serializes")),
         ("headline.csv", report::csv(&h)),

@@ -4,7 +4,7 @@ use crate::aggregate::profile::Profile;
 use crate::evaluate::Evaluation;
 use crate::family::{Anchor, Family, Mode, Normalization, Point};
 use crate::oracle::OracleScore;
-use crate::run::record::{JobRecord, JobStatus};
+use crate::results::{JobRecord, JobStatus};
 use crate::run::Outcome;
 use crate::tasks::EpisodeStats;
 use std::io::{Result, Write};
@@ -70,8 +70,9 @@ pub fn oracle_summary(f: &Family, o: &[OracleScore]) -> String {
     line
 }
 
-/// `famjoco show`: features, special points and the score.
-pub fn show(out: &mut impl Write, f: &Family) -> Result<()> {
+/// `famjoco show`: features, special points, the score, and the registered `methods`
+/// that can act in the family's task.
+pub fn show(out: &mut impl Write, f: &Family, methods: &[&str]) -> Result<()> {
     writeln!(out, "family {} ({}): {}", f.name, f.source, f.description)?;
     writeln!(
         out,
@@ -82,6 +83,19 @@ pub fn show(out: &mut impl Write, f: &Family) -> Result<()> {
         f.frame_skip,
         f.points.len()
     )?;
+    if !methods.is_empty() {
+        writeln!(out, "methods for this task: {}", methods.join(", "))?;
+    }
+    show_features(out, f)?;
+    writeln!(out, "special points:")?;
+    for (k, s) in f.special.iter() {
+        writeln!(out, "  {k}: point {} ({}); declared {}", s.id, f.describe(&f.points[s.id].context), f.describe(&s.declared))?;
+        writeln!(out, "    source: {}", s.source)?;
+    }
+    show_score(out, f)
+}
+
+fn show_features(out: &mut impl Write, f: &Family) -> Result<()> {
     writeln!(out, "features:")?;
     for x in &f.features {
         let vals: Vec<String> = x.values.iter().map(|v| v.to_string()).collect();
@@ -100,22 +114,14 @@ pub fn show(out: &mut impl Write, f: &Family) -> Result<()> {
     if !f.derived.is_empty() {
         writeln!(out, "derived features (set per point from its context):")?;
         for d in &f.derived {
-            writeln!(
-                out,
-                "  {} [{}] = {} — {}{}",
-                d.name,
-                d.unit,
-                d.formula,
-                d.target.describe(),
-                if d.description.is_empty() { String::new() } else { format!("; {}", d.description) }
-            )?;
+            let about = if d.description.is_empty() { String::new() } else { format!("; {}", d.description) };
+            writeln!(out, "  {} [{}] = {} — {}{about}", d.name, d.unit, d.formula, d.target.describe())?;
         }
     }
-    writeln!(out, "special points:")?;
-    for (k, s) in f.special.iter() {
-        writeln!(out, "  {k}: point {} ({}); declared {}", s.id, f.describe(&f.points[s.id].context), f.describe(&s.declared))?;
-        writeln!(out, "    source: {}", s.source)?;
-    }
+    Ok(())
+}
+
+fn show_score(out: &mut impl Write, f: &Family) -> Result<()> {
     let norm = match f.score.normalization {
         Normalization::None => "none".to_string(),
         Normalization::Linear { low, high } => format!("(raw - {low}) / ({high} - {low})"),
@@ -132,24 +138,19 @@ pub fn show(out: &mut impl Write, f: &Family) -> Result<()> {
     if !f.score.description.is_empty() {
         writeln!(out, "  {}", f.score.description)?;
     }
-    match &f.score.anchors {
-        None => writeln!(out, "  anchors: no provenance recorded (`famjoco calibrate {}` measures them)", f.name)?,
-        Some(a) => {
-            writeln!(
-                out,
-                "  anchors (per {}):",
-                match a.scope {
-                    crate::family::AnchorScope::Family => "family",
-                }
-            )?;
-            if let Some(d) = &a.definition {
-                writeln!(out, "    {d}")?;
-            }
-            for (name, x) in [("low", &a.low), ("high", &a.high)] {
-                if let Some(x) = x {
-                    writeln!(out, "    {name} = {}", anchor_line(x))?;
-                }
-            }
+    let Some(a) = &f.score.anchors else {
+        return writeln!(out, "  anchors: no provenance recorded (`famjoco calibrate {}` measures them)", f.name);
+    };
+    let scope = match a.scope {
+        crate::family::AnchorScope::Family => "family",
+    };
+    writeln!(out, "  anchors (per {scope}):")?;
+    if let Some(d) = &a.definition {
+        writeln!(out, "    {d}")?;
+    }
+    for (name, x) in [("low", &a.low), ("high", &a.high)] {
+        if let Some(x) = x {
+            writeln!(out, "    {name} = {}", anchor_line(x))?;
         }
     }
     Ok(())
@@ -249,7 +250,7 @@ pub fn run_table(out: &mut impl Write, f: &Family, o: &Outcome) -> Result<()> {
     writeln!(out, "\n{} — score: {} ({}; normalized)", f.name, f.score.metric, f.score.direction.word())?;
     write!(out, "{:>6}  {:<28}", "point", feats.join(", "))?;
     for m in &o.methods {
-        write!(out, " {:>24}", m.name())?;
+        write!(out, " {:>24}", m.as_str())?;
     }
     writeln!(out)?;
     let mut per_method: Vec<Vec<(usize, f64)>> = vec![Vec::new(); o.methods.len()];
@@ -276,12 +277,25 @@ pub fn run_table(out: &mut impl Write, f: &Family, o: &Outcome) -> Result<()> {
         Some(ws) => ws.iter().filter(|(id, _)| *id == p).map(|(_, w)| w).sum::<f64>(),
         None => f.points[p].importance,
     };
+    let mut partial = false;
     for pm in &per_method {
         let tw: f64 = pm.iter().map(|(p, _)| w(*p)).sum();
-        let v = if tw > 0.0 { pm.iter().map(|(p, x)| w(*p) * x).sum::<f64>() / tw } else { f64::NAN };
-        write!(out, " {:>24}", format!("{v:.3}"))?;
+        // A method without a score anywhere (a stopped run) has no mean; one scored on
+        // only some points says on how many, so a partial mean is never read as E_R.
+        let cell = match tw > 0.0 {
+            false => "-".to_string(),
+            true if pm.len() < o.points.len() => {
+                partial = true;
+                format!("{:.3} ({}/{} points)", pm.iter().map(|(p, x)| w(*p) * x).sum::<f64>() / tw, pm.len(), o.points.len())
+            }
+            true => format!("{:.3}", pm.iter().map(|(p, x)| w(*p) * x).sum::<f64>() / tw),
+        };
+        write!(out, " {cell:>24}")?;
     }
     writeln!(out)?;
     writeln!(out, "(cells: mean normalized score over ok seeds, R = mean evaluation return; +n! = n seeds diverged or failed)")?;
+    if partial {
+        writeln!(out, "(k/n points: the mean is over the k points with a score so far, not over the run's n)")?;
+    }
     Ok(())
 }

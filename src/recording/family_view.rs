@@ -11,6 +11,7 @@
 //! hover.
 
 use super::layout::{grid, space2d, vertical, Node};
+use super::rr;
 use crate::family::{Direction, Family};
 use std::collections::BTreeMap;
 
@@ -20,16 +21,16 @@ const H: f32 = 1.0;
 
 /// A colour for normalized score `s` (0 worst … 1 best, clamped), on a perceptually
 /// ordered ramp (viridis' ends and middle); grey where there is no score.
-pub fn score_color(s: f64) -> rerun::Color {
+pub fn score_color(s: f64) -> rr::Color {
     if !s.is_finite() {
-        return rerun::Color::from_rgb(140, 140, 140);
+        return rr::Color::from_rgb(140, 140, 140);
     }
     const STOPS: [[f32; 3]; 5] = [[68.0, 1.0, 84.0], [59.0, 82.0, 139.0], [33.0, 145.0, 140.0], [94.0, 201.0, 98.0], [253.0, 231.0, 37.0]];
     let t = s.clamp(0.0, 1.0) as f32 * (STOPS.len() - 1) as f32;
     let i = (t.floor() as usize).min(STOPS.len() - 2);
     let f = t - i as f32;
     let c = |k: usize| (STOPS[i][k] + f * (STOPS[i + 1][k] - STOPS[i][k])).round() as u8;
-    rerun::Color::from_rgb(c(0), c(1), c(2))
+    rr::Color::from_rgb(c(0), c(1), c(2))
 }
 
 /// Where points go in panels: by the third feature's value when it takes at most four
@@ -135,7 +136,7 @@ fn ticks(lo: f64, hi: f64) -> Vec<f64> {
 
 /// Log the family view of `methods` (name, per-point normalized scores) under
 /// `family/` and return the layout showing it: rows of panels, one row per method.
-pub fn log(rec: &rerun::RecordingStream, family: &Family, methods: &BTreeMap<String, Vec<(usize, f64)>>, x: usize, y: usize) -> Node {
+pub fn log(rec: &rr::RecordingStream, family: &Family, methods: &BTreeMap<String, Vec<(usize, f64)>>, x: usize, y: usize) -> Node {
     let (fx, fy) = (&family.features[x], &family.features[y]);
     let all: Vec<usize> = family.points.iter().map(|p| p.id).collect();
     let range = |i: usize| {
@@ -173,7 +174,7 @@ pub fn log(rec: &rerun::RecordingStream, family: &Family, methods: &BTreeMap<Str
             // Labels on hover only: drawn, a dozen of them hide the points.
             let _ = rec.log_static(
                 format!("{base}/points"),
-                &rerun::Points2D::new(pos).with_colors(col).with_labels(lab).with_show_labels(false).with_radii([-7.0]),
+                &rr::Points2D::new(pos).with_colors(col).with_labels(lab).with_show_labels(false).with_radii([-7.0]),
             );
             log_axes(rec, &base, &ax, &ay);
             let name = if title.is_empty() { method.clone() } else { format!("{method} — {title}") };
@@ -190,8 +191,8 @@ pub fn log(rec: &rerun::RecordingStream, family: &Family, methods: &BTreeMap<Str
 
 /// Axes along the panel's left and bottom edges, ticks at round values with their
 /// labels, and the features' names and units.
-fn log_axes(rec: &rerun::RecordingStream, base: &str, x: &Axis<'_>, y: &Axis<'_>) {
-    let grey = rerun::Color::from_rgb(170, 170, 170);
+fn log_axes(rec: &rr::RecordingStream, base: &str, x: &Axis<'_>, y: &Axis<'_>) {
+    let grey = rr::Color::from_rgb(170, 170, 170);
     // The axes run a little past the range, so points on its edges are not cut off.
     let (mut strips, mut at, mut labels) =
         (vec![vec![[0.0, 0.0], [W + 0.06, 0.0]], vec![[0.0, 0.0], [0.0, -H - 0.06]]], Vec::new(), Vec::new());
@@ -212,39 +213,39 @@ fn log_axes(rec: &rerun::RecordingStream, base: &str, x: &Axis<'_>, y: &Axis<'_>
     labels.push(format!("{} →", x.title()));
     at.push([0.15, -H - 0.17]);
     labels.push(format!("↑ {}", y.title()));
-    let _ = rec.log_static(format!("{base}/axes"), &rerun::LineStrips2D::new(strips).with_colors([grey]).with_radii([0.003]));
+    let _ = rec.log_static(format!("{base}/axes"), &rr::LineStrips2D::new(strips).with_colors([grey]).with_radii([0.003]));
     let _ = rec.log_static(
         format!("{base}/ticks"),
-        &rerun::Points2D::new(at).with_labels(labels).with_radii([0.001]).with_colors([grey]).with_show_labels(true),
+        &rr::Points2D::new(at).with_labels(labels).with_radii([0.001]).with_colors([grey]).with_show_labels(true),
     );
 }
 
 /// The colour bar: normalized score 0 to 1 left to right, labelled.
-fn log_colour_bar(rec: &rerun::RecordingStream, base: &str, higher: bool) {
+fn log_colour_bar(rec: &rr::RecordingStream, base: &str, higher: bool) {
     let n = 20usize;
     let (w, h) = (W * 2.0 / n as f32, 0.06);
     let centres: Vec<[f32; 2]> = (0..n).map(|i| [(i as f32 + 0.5) * w, 0.0]).collect();
-    let colours: Vec<rerun::Color> = (0..n).map(|i| score_color((i as f64 + 0.5) / n as f64)).collect();
+    let colours: Vec<rr::Color> = (0..n).map(|i| score_color((i as f64 + 0.5) / n as f64)).collect();
     // Thick line segments: rerun draws 2-D boxes as outlines only.
     let segments: Vec<Vec<[f32; 2]>> = centres.iter().map(|c| vec![[c[0] - w / 2.0, 0.0], [c[0] + w / 2.0, 0.0]]).collect();
-    let _ = rec.log_static(format!("{base}/bar"), &rerun::LineStrips2D::new(segments).with_colors(colours).with_radii([h / 2.0]));
+    let _ = rec.log_static(format!("{base}/bar"), &rr::LineStrips2D::new(segments).with_colors(colours).with_radii([h / 2.0]));
     let raw = if higher { "" } else { "; the raw metric is lower-is-better" };
     let labels = ["0 (low anchor)".to_string(), "0.25".into(), "0.5".into(), "0.75".into(), "1 (high anchor)".into()];
     let at: Vec<[f32; 2]> = (0..5).map(|i| [i as f32 * W / 2.0, -0.1]).collect();
     let _ = rec.log_static(
         format!("{base}/labels"),
-        &rerun::Points2D::new(at)
+        &rr::Points2D::new(at)
             .with_labels(labels)
             .with_radii([0.001])
-            .with_colors([rerun::Color::from_rgb(170, 170, 170)])
+            .with_colors([rr::Color::from_rgb(170, 170, 170)])
             .with_show_labels(true),
     );
     let _ = rec.log_static(
         format!("{base}/title"),
-        &rerun::Points2D::new([[W, 0.1]])
+        &rr::Points2D::new([[W, 0.1]])
             .with_labels([format!("normalized score, clamped to [0, 1]; grey: no score{raw}")])
             .with_radii([0.001])
-            .with_colors([rerun::Color::from_rgb(170, 170, 170)])
+            .with_colors([rr::Color::from_rgb(170, 170, 170)])
             .with_show_labels(true),
     );
 }
@@ -272,11 +273,11 @@ mod tests {
 
     #[test]
     fn the_colour_scale_is_absolute_and_clamped() {
-        assert_eq!(score_color(0.0), rerun::Color::from_rgb(68, 1, 84));
-        assert_eq!(score_color(1.0), rerun::Color::from_rgb(253, 231, 37));
+        assert_eq!(score_color(0.0), rr::Color::from_rgb(68, 1, 84));
+        assert_eq!(score_color(1.0), rr::Color::from_rgb(253, 231, 37));
         assert_eq!(score_color(-3.0), score_color(0.0));
         assert_eq!(score_color(7.0), score_color(1.0));
-        assert_eq!(score_color(0.5), rerun::Color::from_rgb(33, 145, 140));
-        assert_eq!(score_color(f64::NAN), rerun::Color::from_rgb(140, 140, 140));
+        assert_eq!(score_color(0.5), rr::Color::from_rgb(33, 145, 140));
+        assert_eq!(score_color(f64::NAN), rr::Color::from_rgb(140, 140, 140));
     }
 }

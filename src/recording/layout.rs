@@ -7,12 +7,13 @@
 //! does, and sends it with the recording. View and container ids are derived from
 //! their place in the tree, so the same layout gives the same file.
 
-use rerun::blueprint::components::{ContainerKind, Corner2D, IncludedContent, PlayState, QueryExpression, RootContainer, ViewClass};
-use rerun::external::re_log_types::BlueprintActivationCommand;
-use rerun::external::re_sdk_types::blueprint::archetypes as bp;
-use rerun::external::re_sdk_types::blueprint::components::TimeRange;
-use rerun::external::re_sdk_types::datatypes::{TimeRange as Range, TimeRangeBoundary, Uuid};
-use rerun::{AsComponents, SerializedComponentBatch};
+use super::rr;
+use rr::blueprint::components::{ContainerKind, Corner2D, IncludedContent, PlayState, QueryExpression, RootContainer, ViewClass};
+use rr::external::re_log_types::BlueprintActivationCommand;
+use rr::external::re_sdk_types::blueprint::archetypes as bp;
+use rr::external::re_sdk_types::blueprint::components::TimeRange;
+use rr::external::re_sdk_types::datatypes::{TimeRange as Range, TimeRangeBoundary, Uuid};
+use rr::{AsComponents, SerializedComponentBatch};
 
 /// One node of a layout: a view or a container of nodes.
 pub enum Node {
@@ -111,7 +112,7 @@ impl Node {
     }
 
     /// Log this node and its children; returns its blueprint path and id.
-    fn log(&self, rec: &rerun::RecordingStream, next: &mut u128) -> rerun::RecordingStreamResult<(String, Uuid)> {
+    fn log(&self, rec: &rr::RecordingStream, next: &mut u128) -> rr::RecordingStreamResult<(String, Uuid)> {
         *next += 1;
         // A fixed namespace, then the node's index in a depth-first walk.
         let id = Uuid { bytes: (0xfa3c_0000_0000_4000_8000_0000_0000_0000u128 | *next).to_be_bytes() };
@@ -164,9 +165,9 @@ fn uuid_text(id: &Uuid) -> String {
 /// id (so a layout changed by hand on one recording does not carry over to the next),
 /// with the time panel on `timeline` following its end (the viewer opens on the
 /// finished data instead of replaying it from the start).
-pub fn send(rec: &rerun::RecordingStream, root: Node, timeline: &str) -> rerun::RecordingStreamResult<()> {
+pub fn send(rec: &rr::RecordingStream, root: Node, timeline: &str) -> rr::RecordingStreamResult<()> {
     let app = rec.store_info().map(|i| i.application_id().clone()).unwrap_or_else(|| "famjoco".into());
-    let (bp_rec, storage) = rerun::RecordingStreamBuilder::new(app).blueprint().memory()?;
+    let (bp_rec, storage) = rr::RecordingStreamBuilder::new(app).blueprint().memory()?;
     // The viewer identifies blueprint data by this timeline.
     bp_rec.set_time_sequence("blueprint", 0);
     let root = match root {

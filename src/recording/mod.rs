@@ -50,40 +50,8 @@ impl RecordingError {
     }
 }
 
-/// Where a recording goes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Mode {
-    /// An `.rrd` file.
-    Save,
-    /// A live viewer (started if none is running).
-    Spawn,
-    Off,
-}
-
-impl Mode {
-    pub fn parse(s: &str) -> Option<Mode> {
-        match s {
-            "save" => Some(Mode::Save),
-            "spawn" => Some(Mode::Spawn),
-            "off" => Some(Mode::Off),
-            _ => None,
-        }
-    }
-    pub fn name(self) -> &'static str {
-        match self {
-            Mode::Save => "save",
-            Mode::Spawn => "spawn",
-            Mode::Off => "off",
-        }
-    }
-}
-
-impl std::fmt::Display for Mode {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
+/// Where a recording goes (the results crate's type: a job spec names it).
+pub use crate::results::RecordingMode as Mode;
 
 /// Scalar samples of one entity on one timeline: (entity, timeline, times, values).
 pub type Series = (String, String, Vec<i64>, Vec<f64>);
@@ -100,6 +68,8 @@ pub fn viewer_on_path() -> bool {
 mod family_view;
 #[cfg(feature = "rerun")]
 mod layout;
+#[cfg(feature = "rerun")]
+mod rr;
 #[cfg(feature = "rerun")]
 mod run_view;
 #[cfg(feature = "rerun")]

@@ -5,10 +5,11 @@
 //! family view at the family's first two features. It is rewritten, atomically, as jobs
 //! finish (at most every [`REWRITE_EVERY`], and once when the run ends).
 
+use super::rr;
 use super::{Mode, Recording, RecordingError};
 use crate::family::Family;
-use rerun::external::re_log_encoding::rrd::DecoderApp;
-use rerun::external::re_log_types::{LogMsg, StoreKind, TimelineName};
+use rr::external::re_log_encoding::rrd::DecoderApp;
+use rr::external::re_log_types::{LogMsg, StoreKind, TimelineName};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -101,7 +102,7 @@ impl RunView {
             .collect()
     }
 
-    fn log(&self, rec: &rerun::RecordingStream) {
+    fn log(&self, rec: &rr::RecordingStream) {
         use super::layout::{bars, grid, horizontal, series, tabs, text, vertical};
         let scores = self.scores();
         let methods: Vec<String> = scores.keys().cloned().collect();
@@ -123,15 +124,15 @@ impl RunView {
                 let label = format!("p{} s{} {leaf}", j.point, j.seed);
                 let _ = if leaf == "eval" {
                     // One value at the end of training: a marker, not a line.
-                    rec.log_static(path.as_str(), &rerun::SeriesPoints::new().with_names([label]).with_marker_sizes([5.0]))
+                    rec.log_static(path.as_str(), &rr::SeriesPoints::new().with_names([label]).with_marker_sizes([5.0]))
                 } else {
-                    rec.log_static(path.as_str(), &rerun::SeriesLines::new().with_names([label]))
+                    rec.log_static(path.as_str(), &rr::SeriesLines::new().with_names([label]))
                 };
-                let time = rerun::log::TimeColumn::new_sequence("env_step", t.iter().copied());
+                let time = rr::log::TimeColumn::new_sequence("env_step", t.iter().copied());
                 let _ = rec.send_columns(
                     path.as_str(),
                     [time],
-                    rerun::Scalars::new(v.iter().copied()).columns_of_unit_batches().into_iter().flatten(),
+                    rr::Scalars::new(v.iter().copied()).columns_of_unit_batches().into_iter().flatten(),
                 );
             }
         }
@@ -141,10 +142,10 @@ impl RunView {
             let values: Vec<f64> = pts.iter().map(|p| p.1).collect();
             let _ = rec.log_static(
                 format!("scores/{m}"),
-                &rerun::BarChart::new(values.as_slice()).with_abscissa(ids.as_slice()).with_color(rerun::Color::from_rgb(33, 145, 140)),
+                &rr::BarChart::new(values.as_slice()).with_abscissa(ids.as_slice()).with_color(rr::Color::from_rgb(33, 145, 140)),
             );
         }
-        let _ = rec.log_static("info/summary", &rerun::TextDocument::from_markdown(self.summary(&scores)));
+        let _ = rec.log_static("info/summary", &rr::TextDocument::from_markdown(self.summary(&scores)));
         let x = 0;
         let y = if self.family.features.len() > 1 { 1 } else { 0 };
         let family = super::family_view::log(rec, &self.family, &scores, x, y);
@@ -196,7 +197,7 @@ fn read_curves(path: &Path) -> Vec<(String, Vec<i64>, Vec<f64>)> {
         if store.kind() != StoreKind::Recording {
             continue;
         }
-        let Ok(c) = rerun::log::Chunk::from_arrow_msg(&m) else { continue };
+        let Ok(c) = rr::log::Chunk::from_arrow_msg(&m) else { continue };
         let entity = c.entity_path().to_string().trim_start_matches('/').to_string();
         if !(entity.starts_with("train/") || entity.starts_with("eval/")) || entity == "eval/reward" {
             continue;

@@ -1,5 +1,6 @@
 //! The rerun implementation of [`Recording`] (cargo feature `rerun`).
 
+use super::rr;
 use super::{Mode, RecordingError};
 use crate::family::{Family, Point};
 use crate::mujoco::{Data, GeomType, Model, Obj};
@@ -10,7 +11,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 pub struct Recording {
-    rec: Option<rerun::RecordingStream>,
+    rec: Option<rr::RecordingStream>,
     /// (temporary path being written, final path) in save mode.
     files: Option<(PathBuf, PathBuf)>,
     /// The geoms' entity paths, once the model was logged.
@@ -52,7 +53,7 @@ const FLOOR_STEP: f32 = 0.5;
 pub const FOLLOW: &str = "world/follow";
 
 /// A floor tile: grid lines every [`FLOOR_STEP`] over ±`hx` × ±`hy`.
-fn floor_tile(hx: f32, hy: f32, color: rerun::Color) -> rerun::LineStrips3D {
+fn floor_tile(hx: f32, hy: f32, color: rr::Color) -> rr::LineStrips3D {
     let nx = (hx / FLOOR_STEP).floor() as i32;
     let ny = (hy / FLOOR_STEP).floor() as i32;
     let mut strips: Vec<Vec<[f32; 3]>> = Vec::new();
@@ -64,11 +65,11 @@ fn floor_tile(hx: f32, hy: f32, color: rerun::Color) -> rerun::LineStrips3D {
         let y = j as f32 * FLOOR_STEP;
         strips.push(vec![[-hx, y, 0.0], [hx, y, 0.0]]);
     }
-    rerun::LineStrips3D::new(strips).with_colors([color]).with_radii([0.005])
+    rr::LineStrips3D::new(strips).with_colors([color]).with_radii([0.005])
 }
 
 impl Recording {
-    fn with(rec: Option<rerun::RecordingStream>, files: Option<(PathBuf, PathBuf)>, live: Option<Duration>) -> Recording {
+    fn with(rec: Option<rr::RecordingStream>, files: Option<(PathBuf, PathBuf)>, live: Option<Duration>) -> Recording {
         Recording { rec, files, geoms: Vec::new(), planes: Vec::new(), followed: 0, pending: Mutex::default(), live }
     }
 
@@ -83,7 +84,7 @@ impl Recording {
         let id = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
         // An explicit id turns rerun's recording properties (the name) off; one writer per
         // file, so they go back on.
-        let builder = rerun::RecordingStreamBuilder::new("famjoco")
+        let builder = rr::RecordingStreamBuilder::new("famjoco")
             .recording_id(format!("famjoco:{}", id.display()))
             .recording_name(name)
             .send_properties(true);
@@ -123,8 +124,8 @@ impl Recording {
             md += &format!("| {} | {v} | {} |\n", f.name, f.unit);
         }
         md += &format!("\nscore: `{}` ({})\n", family.score.metric, family.score.direction.word());
-        let _ = rec.log_static("info/summary", &rerun::TextDocument::from_markdown(md));
-        let _ = rec.log_static("info/context", &rerun::TextDocument::new(json.to_string()));
+        let _ = rec.log_static("info/summary", &rr::TextDocument::from_markdown(md));
+        let _ = rec.log_static("info/context", &rr::TextDocument::new(json.to_string()));
     }
 
     /// One scalar sample of `key` at `t` on `timeline` (gathered; see [`Pending`]). A
@@ -155,13 +156,13 @@ impl Recording {
         p.sent = Some(Instant::now());
         let Some(rec) = &self.rec else { return };
         for ((key, timeline), (t, v)) in std::mem::take(&mut p.scalars) {
-            let time = rerun::log::TimeColumn::new_sequence(timeline, t);
-            let _ = rec.send_columns(key.as_str(), [time], rerun::Scalars::new(v).columns_of_unit_batches().into_iter().flatten());
+            let time = rr::log::TimeColumn::new_sequence(timeline, t);
+            let _ = rec.send_columns(key.as_str(), [time], rr::Scalars::new(v).columns_of_unit_batches().into_iter().flatten());
         }
         for ((key, timeline), (t, pos, quat)) in std::mem::take(&mut p.poses) {
-            let time = rerun::log::TimeColumn::new_sequence(timeline, t);
-            let quat: Vec<rerun::Quaternion> = quat.into_iter().map(rerun::Quaternion::from_xyzw).collect();
-            let cols = rerun::Transform3D::update_fields().with_many_translation(pos).with_many_quaternion(quat).columns_of_unit_batches();
+            let time = rr::log::TimeColumn::new_sequence(timeline, t);
+            let quat: Vec<rr::Quaternion> = quat.into_iter().map(rr::Quaternion::from_xyzw).collect();
+            let cols = rr::Transform3D::update_fields().with_many_translation(pos).with_many_quaternion(quat).columns_of_unit_batches();
             let _ = rec.send_columns(key.as_str(), [time], cols.into_iter().flatten());
         }
     }
@@ -200,7 +201,7 @@ impl Recording {
     /// The outcome (the final score), as `info/result` (static Markdown).
     pub fn outcome(&self, markdown: &str) {
         let Some(rec) = &self.rec else { return };
-        let _ = rec.log_static("info/result", &rerun::TextDocument::from_markdown(markdown));
+        let _ = rec.log_static("info/result", &rr::TextDocument::from_markdown(markdown));
     }
 
     /// The layout a job's recording opens on (see [`layout`]): the return curves
@@ -237,7 +238,7 @@ impl Recording {
     }
 
     /// The stream, for the views built in sibling modules.
-    pub(super) fn stream(&self) -> Option<&rerun::RecordingStream> {
+    pub(super) fn stream(&self) -> Option<&rr::RecordingStream> {
         self.rec.as_ref()
     }
 
@@ -265,38 +266,34 @@ impl Recording {
     /// frame (the shipped models have none).
     pub fn model(&mut self, model: &Model) {
         let Some(rec) = &self.rec else { return };
-        let _ = rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP());
+        let _ = rec.log_static("world", &rr::ViewCoordinates::RIGHT_HAND_Z_UP());
         let size = model.geom_size();
         let rgba = model.geom_rgba();
         self.geoms.clear();
         self.planes.clear();
         self.followed = model.nbody().min(2).saturating_sub(1);
-        let _ = rec.log_static(FOLLOW, &rerun::Points3D::new([[0.0f32, 0.0, 0.0]]).with_radii([0.01]));
+        let _ = rec.log_static(FOLLOW, &rr::Points3D::new([[0.0f32, 0.0, 0.0]]).with_radii([0.01]));
         for g in 0..model.ngeom() {
             let name = model.name(Obj::Geom, g);
             let path = format!("world/geoms/{g}_{}", if name.is_empty() { "geom" } else { &name });
             let (s0, s1, s2) = (size[3 * g] as f32, size[3 * g + 1] as f32, size[3 * g + 2] as f32);
             let c = &rgba[4 * g..4 * g + 4];
-            let color = rerun::Color::from_unmultiplied_rgba(
-                (c[0] * 255.0) as u8,
-                (c[1] * 255.0) as u8,
-                (c[2] * 255.0) as u8,
-                (c[3] * 255.0) as u8,
-            );
+            let color =
+                rr::Color::from_unmultiplied_rgba((c[0] * 255.0) as u8, (c[1] * 255.0) as u8, (c[2] * 255.0) as u8, (c[3] * 255.0) as u8);
             let _ = match model.geom_type(g) {
                 // MuJoCo's capsule and cylinder: radius, half-length along local z, centred.
                 GeomType::Capsule => rec.log_static(
                     path.as_str(),
-                    &rerun::Capsules3D::from_lengths_and_radii([2.0 * s1], [s0]).with_translations([[0.0, 0.0, -s1]]).with_colors([color]),
+                    &rr::Capsules3D::from_lengths_and_radii([2.0 * s1], [s0]).with_translations([[0.0, 0.0, -s1]]).with_colors([color]),
                 ),
                 GeomType::Cylinder => {
-                    rec.log_static(path.as_str(), &rerun::Cylinders3D::from_lengths_and_radii([2.0 * s1], [s0]).with_colors([color]))
+                    rec.log_static(path.as_str(), &rr::Cylinders3D::from_lengths_and_radii([2.0 * s1], [s0]).with_colors([color]))
                 }
-                GeomType::Sphere => rec.log_static(path.as_str(), &rerun::Ellipsoids3D::from_radii([s0]).with_colors([color])),
+                GeomType::Sphere => rec.log_static(path.as_str(), &rr::Ellipsoids3D::from_radii([s0]).with_colors([color])),
                 GeomType::Ellipsoid => {
-                    rec.log_static(path.as_str(), &rerun::Ellipsoids3D::from_half_sizes([[s0, s1, s2]]).with_colors([color]))
+                    rec.log_static(path.as_str(), &rr::Ellipsoids3D::from_half_sizes([[s0, s1, s2]]).with_colors([color]))
                 }
-                GeomType::Box => rec.log_static(path.as_str(), &rerun::Boxes3D::from_half_sizes([[s0, s1, s2]]).with_colors([color])),
+                GeomType::Box => rec.log_static(path.as_str(), &rr::Boxes3D::from_half_sizes([[s0, s1, s2]]).with_colors([color])),
                 // A floor is drawn as a bounded tile under the body (see `pose`), not at
                 // its MJCF size: an 80 m slab would make the camera frame the floor and the
                 // body a speck, and a body that runs would leave any fixed tile.
@@ -307,7 +304,7 @@ impl Recording {
                     rec.log_static(path.as_str(), &floor_tile(hx, hy, color))
                 }
                 GeomType::Mesh | GeomType::Hfield => {
-                    rec.log_static(path.as_str(), &rerun::Boxes3D::from_half_sizes([[0.05, 0.05, 0.05]]).with_colors([color]))
+                    rec.log_static(path.as_str(), &rr::Boxes3D::from_half_sizes([[0.05, 0.05, 0.05]]).with_colors([color]))
                 }
             };
             self.geoms.push(path);
@@ -384,8 +381,8 @@ mod tests {
     /// chunk per series (each chunk costs ~1 KB of metadata on disk).
     #[test]
     fn a_series_is_one_chunk_however_long_it_is_logged() {
-        use rerun::external::re_log_encoding::rrd::DecoderApp;
-        use rerun::external::re_log_types::LogMsg;
+        use rr::external::re_log_encoding::rrd::DecoderApp;
+        use rr::external::re_log_types::LogMsg;
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("r.rrd");
         let rec = Recording::open(Mode::Save, &path, "chunks").unwrap();
@@ -396,7 +393,7 @@ mod tests {
         rec.finish().unwrap();
         let chunks = DecoderApp::decode_lazy(std::io::BufReader::new(std::fs::File::open(&path).unwrap()))
             .filter_map(|m| match m.unwrap() {
-                LogMsg::ArrowMsg(_, a) => Some(rerun::log::Chunk::from_arrow_msg(&a).unwrap()),
+                LogMsg::ArrowMsg(_, a) => Some(rr::log::Chunk::from_arrow_msg(&a).unwrap()),
                 _ => None,
             })
             .filter(|c| c.entity_path().to_string().trim_start_matches('/') == "train/loss/x")

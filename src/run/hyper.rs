@@ -1,6 +1,9 @@
-//! Hyper-parameters per method: defaults < `--hyper FILE` tables < `--set m.key=value`.
+//! Hyper-parameters per method: defaults < `--hyper FILE` tables < `--set m.key=value`,
+//! resolved through the method registry (`famjoco_agents::Hyper::resolve`).
 
-use crate::agents::{Hyper, Method};
+use super::args::Override;
+use crate::agents::Hyper;
+use crate::results::Method;
 use crate::Error;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -15,43 +18,42 @@ fn read_file(p: &Path) -> Result<HyperFile, Error> {
     let text = std::fs::read_to_string(p)
         .map_err(|e| Error::Usage(format!("--hyper {}: cannot read the hyper-parameter file: {e}", p.display())))?;
     let table: toml::Table = toml::from_str(&text).map_err(|e| Error::Usage(format!("{}: {}", p.display(), e.message())))?;
-    if let Some(k) = table.keys().find(|k| Method::parse(k).is_err()) {
-        return Err(Error::Usage(format!("{}: unknown method table [{k}] (known: sac, td3, ppo, trpo, dqn, ars)", p.display())));
+    if let Some(k) = table.keys().find(|k| crate::methods::resolve(k).is_err()) {
+        return Err(Error::Usage(format!("{}: unknown method table [{k}] (known: {})", p.display(), crate::methods::known())));
     }
     Ok(HyperFile { name: p.display().to_string(), table })
 }
 
 /// `--set` overrides by method, checked against the methods of the run.
-fn overrides(methods: &[Method], sets: &[String]) -> Result<BTreeMap<Method, Vec<(String, String)>>, Error> {
-    let mut per: BTreeMap<Method, Vec<(String, String)>> = BTreeMap::new();
-    for s in sets {
-        let expected = || Error::Usage(format!("--set {s}: expected METHOD.KEY=VALUE"));
-        let (lhs, value) = s.split_once('=').ok_or_else(expected)?;
-        let (m, key) = lhs.split_once('.').ok_or_else(expected)?;
-        let m = Method::parse(m)?;
+fn overrides<'a>(methods: &[Method], sets: &'a [Override]) -> Result<BTreeMap<Method, Vec<&'a Override>>, Error> {
+    let mut per: BTreeMap<Method, Vec<&Override>> = BTreeMap::new();
+    for o in sets {
+        let m = crate::methods::resolve(&o.method)?;
         if !methods.contains(&m) {
-            return Err(Error::Usage(format!("--set {s}: {m} is not among --methods")));
+            return Err(Error::Usage(format!("--set {o}: {m} is not among --methods")));
         }
-        per.entry(m).or_default().push((key.trim().to_string(), value.trim().to_string()));
+        per.entry(m).or_default().push(o);
     }
     Ok(per)
 }
 
 /// The hyper-parameters of every method of the run.
-pub fn resolve(methods: &[Method], file: Option<&Path>, sets: &[String]) -> Result<BTreeMap<Method, Hyper>, Error> {
+pub fn resolve(methods: &[Method], file: Option<&Path>, sets: &[Override]) -> Result<BTreeMap<Method, Hyper>, Error> {
     let file = file.map(read_file).transpose()?;
     let per = overrides(methods, sets)?;
     let mut out = BTreeMap::new();
-    for &m in methods {
+    for m in methods {
         let sub = match &file {
-            Some(f) => match f.table.get(m.name()) {
+            Some(f) => match f.table.get(m.as_str()) {
                 Some(toml::Value::Table(t)) => Some((f.name.as_str(), t)),
                 Some(_) => return Err(Error::Usage(format!("{}: [{m}] must be a table", f.name))),
                 None => None,
             },
             None => None,
         };
-        out.insert(m, Hyper::resolve(m, sub, per.get(&m).map(|v| v.as_slice()).unwrap_or(&[]))?);
+        let sets: Vec<(String, toml::Value, String)> =
+            per.get(m).into_iter().flatten().map(|o| (o.key.clone(), o.value.clone(), o.text.clone())).collect();
+        out.insert(m.clone(), Hyper::resolve(m.as_str(), sub, &sets)?);
     }
     Ok(out)
 }

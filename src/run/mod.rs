@@ -2,34 +2,67 @@
 //! family into a results directory that survives being killed at any moment and
 //! resumes where it stopped. The pipeline, one stage per module:
 //!
-//! [`RunArgs`] (typed arguments) → [`Plan`] (jobs and settings, checked) →
-//! [`ResultsDir`] (lock, family copy, records, sweep) → an [`Executor`] (local worker
-//! processes; each job is `famjoco job SPEC`, see [`job`]) → [`Outcome`], which the
-//! command line renders.
+//! [`RunArgs`] (typed arguments, [`args`]) → [`Plan`] (jobs and settings, checked) →
+//! [`ResultsDir`] (lock, family copy, records, sweep; `famjoco_results`) → an
+//! [`Executor`] ([`Local`] worker processes or a [`Slurm`] array; each job is
+//! `famjoco job SPEC`, see [`job`] and the pipe's [`protocol`]) → [`Outcome`], which
+//! the command line renders.
 //!
 //! A rerun of the same command skips jobs with a record and redoes the others.
 
+pub mod args;
 pub mod executor;
+pub mod family_view;
 pub mod hyper;
 pub mod job;
+pub mod local;
 pub mod plan;
-pub mod record;
+pub mod progress;
+pub mod protocol;
 pub mod replay;
-pub mod results_dir;
 pub mod slurm;
 pub mod status;
+mod triage;
 
-pub use executor::{Ended, Executor, Local, Progress};
-pub use plan::{Plan, Points, RunArgs};
-pub use results_dir::ResultsDir;
+pub use args::{Override, PointRef, Points, RunArgs};
+pub use executor::{Ended, Executor};
+pub use local::Local;
+pub use plan::Plan;
+pub use progress::Progress;
 pub use slurm::{Slurm, SlurmOptions};
 
-use crate::agents::Method;
 use crate::recording::RunView;
+use crate::results::{JobRecord, JobSpec, Layout, Method, ResultsDir};
 use crate::Error;
-use record::{JobRecord, JobSpec, Settings};
+
+/// A job that failed or ran on unstable physics, and why.
+#[derive(Debug, Clone)]
+pub struct Failed {
+    pub key: String,
+    pub reason: String,
+    /// Recorded by an earlier run (and not redone by this one).
+    pub earlier: bool,
+}
+
+/// A job that did not finish: killed, stopped at a checkpoint (`at`), or not started
+/// because the run was asked to stop.
+#[derive(Debug, Clone)]
+pub struct Unfinished {
+    pub key: String,
+    pub at: Option<u64>,
+}
+
+/// A job with a batch system, and what it said.
+#[derive(Debug, Clone)]
+pub struct Queued {
+    pub key: String,
+    pub why: String,
+    /// Submitted by this run (else an earlier one).
+    pub now: bool,
+}
 
 /// What a run ended with.
+#[derive(Debug, Default)]
 pub struct Outcome {
     /// Every finished job's record (earlier runs' and this one's), by (point, method, seed).
     pub records: Vec<JobRecord>,
@@ -37,14 +70,9 @@ pub struct Outcome {
     pub methods: Vec<Method>,
     /// A selection run's weights.
     pub weights: Option<Vec<(usize, f64)>>,
-    /// Jobs that failed or ran on unstable physics (`key: reason`), earlier or now.
-    pub failed: Vec<String>,
-    /// Jobs killed before they finished.
-    pub unfinished: Vec<String>,
-    /// Jobs with a batch system, with what it said (`key: why`), and how many of them
-    /// this run submitted.
-    pub queued: Vec<String>,
-    pub submitted: usize,
+    pub failed: Vec<Failed>,
+    pub unfinished: Vec<Unfinished>,
+    pub queued: Vec<Queued>,
 }
 
 impl Outcome {
@@ -55,20 +83,38 @@ impl Outcome {
         }
         let mut msg = String::new();
         if !self.failed.is_empty() {
+            let lines: Vec<String> = self
+                .failed
+                .iter()
+                .map(|f| format!("{}: {}{}", f.key, f.reason, if f.earlier { " (an earlier run)" } else { "" }))
+                .collect();
             msg += &format!(
                 "{} job(s) failed or ran on unstable physics (records kept; `--retry-failed` redoes them):\n  {}\n",
                 self.failed.len(),
-                self.failed.join("\n  ")
+                lines.join("\n  ")
             );
         }
         if !self.unfinished.is_empty() {
+            let items: Vec<String> = self
+                .unfinished
+                .iter()
+                .map(|u| match u.at {
+                    Some(step) => format!("{} checkpointed at env-step {step}", u.key),
+                    None => u.key.clone(),
+                })
+                .collect();
             msg += &format!(
                 "{} job(s) did not finish ({}): rerun the same command to continue them (from their checkpoints)\n",
                 self.unfinished.len(),
-                self.unfinished.join(", ")
+                items.join(", ")
             );
         }
         Some(msg.trim_end().to_string())
+    }
+
+    /// How many of the queued jobs this run submitted.
+    pub fn submitted(&self) -> usize {
+        self.queued.iter().filter(|q| q.now).count()
     }
 }
 
@@ -89,47 +135,64 @@ pub(crate) fn stop_flag(signals: &[i32], second_quits: bool) -> Result<std::sync
 /// Run `a` on `executor`.
 pub fn run(a: &RunArgs, executor: &dyn Executor) -> Result<Outcome, Error> {
     let plan = Plan::new(a)?;
-    let dir =
-        ResultsDir::open_with(&a.out, &plan.family, plan.selection.as_ref().map(|s| s.text.as_str()), executor.tolerates_live_jobs())?;
-    let (mut records, todo) = triage(&plan, &dir, a.retry_failed)?;
+    let dir = ResultsDir::open(&a.out, &plan.family, plan.selection.as_ref().map(|s| s.text.as_str()), executor.tolerates_live_jobs())?;
+    let (records, todo) = triage::triage(&plan, &dir, a.retry_failed)?;
     if !executor.tolerates_live_jobs() {
-        refuse_jobs_queued_on_slurm(&dir, &todo)?;
+        triage::refuse_jobs_queued_on_slurm(&dir, &todo)?;
     }
     // Jobs that failed in an earlier run (and are not redone now) still make the run
     // incomplete: the exit status says so every time, not only the first.
-    let mut failed: Vec<String> = records
+    let failed = records
         .iter()
         .filter(|r| r.status.needs_attention())
-        .map(|r| format!("{}: {} (an earlier run)", r.key(), r.reason.clone().unwrap_or_default()))
+        .map(|r| Failed { key: r.key(), reason: r.reason.clone().unwrap_or_default(), earlier: true })
         .collect();
-    let mut unfinished = Vec::new();
-    let (mut queued, mut submitted) = (Vec::new(), 0);
     if !todo.is_empty() {
-        eprintln!(
-            "famjoco run: {} — {} jobs ({} points × {} methods × {} seeds), {} already finished, {} to run {} × {} torch thread(s), {} env-steps each → {}",
-            plan.family.name,
-            plan.total(),
-            plan.points.len(),
-            plan.methods.len(),
-            plan.seeds,
-            records.len(),
-            todo.len(),
-            executor.describe(todo.len()),
-            plan.threads,
-            plan.steps(),
-            a.out.display()
-        );
+        announce(&plan, records.len(), todo.len(), executor, a);
     }
-    // The run's recording: the finished jobs now, each job as it ends, rewritten as
-    // they do (a view of the records: failing to write it does not fail the run).
+    let mut outcome = Outcome { records, points: plan.points.clone(), methods: plan.methods.clone(), failed, ..Outcome::default() };
+    let ended = execute(&plan, &dir, &outcome.records, todo, executor)?;
+    for (spec, end) in ended {
+        collect(&plan, &mut outcome, spec, end);
+    }
+    outcome.records.sort_by_key(|r| (r.point, crate::methods::rank(&r.method), r.seed));
+    outcome.weights = plan.selection.map(|s| s.weights);
+    Ok(outcome)
+}
+
+/// The run's opening line.
+fn announce(plan: &Plan, finished: usize, todo: usize, executor: &dyn Executor, a: &RunArgs) {
+    eprintln!(
+        "famjoco run: {} — {} jobs ({} points × {} methods × {} seeds), {finished} already finished, {todo} to run {} × {} torch thread(s), {} env-steps each → {}",
+        plan.family.name,
+        plan.total(),
+        plan.points.len(),
+        plan.methods.len(),
+        plan.seeds,
+        executor.describe(todo),
+        plan.threads,
+        plan.steps(),
+        a.out.display()
+    );
+}
+
+/// Run the jobs with the run's progress and recording (a view of the records, rewritten
+/// as jobs end: failing to write it does not fail the run).
+fn execute(
+    plan: &Plan,
+    dir: &ResultsDir,
+    done: &[JobRecord],
+    todo: Vec<JobSpec>,
+    executor: &dyn Executor,
+) -> Result<Vec<(JobSpec, Ended)>, Error> {
     let view = (plan.rerun != crate::recording::Mode::Off).then(|| {
         let mut v = RunView::new(&dir.layout().run_recording(), &plan.family);
-        for r in &records {
+        for r in done {
             add_to_view(&mut v, dir.layout(), r);
         }
         std::sync::Mutex::new(v)
     });
-    let mut progress = Progress::new(todo.len(), plan.steps(), plan.total(), records.len());
+    let mut progress = Progress::new(todo.len(), plan.steps(), plan.total(), done.len());
     if let Some(v) = &view {
         progress = progress.with_listener(Box::new(|_, ended| {
             if let Ended::Record(r) = ended {
@@ -141,7 +204,7 @@ pub fn run(a: &RunArgs, executor: &dyn Executor) -> Result<Outcome, Error> {
             }
         }));
     }
-    let ended = executor.execute(&dir, todo, &progress);
+    let ended = executor.execute(dir, todo, &progress);
     progress.finish();
     drop(progress);
     if let Some(v) = view {
@@ -149,133 +212,32 @@ pub fn run(a: &RunArgs, executor: &dyn Executor) -> Result<Outcome, Error> {
             eprintln!("famjoco run: warning: {e}");
         }
     }
-    for (spec, end) in ended? {
-        let key = spec.key();
-        let record = match end {
-            Ended::Record(r) => *r,
-            Ended::Failed(reason) => {
-                let r = JobRecord::failed(&plan.family, &spec, reason);
-                let _ = results_dir::write_record(&spec.record, &r);
-                r
-            }
-            Ended::Killed => {
-                unfinished.push(key);
-                continue;
-            }
-            Ended::Checkpointed { step } => {
-                unfinished.push(format!("{key} checkpointed at env-step {step}"));
-                continue;
-            }
-            Ended::Queued { now, why } => {
-                submitted += now as usize;
-                queued.push(format!("{key}: {why}"));
-                continue;
-            }
-        };
-        if record.status.needs_attention() {
-            failed.push(format!("{key}: {}", record.reason.clone().unwrap_or_default()));
-        }
-        records.push(record);
-    }
-    records.sort_by_key(|r| (r.point, r.method, r.seed));
-    let weights = plan.selection.map(|s| s.weights);
-    Ok(Outcome { records, points: plan.points, methods: plan.methods, weights, failed, unfinished, queued, submitted })
+    ended
 }
 
-/// A local run must not redo jobs a Slurm array of this directory still holds (pending
-/// tasks hold no lock yet): both would write the same record.
-fn refuse_jobs_queued_on_slurm(dir: &ResultsDir, todo: &[JobSpec]) -> Result<(), Error> {
-    let arrays = slurm::arrays(dir.layout())?;
-    if arrays.is_empty() || !crate::on_path("squeue") {
-        return Ok(());
+/// Put how one job ended into the outcome (a failed process gets its `failed` record).
+fn collect(plan: &Plan, o: &mut Outcome, spec: JobSpec, end: Ended) {
+    let key = spec.key();
+    let record = match end {
+        Ended::Record(r) => *r,
+        Ended::Failed(reason) => {
+            let mut r = JobRecord::failed(&plan.family, &spec, reason);
+            r.provenance = Some(crate::numerics::provenance(None));
+            let _ = crate::results::write_record(&spec.record, &r);
+            r
+        }
+        Ended::Killed | Ended::NotStarted => return o.unfinished.push(Unfinished { key, at: None }),
+        Ended::Checkpointed { step } => return o.unfinished.push(Unfinished { key, at: Some(step) }),
+        Ended::Queued { now, why } => return o.queued.push(Queued { key, why, now }),
+    };
+    if record.status.needs_attention() {
+        o.failed.push(Failed { key, reason: record.reason.clone().unwrap_or_default(), earlier: false });
     }
-    let held = slurm::queued(&arrays)?;
-    let clash: Vec<String> = todo.iter().map(|s| s.key()).filter(|k| held.contains_key(k)).collect();
-    if clash.is_empty() {
-        return Ok(());
-    }
-    let ids: Vec<&str> = arrays.iter().map(|a| a.id.as_str()).collect();
-    Err(Error::Usage(format!(
-        "{}: {} of these jobs are queued on Slurm ({}{}; arrays {}): wait for them (`famjoco status {} --wait`), resume with --executor slurm, or scancel them first",
-        dir.layout().root().display(),
-        clash.len(),
-        clash.iter().take(5).cloned().collect::<Vec<_>>().join(", "),
-        if clash.len() > 5 { ", …" } else { "" },
-        ids.join(", "),
-        dir.layout().root().display()
-    )))
+    o.records.push(record);
 }
 
 /// Add a finished job to the run's recording.
-fn add_to_view(v: &mut RunView, layout: &crate::aggregate::results::Layout, r: &JobRecord) {
+fn add_to_view(v: &mut RunView, layout: &Layout, r: &JobRecord) {
     let recording = r.recording.as_ref().map(|p| layout.root().join(p));
-    v.add(&r.key(), r.method.name(), r.point, r.seed, r.score, recording.as_deref().filter(|p| p.is_file()));
-}
-
-/// Split the plan's jobs into the finished (their records) and those to run (their
-/// specs, saved). A record with other settings than asked stops the run; a damaged
-/// one is redone only with `--retry-failed` (it may be the only trace of a long job).
-fn triage(plan: &Plan, dir: &ResultsDir, retry_failed: bool) -> Result<(Vec<JobRecord>, Vec<JobSpec>), Error> {
-    let mut records = Vec::new();
-    let mut todo = Vec::new();
-    for spec in plan.jobs(dir) {
-        let key = spec.key();
-        match dir.record(&key)? {
-            Some(Ok(r)) => {
-                if r.settings != spec.settings {
-                    return Err(Error::Usage(format!(
-                        "{}: this job finished with other settings than this run asks for ({}): resume with the same flags, or choose another --out",
-                        spec.record.display(),
-                        settings_diff(&r.settings, &spec.settings)
-                    )));
-                }
-                if !(retry_failed && r.status != record::JobStatus::Ok) {
-                    // A job that died between writing its record and removing its
-                    // checkpoint leaves one behind: the record wins.
-                    let ck = dir.layout().job_checkpoint(&key);
-                    if ck.is_file() {
-                        std::fs::remove_file(&ck).map_err(|e| Error::io(&ck, e))?;
-                    }
-                    records.push(r);
-                    continue;
-                }
-            }
-            Some(Err(_)) if retry_failed => {}
-            Some(Err(e)) => return Err(Error::Usage(format!("{}: {}", spec.record.display(), crate::aggregate::damaged_record(&e)))),
-            None => {}
-        }
-        dir.write_spec(&spec)?;
-        todo.push(spec);
-    }
-    Ok((records, todo))
-}
-
-/// What differs between a recorded job's settings and the asked ones, key by key:
-/// `steps 1024 → 2048; hyper.lr 0.0003 → 0.001`.
-fn settings_diff(old: &Settings, new: &Settings) -> String {
-    let mut d = Vec::new();
-    if old.steps != new.steps {
-        d.push(format!("steps {} → {}", old.steps, new.steps));
-    }
-    if old.eval_episodes != new.eval_episodes {
-        d.push(format!("eval episodes {} → {}", old.eval_episodes, new.eval_episodes));
-    }
-    if old.seed_scheme != new.seed_scheme {
-        d.push(format!("seed scheme {} → {}", old.seed_scheme.name(), new.seed_scheme.name()));
-    }
-    let none = serde_json::Value::String("(absent)".into());
-    match (old.hyper.as_object(), new.hyper.as_object()) {
-        (Some(o), Some(n)) => {
-            let keys: std::collections::BTreeSet<&String> = o.keys().chain(n.keys()).collect();
-            for k in keys {
-                let (a, b) = (o.get(k).unwrap_or(&none), n.get(k).unwrap_or(&none));
-                if a != b {
-                    d.push(format!("hyper.{k} {a} → {b}"));
-                }
-            }
-        }
-        _ if old.hyper != new.hyper => d.push(format!("hyper {} → {}", old.hyper, new.hyper)),
-        _ => {}
-    }
-    format!("recorded → asked: {}", d.join("; "))
+    v.add(&r.key(), r.method.as_str(), r.point, r.seed, r.score, recording.as_deref().filter(|p| p.is_file()));
 }

@@ -1,46 +1,27 @@
-//! What `famjoco run` was asked, typed ([`RunArgs`]), and the plan made of it
-//! ([`Plan`]): the points, methods, seeds and per-method settings, checked before
-//! anything is written. Every executor runs the same plan.
+//! The plan made of what `famjoco run` was asked ([`super::RunArgs`]): the points,
+//! methods, seeds and per-method settings, checked before anything is written. Every
+//! executor runs the same plan.
 
+use super::args::{PointRef, Points, RunArgs};
 use super::hyper;
-use super::record::{JobSpec, Settings};
-use super::results_dir::ResultsDir;
-use crate::agents::{Device, Hyper, Method};
+use crate::agents::Hyper;
 use crate::aggregate::select::SelectionFile;
 use crate::family::{Family, TaskKind};
 use crate::point_model::{compile_base, compile_point};
 use crate::recording::Mode;
+use crate::results::{CheckpointEvery, Device, JobSpec, Method, Numerics, ResultsDir, Settings};
 use crate::Error;
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 
-/// Which points to run.
-#[derive(Debug, Clone)]
-pub enum Points {
-    /// `all`, or a comma list of ids and special names.
-    Ids(String),
-    /// A selection file written by `famjoco select`.
-    Selection(PathBuf),
-}
-
-/// Everything `famjoco run` was asked, parsed.
-#[derive(Debug, Clone)]
-pub struct RunArgs {
-    pub family: Family,
-    pub methods: Vec<Method>,
-    pub points: Points,
-    pub seeds: u64,
-    pub steps: u64,
-    pub eval_episodes: usize,
-    pub threads: usize,
-    pub out: PathBuf,
-    pub device: Device,
-    pub hyper_file: Option<PathBuf>,
-    pub sets: Vec<String>,
-    pub retry_failed: bool,
-    pub rerun: Mode,
-    pub seed_scheme: super::record::SeedScheme,
-    pub checkpoint_every: super::record::CheckpointEvery,
+/// Every count within [`crate::results::limits`] (a run made by `nightly` or
+/// `calibrate` is checked here as the command line's are by its parsers).
+fn check_counts(a: &RunArgs, points_x_methods: u64) -> Result<(), Error> {
+    use crate::results::limits::{EVAL_EPISODES, JOBS, SEEDS, STEPS, THREADS};
+    SEEDS.check(a.seeds).map_err(Error::Usage)?;
+    STEPS.check(a.steps).map_err(Error::Usage)?;
+    EVAL_EPISODES.check(a.eval_episodes as u64).map_err(Error::Usage)?;
+    THREADS.check(a.threads as u64).map_err(Error::Usage)?;
+    JOBS.check(points_x_methods.saturating_mul(a.seeds)).map(|_| ()).map_err(Error::Usage)
 }
 
 /// A `--selection` run: the file's text (copied into the results) and its weights.
@@ -56,12 +37,15 @@ pub struct Plan {
     pub points: Vec<usize>,
     pub methods: Vec<Method>,
     pub seeds: u64,
+    /// Each method's hyper-parameters, typed and checked.
+    pub hyper: BTreeMap<Method, Hyper>,
     pub settings: BTreeMap<Method, Settings>,
     pub device: Device,
     pub threads: usize,
     pub rerun: Mode,
     pub selection: Option<Selection>,
-    pub checkpoint_every: super::record::CheckpointEvery,
+    pub checkpoint_every: CheckpointEvery,
+    pub numerics: Numerics,
 }
 
 impl Plan {
@@ -73,33 +57,25 @@ impl Plan {
             return Err(Error::Usage(format!("family `{}` is external (scores come from elsewhere): there is nothing to train", f.name)));
         }
         check_recording(a.rerun)?;
-        let mut methods = Vec::new();
-        for &m in &a.methods {
-            if !methods.contains(&m) {
-                methods.push(m);
+        let mut methods: Vec<Method> = Vec::new();
+        for m in &a.methods {
+            if !methods.contains(m) {
+                methods.push(m.clone());
             }
         }
         if methods.is_empty() {
-            return Err(Error::Usage("--methods: name at least one of sac, td3, ppo, trpo, dqn, ars".into()));
+            return Err(Error::Usage(format!("--methods: name at least one of {}", crate::methods::known())));
         }
-        a.device.tch()?;
-        let hyper = hyper::resolve(&methods, a.hyper_file.as_deref(), &a.sets)?;
+        crate::agents::device::tch(a.device)?;
+        let hyper = hyper::resolve(&methods, a.hyper_file.as_deref(), &a.overrides)?;
         let (points, selection) = resolve_points(f, &a.points)?;
-        let base = compile_base(f)?;
-        for (k, &p) in points.iter().enumerate() {
-            let pm = compile_point(f, &base, &f.points[p])?;
-            if k == 0 {
-                // The action space is the task's, the same on every point.
-                let space = pm.env(f, 0)?.action_space();
-                for &m in &methods {
-                    crate::agents::check_action_space(m, f.task, space)?;
-                }
-            }
-        }
+        check_points(f, &points, &methods)?;
+        check_counts(a, points.len() as u64 * methods.len() as u64)?;
         let settings = hyper
             .iter()
-            .map(|(&m, h): (&Method, &Hyper)| {
-                (m, Settings { steps: a.steps, eval_episodes: a.eval_episodes, hyper: h.to_json(), seed_scheme: a.seed_scheme })
+            .map(|(m, h)| {
+                let s = Settings { steps: a.steps, eval_episodes: a.eval_episodes, hyper: h.to_json(), seed_scheme: a.seed_scheme };
+                (m.clone(), s)
             })
             .collect();
         Ok(Plan {
@@ -107,12 +83,14 @@ impl Plan {
             points,
             methods,
             seeds: a.seeds,
+            hyper,
             settings,
             device: a.device,
             threads: a.threads,
             rerun: a.rerun,
             selection,
             checkpoint_every: a.checkpoint_every,
+            numerics: a.numerics,
         })
     }
 
@@ -120,21 +98,22 @@ impl Plan {
     pub fn jobs<'a>(&'a self, dir: &'a ResultsDir) -> impl Iterator<Item = JobSpec> + 'a {
         let l = dir.layout();
         self.points.iter().flat_map(move |&point| {
-            self.methods.iter().flat_map(move |&method| {
+            self.methods.iter().flat_map(move |method| {
                 (0..self.seeds).map(move |seed| {
-                    let key = crate::aggregate::results::job_key(point, method.name(), seed);
+                    let key = crate::results::job_key(point, method.as_str(), seed);
                     JobSpec {
                         family_file: l.family_file(),
                         point,
-                        method,
+                        method: method.clone(),
                         seed,
-                        settings: self.settings[&method].clone(),
+                        settings: self.settings[method].clone(),
                         device: self.device,
                         threads: self.threads,
                         rerun: self.rerun,
                         record: l.record(&key),
                         dir: l.job_dir(&key),
                         checkpoint_every: self.checkpoint_every,
+                        numerics: self.numerics,
                     }
                 })
             })
@@ -148,6 +127,22 @@ impl Plan {
     pub fn steps(&self) -> u64 {
         self.settings.values().next().map_or(0, |s| s.steps)
     }
+}
+
+/// Compile and verify every point (a context MuJoCo rejects stops the run here), and
+/// check each method against the task's action space (the same on every point).
+fn check_points(f: &Family, points: &[usize], methods: &[Method]) -> Result<(), Error> {
+    let base = compile_base(f)?;
+    for (k, &p) in points.iter().enumerate() {
+        let pm = compile_point(f, &base, &f.points[p])?;
+        if k == 0 {
+            let space = pm.env(f, 0)?.action_space();
+            for m in methods {
+                crate::agents::check_action_space(m.as_str(), f.task, space)?;
+            }
+        }
+    }
+    Ok(())
 }
 
 /// A recording the run can make: `spawn` needs the viewer on PATH, and a build without
@@ -167,17 +162,17 @@ fn check_recording(mode: Mode) -> Result<(), Error> {
 
 fn resolve_points(f: &Family, p: &Points) -> Result<(Vec<usize>, Option<Selection>), Error> {
     match p {
-        Points::Ids(s) if s.trim() == "all" => Ok(((0..f.points.len()).collect(), None)),
-        Points::Ids(s) => {
+        Points::All => Ok(((0..f.points.len()).collect(), None)),
+        Points::Some(refs) => {
             let mut ids = Vec::new();
-            for tok in s.split(',').map(str::trim).filter(|t| !t.is_empty()) {
-                let id = f.point(tok)?.id;
+            for r in refs {
+                let id = match r {
+                    PointRef::Id(n) => f.point(&n.to_string())?.id,
+                    PointRef::Special(s) => f.point(s)?.id,
+                };
                 if !ids.contains(&id) {
                     ids.push(id);
                 }
-            }
-            if ids.is_empty() {
-                return Err(Error::Usage("--points: give `all`, point ids or nominal/generic/simplified".into()));
             }
             Ok((ids, None))
         }

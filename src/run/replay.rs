@@ -1,27 +1,15 @@
-//! Looking at results again without retraining: `famjoco replay` re-runs a job's saved
-//! policy on its point MDP into a recording; `famjoco family-view` draws the per-point
-//! scores over two context features, one layer per method.
+//! `famjoco replay`: re-run a job's saved policy on its point MDP into a recording,
+//! without retraining.
 
 use super::job::{eval_seed, evaluate_recorded};
-use super::record::{job_key, JobRecord, JobStatus};
 use crate::agents::policy::Policy;
-use crate::agents::Method;
-use crate::aggregate::results::Layout;
+use crate::agents::AgentError;
 use crate::evaluate::summarize;
-use crate::family::Family;
 use crate::point_model::{compile_base, compile_point};
 use crate::recording::{Mode, Recording};
+use crate::results::{job_key, read, JobRecord, Layout, Method};
 use crate::Error;
-use std::collections::BTreeMap;
 use std::path::Path;
-
-pub(crate) fn results_family(l: &Layout) -> Result<Family, Error> {
-    let f = l.family_file();
-    if !f.exists() {
-        return Err(Error::Usage(format!("{}: not a famjoco run results directory (no family.toml)", l.root().display())));
-    }
-    Ok(Family::from_file(&f)?)
-}
 
 /// What a replay did.
 pub struct Replayed {
@@ -31,15 +19,36 @@ pub struct Replayed {
     pub recorded_score: Option<f64>,
 }
 
+/// The method `name` of a results directory: a registered one, or one whose jobs the
+/// directory holds.
+fn method_of(l: &Layout, name: &str) -> Result<Method, Error> {
+    if let Ok(m) = crate::methods::resolve(name) {
+        return Ok(m);
+    }
+    let mut here: Vec<String> = read::specs(l)?.into_iter().map(|s| s.method.to_string()).collect();
+    here.sort();
+    here.dedup();
+    if let Some(m) = here.iter().find(|m| m.as_str() == name.trim()) {
+        return Ok(Method::new(m).expect("a recorded method name"));
+    }
+    let mut known = crate::methods::known();
+    let others: Vec<&String> = here.iter().filter(|m| crate::methods::resolve(m).is_err()).collect();
+    if !others.is_empty() {
+        known += &format!("; in {}: {}", l.root().display(), others.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", "));
+    }
+    Err(Error::Agent(AgentError::UnknownMethod { name: name.to_string(), known }))
+}
+
 /// Re-run job (`point`, `method`, `seed`)'s saved policy for `episodes` evaluation
 /// episodes (default: the job's own number, so the recorded last episode is the one the
 /// job recorded) and record the last one, with its return and score.
-pub fn replay(results: &Path, point: &str, method: Method, seed: u64, episodes: Option<usize>, out: &Path) -> Result<Replayed, Error> {
+pub fn replay(results: &Path, point: &str, method: &str, seed: u64, episodes: Option<usize>, out: &Path) -> Result<Replayed, Error> {
     let l = Layout::new(results);
-    let family = results_family(&l)?;
+    let family = crate::results::dir::recorded_family(&l)?;
+    let method = method_of(&l, method)?;
     let p = family.point(point)?.clone();
-    let key = job_key(p.id, method.name(), seed);
-    let (r, policy) = load_job(&l, &key, (p.id, method, seed))?;
+    let key = job_key(p.id, method.as_str(), seed);
+    let (r, policy) = load_job(&l, &key)?;
     let base = compile_base(&family)?;
     let pm = compile_point(&family, &base, &p)?;
     let mut env = pm.env(&family, eval_seed(r.settings.seed_scheme.stream(seed, p.id)))?;
@@ -54,7 +63,7 @@ pub fn replay(results: &Path, point: &str, method: Method, seed: u64, episodes: 
         )));
     }
     let mut rec = Recording::open(Mode::Save, out, &format!("{} {key} replay", family.name))?;
-    rec.context(&family, &p, Some(method.name()), Some(seed));
+    rec.context(&family, &p, Some(method.as_str()), Some(seed));
     rec.episode_layout();
     let eps = evaluate_recorded(&mut env, episodes.unwrap_or(r.settings.eval_episodes), &policy, &mut rec, &pm.model, r.settings.steps);
     let ev = summarize(&family, &eps);
@@ -72,18 +81,16 @@ pub fn replay(results: &Path, point: &str, method: Method, seed: u64, episodes: 
     Ok(Replayed { key, returns: eps.iter().map(|e| e.ret).collect(), score: ev.score, recorded_score: r.score })
 }
 
-/// Job `key`'s record and saved policy, checked: the record is the job's, and the
-/// policy file is the one the job saved (its digest is in the record).
-fn load_job(l: &Layout, key: &str, job: (usize, Method, u64)) -> Result<(JobRecord, Policy), Error> {
-    let rp = l.record(key);
-    let text = std::fs::read_to_string(&rp).map_err(|_| {
-        Error::Usage(format!(
+/// Job `key`'s record and saved policy, checked: the record is the job's (by the one
+/// reader), and the policy file is the one the job saved (its digest is in the record).
+fn load_job(l: &Layout, key: &str) -> Result<(JobRecord, Policy), Error> {
+    let Some(r) = read::read(l, key)? else {
+        return Err(Error::Usage(format!(
             "{}: no such job in {} (was it run? `famjoco run` writes one record per finished job)",
-            rp.display(),
+            l.record(key).display(),
             l.root().display()
-        ))
-    })?;
-    let r: JobRecord = serde_json::from_str(&text).map_err(|e| Error::Usage(format!("{}: not a job record: {e}", rp.display())))?;
+        )));
+    };
     let policy_path = l.job_policy(key);
     if r.policy.is_none() || !policy_path.exists() {
         return Err(Error::Usage(format!(
@@ -92,12 +99,8 @@ fn load_job(l: &Layout, key: &str, job: (usize, Method, u64)) -> Result<(JobReco
             r.status
         )));
     }
-    // The policy must be the one this job saved: its digest is in the record.
-    if (r.point, r.method, r.seed) != job {
-        return Err(Error::Usage(format!("{}: holds job {} instead of {key}", rp.display(), r.key())));
-    }
     if let Some(want) = &r.policy_digest {
-        let got = super::record::file_digest(&policy_path).map_err(|e| Error::io(&policy_path, e))?;
+        let got = crate::results::record::file_digest(&policy_path).map_err(|e| Error::io(&policy_path, e))?;
         if &got != want {
             return Err(Error::Usage(format!(
                 "{}: is not the policy job {key} saved (digest {got}, the record says {want}): was it copied from another job? restore it, or retrain the job",
@@ -107,39 +110,4 @@ fn load_job(l: &Layout, key: &str, job: (usize, Method, u64)) -> Result<(JobReco
     }
     let policy = Policy::load(&policy_path)?;
     Ok((r, policy))
-}
-
-/// Per method, the mean normalized score of each point over its `ok` seeds.
-pub fn family_view(results: &Path, x: &str, y: &str, out: &Path) -> Result<BTreeMap<String, Vec<(usize, f64)>>, Error> {
-    let l = Layout::new(results);
-    let family = results_family(&l)?;
-    let feat = |name: &str| {
-        family.features.iter().position(|f| f.name == name).ok_or_else(|| {
-            Error::Usage(format!(
-                "unknown feature `{name}` (family `{}` has: {})",
-                family.name,
-                family.features.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", ")
-            ))
-        })
-    };
-    let (xi, yi) = (feat(x)?, feat(y)?);
-    let mut sums: BTreeMap<String, BTreeMap<usize, (f64, usize)>> = BTreeMap::new();
-    for path in l.record_files().map_err(|e| Error::io(&l.records_dir(), e))? {
-        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-        let r: JobRecord = serde_json::from_str(&text).map_err(|e| Error::Usage(format!("{}: not a job record: {e}", path.display())))?;
-        if let (Some(s), JobStatus::Ok) = (r.score, r.status) {
-            let c = sums.entry(r.method.to_string()).or_default().entry(r.point).or_insert((0.0, 0));
-            c.0 += s;
-            c.1 += 1;
-        }
-    }
-    if sums.is_empty() {
-        return Err(Error::Usage(format!("{}: no finished (status ok) records", results.display())));
-    }
-    let rec = Recording::open(Mode::Save, out, &format!("{} family view", family.name))?;
-    let by_method: BTreeMap<String, Vec<(usize, f64)>> =
-        sums.into_iter().map(|(m, pts)| (m, pts.into_iter().map(|(p, (s, n))| (p, s / n as f64)).collect())).collect();
-    rec.family_views(&family, &by_method, xi, yi);
-    rec.finish()?;
-    Ok(by_method)
 }

@@ -14,18 +14,20 @@
 //!
 //! The results directory must be on a filesystem the cluster's nodes share.
 
-use super::executor::{Ended, Executor, Progress};
-use super::record::JobSpec;
-use super::results_dir::ResultsDir;
-use crate::aggregate::results::Layout;
+use super::{Ended, Executor, Progress};
+use crate::error::SlurmError;
+use crate::results::{JobSpec, Layout, ResultsDir};
 use crate::{on_path, Error};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
+/// Seconds before a task's time limit at which Slurm signals it, unless asked otherwise.
+pub const DEFAULT_SIGNAL_LEAD: u64 = 120;
+
 /// What `--slurm-*` asked for.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct SlurmOptions {
     pub partition: Option<String>,
     /// `--time` of each array task, HH:MM:SS (or any form sbatch accepts).
@@ -39,6 +41,64 @@ pub struct SlurmOptions {
     /// Seconds before a task's time limit at which Slurm signals it (`--signal`): the
     /// job saves a checkpoint, the task requeues itself and resumes from it.
     pub signal_lead: u64,
+}
+
+impl Default for SlurmOptions {
+    /// One CPU per task, no partition, time or memory asked, no cap on running tasks,
+    /// the time-limit signal [`DEFAULT_SIGNAL_LEAD`] seconds ahead.
+    fn default() -> SlurmOptions {
+        SlurmOptions {
+            partition: None,
+            time: None,
+            cpus_per_task: 1,
+            mem: None,
+            max_running: None,
+            extra: Vec::new(),
+            signal_lead: DEFAULT_SIGNAL_LEAD,
+        }
+    }
+}
+
+/// A task's state as `squeue` reports it (`%T`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum SlurmState {
+    Pending,
+    Running,
+    Completing,
+    Requeued,
+    Suspended,
+    /// Any other state, in Slurm's word.
+    Other(String),
+}
+
+impl SlurmState {
+    pub fn parse(word: &str) -> SlurmState {
+        match word {
+            "PENDING" => SlurmState::Pending,
+            "RUNNING" => SlurmState::Running,
+            "COMPLETING" => SlurmState::Completing,
+            "REQUEUED" | "REQUEUE_HOLD" | "REQUEUE_FED" => SlurmState::Requeued,
+            "SUSPENDED" => SlurmState::Suspended,
+            w => SlurmState::Other(w.to_string()),
+        }
+    }
+    /// Whether the task's job process runs now (or is finishing).
+    pub fn is_running(&self) -> bool {
+        matches!(self, SlurmState::Running | SlurmState::Completing)
+    }
+}
+
+impl std::fmt::Display for SlurmState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            SlurmState::Pending => "PENDING",
+            SlurmState::Running => "RUNNING",
+            SlurmState::Completing => "COMPLETING",
+            SlurmState::Requeued => "REQUEUED",
+            SlurmState::Suspended => "SUSPENDED",
+            SlurmState::Other(w) => w,
+        })
+    }
 }
 
 /// One submitted array, as `arrays.jsonl` lists it.
@@ -55,7 +115,7 @@ pub struct ArrayRecord {
 
 /// The arrays famjoco submitted for a results directory.
 pub fn arrays(layout: &Layout) -> Result<Vec<ArrayRecord>, Error> {
-    let path = slurm_dir(layout).join("arrays.jsonl");
+    let path = layout.slurm_dir().join("arrays.jsonl");
     let text = match std::fs::read_to_string(&path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
@@ -64,18 +124,17 @@ pub fn arrays(layout: &Layout) -> Result<Vec<ArrayRecord>, Error> {
     text.lines()
         .filter(|l| !l.trim().is_empty())
         .enumerate()
-        .map(|(i, l)| serde_json::from_str(l).map_err(|e| Error::Usage(format!("{}: line {}: {e}", path.display(), i + 1))))
+        .map(|(i, l)| {
+            serde_json::from_str(l)
+                .map_err(|e| SlurmError::Arrays { path: path.display().to_string(), line: i + 1, msg: e.to_string() }.into())
+        })
         .collect()
-}
-
-pub fn slurm_dir(layout: &Layout) -> PathBuf {
-    layout.root().join("slurm")
 }
 
 /// The state of every task of `arrays` that Slurm still holds (pending, running,
 /// requeued, …), by job key. Finished tasks have left the queue: their records say how
 /// they ended.
-pub fn queued(arrays: &[ArrayRecord]) -> Result<BTreeMap<String, String>, Error> {
+pub fn queued(arrays: &[ArrayRecord]) -> Result<BTreeMap<String, SlurmState>, Error> {
     let mut out = BTreeMap::new();
     if arrays.is_empty() {
         return Ok(out);
@@ -83,9 +142,9 @@ pub fn queued(arrays: &[ArrayRecord]) -> Result<BTreeMap<String, String>, Error>
     let o = Command::new("squeue")
         .args(["-h", "-r", "-o", "%i %T"])
         .output()
-        .map_err(|e| Error::Usage(format!("cannot run squeue (is Slurm's client installed?): {e}")))?;
+        .map_err(|e| SlurmError::Tool { tool: "squeue", msg: format!("cannot run it (is Slurm's client installed?): {e}") })?;
     if !o.status.success() {
-        return Err(Error::Usage(format!("squeue failed: {}", String::from_utf8_lossy(&o.stderr).trim())));
+        return Err(SlurmError::Tool { tool: "squeue", msg: format!("failed: {}", String::from_utf8_lossy(&o.stderr).trim()) }.into());
     }
     for line in String::from_utf8_lossy(&o.stdout).lines() {
         let mut it = line.split_whitespace();
@@ -94,7 +153,7 @@ pub fn queued(arrays: &[ArrayRecord]) -> Result<BTreeMap<String, String>, Error>
         let Ok(task) = task.parse::<usize>() else { continue };
         if let Some(a) = arrays.iter().find(|a| a.id == array) {
             if let Some(k) = a.keys.get(task) {
-                out.insert(k.clone(), state.to_string());
+                out.insert(k.clone(), SlurmState::parse(state));
             }
         }
     }
@@ -113,16 +172,17 @@ impl Slurm {
     pub fn check(&self) -> Result<(), Error> {
         for tool in ["sbatch", "squeue", "sinfo"] {
             if !on_path(tool) {
-                return Err(Error::Usage(format!(
-                    "--executor slurm: no `{tool}` on PATH (install Slurm's client, e.g. Debian's slurm-client, or run where it is)"
-                )));
+                return Err(SlurmError::NoTool(tool).into());
             }
         }
         if let Some(p) = &self.options.partition {
-            let o = Command::new("sinfo").args(["-h", "-o", "%R"]).output().map_err(|e| Error::Usage(format!("cannot run sinfo: {e}")))?;
+            let o = Command::new("sinfo")
+                .args(["-h", "-o", "%R"])
+                .output()
+                .map_err(|e| SlurmError::Tool { tool: "sinfo", msg: format!("cannot run it: {e}") })?;
             let known: Vec<String> = String::from_utf8_lossy(&o.stdout).lines().map(|l| l.trim().to_string()).collect();
             if !known.iter().any(|k| k == p) {
-                return Err(Error::Usage(format!("--slurm-partition {p}: no such partition (sinfo lists: {})", known.join(", "))));
+                return Err(SlurmError::NoPartition { asked: p.clone(), known: known.join(", ") }.into());
             }
         }
         Ok(())
@@ -130,7 +190,7 @@ impl Slurm {
 
     /// The batch script of array `n` over `count` tasks.
     fn script(&self, layout: &Layout, n: usize, count: usize, exe: &Path) -> String {
-        let dir = slurm_dir(layout);
+        let dir = layout.slurm_dir();
         let o = &self.options;
         let mut s = String::from("#!/bin/bash\n");
         s += &format!(
@@ -207,8 +267,8 @@ impl Executor for Slurm {
         if todo.is_empty() {
             return Ok(out);
         }
-        let exe = std::env::current_exe().map_err(|e| Error::Usage(format!("cannot find the famjoco executable: {e}")))?;
-        let sd = slurm_dir(layout);
+        let exe = std::env::current_exe().map_err(|e| Error::Io { path: "the famjoco executable".into(), source: e })?;
+        let sd = layout.slurm_dir();
         std::fs::create_dir_all(&sd).map_err(|e| Error::io(&sd, e))?;
         let n = known.iter().map(|a| a.n).max().unwrap_or(0) + 1;
         let list = sd.join(format!("array-{n}.jobs"));
@@ -224,16 +284,18 @@ impl Executor for Slurm {
             Ok(o) => o,
             Err(e) => {
                 undo();
-                return Err(Error::Usage(format!("cannot run sbatch: {e}")));
+                return Err(SlurmError::Tool { tool: "sbatch", msg: format!("cannot run it: {e}") }.into());
             }
         };
         if !o.status.success() {
             undo();
-            return Err(Error::Usage(format!("sbatch rejected {}: {}", script.display(), String::from_utf8_lossy(&o.stderr).trim())));
+            let why = String::from_utf8_lossy(&o.stderr).trim().to_string();
+            return Err(SlurmError::Rejected { script: script.display().to_string(), why }.into());
         }
         // `--parsable` prints `id` or `id;cluster`.
         let id = String::from_utf8_lossy(&o.stdout).trim().split(';').next().unwrap_or("").to_string();
-        let rec = ArrayRecord { id: id.clone(), n, keys: todo.iter().map(|s| s.key()).collect(), submitted_at: super::record::now() };
+        let rec =
+            ArrayRecord { id: id.clone(), n, keys: todo.iter().map(|s| s.key()).collect(), submitted_at: crate::results::record::now() };
         let path = sd.join("arrays.jsonl");
         let mut text = std::fs::read_to_string(&path).unwrap_or_default();
         text += &format!("{}\n", serde_json::to_string(&rec).expect("serializes"));

@@ -7,7 +7,7 @@
 
 use super::nets::{self, gaussian_entropy, gaussian_log_prob, Act, Mlp, MlpInit};
 use super::policy::{Output, Policy};
-use super::rollout::{gae, Collector, Rollout};
+use super::rollout::{gae, Collector, Rollout, Sampler};
 use famjoco_sim::tasks::ActionSpace;
 use tch::nn;
 use tch::{Device, Kind, Tensor};
@@ -18,15 +18,6 @@ pub enum Head {
     Gaussian { log_std: Tensor },
     /// Categorical over `n` logits; the action is the chosen index.
     Categorical { n: i64 },
-}
-
-/// How the rollout collector samples an action from the host policy's output.
-#[derive(Debug, Clone)]
-pub enum Sampler {
-    /// output + std·ε, stored unclipped (the environment clips).
-    Gaussian { std: Vec<f32> },
-    /// An index drawn from softmax(output).
-    Categorical,
 }
 
 /// A policy (MLP + head) and a separate value MLP.

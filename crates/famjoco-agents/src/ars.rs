@@ -12,22 +12,24 @@
 //! environment. The budget counts environment steps: an iteration that would run past
 //! it is cut off and not applied.
 
-use super::checkpoint::{at_boundary, Checkpoint};
+use super::checkpoint::{Checkpoint, CheckpointError};
 use super::normalize::RunningMeanStd;
 use super::param::{self, ParamError};
 use super::policy::{argmax, Layer, Output, Policy};
-use super::{check_obs, AgentError, Method, Observer, TrainSpec, Trained};
-use famjoco_sim::rng::SeededRng;
-use famjoco_sim::tasks::{ActionSpace, Env};
+use super::registry::{Actions, Algorithm};
+use super::training::{check_obs, Driver, Loop, Resumable};
+use super::{AgentError, Trained};
+use famjoco_sim::evaluate::{episode, Actor};
+use famjoco_sim::tasks::{ActionSpace, Env, StepOut};
 use nalgebra::{DMatrix, DVector};
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 use tch::Tensor;
 
 /// ARS hyper-parameters. Defaults are the authors' `ars.py` defaults (its
 /// HalfCheetah-v1 setting, their README's first example).
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
     /// Directions sampled per iteration (N).
@@ -49,10 +51,23 @@ impl Default for Config {
     }
 }
 
-impl Config {
-    pub fn validate(&self) -> Result<(), ParamError> {
-        param::at_least("n_directions", self.n_directions, 1)?;
-        param::at_least("deltas_used", self.deltas_used, 1)?;
+/// Augmented Random Search, as the registry lists it.
+pub struct Ars;
+
+impl Algorithm for Ars {
+    const NAME: &'static str = "ars";
+    const ABOUT: &'static str = "Augmented Random Search V2-t, a linear policy (the authors' ars.py defaults)";
+    const ACTIONS: Actions = Actions::Both;
+    type Config = Config;
+    fn train(c: &Config, env: &mut Env, driver: &mut Driver<'_>) -> Result<Trained, AgentError> {
+        train(c, env, driver)
+    }
+}
+
+impl super::registry::Config for Config {
+    fn validate(&self) -> Result<(), ParamError> {
+        param::count("n_directions", self.n_directions, 1, param::MAX_COUNT)?;
+        param::count("deltas_used", self.deltas_used, 1, param::MAX_COUNT)?;
         if self.deltas_used > self.n_directions {
             return Err(ParamError::Exceeds {
                 small: "deltas_used",
@@ -70,7 +85,6 @@ impl Config {
 
 /// M·normalize(x): `rows` outputs (actions, or one score per discrete action).
 struct Linear {
-    m: Vec<f64>,
     rows: usize,
     cols: usize,
 }
@@ -90,44 +104,43 @@ fn normalize(stats: &RunningMeanStd, x: &[f32], out: &mut [f64]) {
     }
 }
 
-/// One episode with weights `m` (frozen `stats`); visited states go to `seen`.
-/// Returns (return with `shift` subtracted per step, steps), or None when the budget
-/// ran out first.
-fn rollout(
-    env: &mut Env,
-    pol: &Linear,
-    m: &[f64],
-    stats: &RunningMeanStd,
-    seen: &mut Vec<Vec<f32>>,
-    shift: f64,
-    budget_left: &mut u64,
-    total: u64,
+/// One training episode of the perturbed weights `m` (frozen `stats`): visited states
+/// go to `seen`, every step spends one env-step of `budget`, and rewards are summed
+/// with `shift` subtracted per step.
+struct Perturbed<'a> {
+    pol: &'a Linear,
+    m: &'a [f64],
+    stats: &'a RunningMeanStd,
     space: ActionSpace,
-) -> Result<Option<(f64, usize)>, AgentError> {
-    let od = env.obs_dim();
-    let mut obs = vec![0f32; od];
-    let mut x = vec![0f64; od];
-    let mut y = vec![0f64; pol.rows];
-    let mut act = vec![0f32; env.act_dim()];
-    env.reset(&mut obs);
-    let mut ret = 0.0;
-    loop {
-        if *budget_left == 0 {
-            return Ok(None);
+    seen: &'a mut Vec<Vec<f32>>,
+    shift: f64,
+    budget: &'a mut u64,
+    total: u64,
+    ret: f64,
+    x: Vec<f64>,
+    y: Vec<f64>,
+    bad_obs: Option<u64>,
+}
+
+impl Actor for Perturbed<'_> {
+    fn act(&mut self, obs: &[f32], act: &mut [f32]) -> bool {
+        if *self.budget == 0 || self.bad_obs.is_some() {
+            return false;
         }
-        seen.push(obs.clone());
-        normalize(stats, &obs, &mut x);
-        pol.out(m, &x, &mut y);
-        match space {
-            ActionSpace::Discrete { .. } => act[0] = argmax(&y.iter().map(|&v| v as f32).collect::<Vec<_>>()) as f32,
-            ActionSpace::Continuous { .. } => act.iter_mut().zip(&y).for_each(|(a, v)| *a = *v as f32),
+        self.seen.push(obs.to_vec());
+        normalize(self.stats, obs, &mut self.x);
+        self.pol.out(self.m, &self.x, &mut self.y);
+        match self.space {
+            ActionSpace::Discrete { .. } => act[0] = argmax(&self.y.iter().map(|&v| v as f32).collect::<Vec<_>>()) as f32,
+            ActionSpace::Continuous { .. } => act.iter_mut().zip(&self.y).for_each(|(a, v)| *a = *v as f32),
         }
-        let s = env.step(&act, &mut obs);
-        *budget_left -= 1;
-        check_obs(&obs, total - *budget_left)?;
-        ret += s.reward - shift;
-        if s.terminated || s.truncated {
-            return Ok(Some((ret, env.episode().steps)));
+        true
+    }
+    fn stepped(&mut self, _env: &Env, obs: &[f32], out: &StepOut) {
+        *self.budget -= 1;
+        self.ret += out.reward - self.shift;
+        if check_obs(obs, 0).is_err() {
+            self.bad_obs = Some(self.total - *self.budget);
         }
     }
 }
@@ -162,89 +175,108 @@ pub fn ars_step(rewards: &[(f64, f64)], deltas: &[Vec<f64>], b: usize, step_size
 
 // ---------------------------------------------------------------- training loop
 
-pub fn train(
+/// Everything ARS carries from one iteration to the next.
+struct State {
+    /// The policy's weights, row-major (one row per action or discrete choice).
+    m: Vec<f64>,
+    /// The running statistics of every visited state.
+    stats: RunningMeanStd,
+    lp: Loop,
+}
+
+impl Resumable for State {
+    fn save(&self, ck: &mut Checkpoint) {
+        ck.put_f64s("ars/weights", &self.m);
+        ck.put_rms("ars/obs_filter", &self.stats);
+        self.lp.save(ck);
+    }
+    fn load(&mut self, ck: &Checkpoint) -> Result<(), CheckpointError> {
+        let saved = ck.f64s("ars/weights")?;
+        if saved.len() != self.m.len() {
+            let msg = format!("{} values saved, the policy has {}", saved.len(), self.m.len());
+            return Err(CheckpointError::Mismatch { name: "ars/weights".into(), msg });
+        }
+        self.m = saved;
+        ck.load_rms("ars/obs_filter", &mut self.stats)?;
+        self.lp.load(ck)
+    }
+}
+
+/// What one iteration measured: each direction's returns (r₊, r₋), the directions δ,
+/// and every state visited (for the filter, merged after the update).
+type Measured = (Vec<(f64, f64)>, Vec<Vec<f64>>, Vec<Vec<f32>>);
+
+/// One iteration's episodes: each direction δ tried at M ± ν·δ. `None` when the budget
+/// ran out before the last episode ended (the iteration is then not applied).
+fn iteration(
     c: &Config,
     env: &mut Env,
-    spec: TrainSpec,
-    from: Option<Checkpoint>,
-    observer: &mut dyn Observer,
-) -> Result<Trained, AgentError> {
-    let space = env.action_space();
-    let od = env.obs_dim();
+    pol: &Linear,
+    s: &mut State,
+    budget: &mut u64,
+    d: &mut Driver<'_>,
+) -> Result<Option<Measured>, AgentError> {
+    let total = d.spec.steps;
+    let (mut rewards, mut deltas, mut seen) = (Vec::with_capacity(c.n_directions), Vec::with_capacity(c.n_directions), Vec::new());
+    for _ in 0..c.n_directions {
+        let delta: Vec<f64> = (0..s.m.len()).map(|_| s.lp.rng.sample(StandardNormal)).collect();
+        let mut pair = [0.0; 2];
+        for (j, sign) in [1.0, -1.0].into_iter().enumerate() {
+            let w: Vec<f64> = s.m.iter().zip(&delta).map(|(m, dk)| m + sign * c.delta_std * dk).collect();
+            let (x, y) = (vec![0f64; env.obs_dim()], vec![0f64; pol.rows]);
+            let mut a = Perturbed { pol, m: &w, stats: &s.stats, space: env.action_space(), seen: &mut seen, shift: c.shift, budget, total, ret: 0.0, x, y, bad_obs: None };
+            let ep = episode(env, &mut a);
+            if let Some(step) = a.bad_obs {
+                return Err(AgentError::Diverged(format!("the environment returned a non-finite observation at step {step}")));
+            }
+            let Some(ep) = ep else { return Ok(None) };
+            pair[j] = a.ret;
+            s.lp.episodes += 1;
+            d.observer().episode(total - *budget, ep.ret, ep.steps);
+        }
+        rewards.push((pair[0], pair[1]));
+        deltas.push(delta);
+        d.observer().steps(total - *budget);
+    }
+    Ok(Some((rewards, deltas, seen)))
+}
+
+fn train(c: &Config, env: &mut Env, d: &mut Driver<'_>) -> Result<Trained, AgentError> {
+    let (space, od) = (env.action_space(), env.obs_dim());
     let rows = match space {
         ActionSpace::Discrete { n } => n,
         ActionSpace::Continuous { dim } => dim,
     };
-    let pol = Linear { m: vec![0.0; rows * od], rows, cols: od };
-    let mut m = pol.m.clone();
-    let mut stats = RunningMeanStd::new(od);
-    let mut rng = SeededRng::seed_from_u64(spec.seed ^ 0xa55);
-    let mut budget = spec.steps;
-    let (mut episodes, mut updates) = (0usize, 0u64);
-    let mut plus = vec![0.0; m.len()];
-    let mut minus = vec![0.0; m.len()];
-    if let Some(ck) = from {
-        let saved = ck.f64s("ars/weights")?;
-        if saved.len() != m.len() {
-            return Err(AgentError::Resume(format!("ars/weights: {} values saved, the policy has {}", saved.len(), m.len())));
-        }
-        m = saved;
-        ck.load_rms("ars/obs_filter", &mut stats)?;
-        (rng, episodes, updates) = ck.load_loop(&mut [], env)?;
-        budget = spec.steps - ck.step;
-    }
-    'iterations: loop {
-        at_boundary(observer, spec.steps - budget, || {
-            let mut ck = Checkpoint::new(Method::Ars, spec.steps - budget);
-            ck.put_f64s("ars/weights", &m);
-            ck.put_rms("ars/obs_filter", &stats);
-            ck.put_loop(&[], &rng, episodes, updates, env);
-            ck
-        })?;
-        let mut seen = Vec::new();
-        let mut rewards = Vec::with_capacity(c.n_directions);
-        let mut deltas = Vec::with_capacity(c.n_directions);
-        for _ in 0..c.n_directions {
-            let d: Vec<f64> = (0..m.len()).map(|_| rng.sample(StandardNormal)).collect();
-            for k in 0..m.len() {
-                plus[k] = m[k] + c.delta_std * d[k];
-                minus[k] = m[k] - c.delta_std * d[k];
-            }
-            let mut pair = [0.0; 2];
-            for (j, w) in [&plus, &minus].into_iter().enumerate() {
-                let Some((r, len)) = rollout(env, &pol, w, &stats, &mut seen, c.shift, &mut budget, spec.steps, space)? else {
-                    break 'iterations;
-                };
-                pair[j] = r;
-                episodes += 1;
-                let ret = env.episode().ret;
-                observer.episode(spec.steps - budget, ret, len);
-            }
-            rewards.push((pair[0], pair[1]));
-            deltas.push(d);
-            observer.steps(spec.steps - budget);
-        }
+    let pol = Linear { rows, cols: od };
+    let mut s = State { m: vec![0.0; rows * od], stats: RunningMeanStd::new(od), lp: Loop::new(d.spec.seed ^ 0xa55, 0) };
+    let steps = d.spec.steps;
+    let mut budget = steps - d.start(&mut s, env)?;
+    loop {
+        d.boundary(steps - budget, &s, env)?;
+        let Some((rewards, deltas, seen)) = iteration(c, env, &pol, &mut s, &mut budget, d)? else { break };
         let step = ars_step(&rewards, &deltas, c.deltas_used, c.step_size);
-        for (mk, sk) in m.iter_mut().zip(&step) {
-            *mk += sk;
+        s.m.iter_mut().zip(&step).for_each(|(mk, sk)| *mk += sk);
+        for v in &seen {
+            s.stats.update(&v.iter().map(|&x| x as f64).collect::<Vec<_>>());
         }
-        for s in &seen {
-            stats.update(&s.iter().map(|&v| v as f64).collect::<Vec<_>>());
-        }
-        updates += 1;
+        s.lp.updates += 1;
         let all: Vec<f64> = rewards.iter().flat_map(|(a, b)| [*a, *b]).collect();
         let mean = all.iter().sum::<f64>() / all.len() as f64;
         let norm = step.iter().map(|x| x * x).sum::<f64>().sqrt();
-        observer.scalars(spec.steps - budget, &[("rollout_return_mean", mean), ("update_norm", norm)]);
-        if m.iter().any(|x| !x.is_finite()) {
-            return Err(AgentError::Diverged(format!("ARS weights became non-finite at step {}", spec.steps - budget)));
+        d.observer().scalars(steps - budget, &[("rollout_return_mean", mean), ("update_norm", norm)]);
+        if s.m.iter().any(|x| !x.is_finite()) {
+            return Err(AgentError::Diverged(format!("ARS weights became non-finite at step {}", steps - budget)));
         }
     }
+    Ok(finish(env, &s, rows, steps))
+}
 
-    // The policy: one linear layer on the frozen filter. The saved normalization is
-    // (x − μ)/√(σ² + 1e-8), within 1e-8 of the filter's (x − μ)/(σ + 1e-8).
-    let w = DMatrix::from_row_slice(rows, od, &m.iter().map(|&v| v as f32).collect::<Vec<_>>());
-    let (low, high, output) = match space {
+/// The policy: one linear layer on the frozen filter. The saved normalization is
+/// (x − μ)/√(σ² + 1e-8), within 1e-8 of the filter's (x − μ)/(σ + 1e-8).
+fn finish(env: &Env, s: &State, rows: usize, steps: u64) -> Trained {
+    let od = env.obs_dim();
+    let w = DMatrix::from_row_slice(rows, od, &s.m.iter().map(|&v| v as f32).collect::<Vec<_>>());
+    let (low, high, output) = match env.action_space() {
         ActionSpace::Discrete { n } => {
             let (l, h) = super::policy::index_bounds(n);
             (l, h, Output::Argmax)
@@ -254,24 +286,22 @@ pub fn train(
             (l.to_vec(), h.to_vec(), Output::Clipped)
         }
     };
-    let (low, high): (Vec<f32>, Vec<f32>) = (low.iter().map(|&v| v as f32).collect(), high.iter().map(|&v| v as f32).collect());
-    let mean: Vec<f32> = stats.mean.iter().map(|&v| v as f32).collect();
-    let var: Vec<f32> = stats.var.iter().map(|&v| v as f32).collect();
+    let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
     let policy = Policy {
         layers: vec![Layer { w, b: DVector::zeros(rows) }],
         hidden: super::nets::Act::Tanh,
         output,
-        low,
-        high,
-        obs_norm: Some((mean.clone(), var.clone(), f32::MAX)),
+        low: f32s(&low),
+        high: f32s(&high),
+        obs_norm: Some((f32s(&s.stats.mean), f32s(&s.stats.var), f32::MAX)),
     };
     let state = vec![
-        ("ars/weights".to_string(), Tensor::from_slice(&m).view([rows as i64, od as i64])),
-        ("ars/obs_mean".to_string(), Tensor::from_slice(&stats.mean)),
-        ("ars/obs_var".to_string(), Tensor::from_slice(&stats.var)),
-        ("ars/obs_count".to_string(), Tensor::from_slice(&[stats.count])),
+        ("ars/weights".to_string(), Tensor::from_slice(&s.m).view([rows as i64, od as i64])),
+        ("ars/obs_mean".to_string(), Tensor::from_slice(&s.stats.mean)),
+        ("ars/obs_var".to_string(), Tensor::from_slice(&s.stats.var)),
+        ("ars/obs_count".to_string(), Tensor::from_slice(&[s.stats.count])),
     ];
-    Ok(Trained { policy, state, episodes, env_steps: spec.steps, updates })
+    Trained { policy, state, episodes: s.lp.episodes, env_steps: steps, updates: s.lp.updates }
 }
 
 #[cfg(test)]

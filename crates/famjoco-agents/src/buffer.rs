@@ -4,7 +4,10 @@
 
 use super::checkpoint::{Blob, Checkpoint, CheckpointError};
 use super::nets::rows;
+use super::training::{check_obs, Loop, Observer, Resumable};
+use super::AgentError;
 use famjoco_sim::rng::SeededRng;
+use famjoco_sim::tasks::Env;
 use rand::Rng;
 use tch::{Device, Tensor};
 
@@ -19,6 +22,28 @@ pub struct Replay {
     act: Vec<f32>,
     rew: Vec<f32>,
     term: Vec<f32>,
+}
+
+/// What an off-policy method (SAC, TD3, DQN) carries from one env-step to the next:
+/// its agent (networks, targets, optimizers), its replay buffer and its loop. A
+/// checkpoint saves all three.
+pub struct OffPolicy<A> {
+    pub agent: A,
+    pub replay: Replay,
+    pub lp: Loop,
+}
+
+impl<A: Resumable> Resumable for OffPolicy<A> {
+    fn save(&self, ck: &mut Checkpoint) {
+        self.agent.save(ck);
+        self.replay.save(ck, "replay");
+        self.lp.save(ck);
+    }
+    fn load(&mut self, ck: &Checkpoint) -> Result<(), CheckpointError> {
+        self.agent.load(ck)?;
+        self.replay.load_from(ck, "replay")?;
+        self.lp.load(ck)
+    }
 }
 
 /// A sampled minibatch: `obs [B, od]`, `act [B, ad]`, `rew [B, 1]`, `next [B, od]`,
@@ -63,6 +88,33 @@ impl Replay {
             self.term[self.pos] = t;
         }
         self.pos = (self.pos + 1) % self.cap;
+    }
+
+    /// One env-step of an off-policy method (SAC, TD3, DQN): `action` to the
+    /// environment, the transition (with `stored`, the action as the agent keeps it)
+    /// into the buffer, a finished episode reported and the environment reset, and the
+    /// loop's observation moved on. `next` is scratch space of the observation's size.
+    pub fn collect(
+        &mut self,
+        env: &mut Env,
+        lp: &mut Loop,
+        next: &mut Vec<f32>,
+        (action, stored): (&[f32], &[f32]),
+        step: u64,
+        observer: &mut dyn Observer,
+    ) -> Result<(), AgentError> {
+        let s = env.step(action, next);
+        check_obs(next, step + 1)?;
+        self.push(&lp.obs, stored, s.reward as f32, next, s.terminated);
+        if s.terminated || s.truncated {
+            let ep = env.episode();
+            observer.episode(step + 1, ep.ret, ep.steps);
+            lp.episodes += 1;
+            env.reset(&mut lp.obs);
+        } else {
+            std::mem::swap(&mut lp.obs, next);
+        }
+        Ok(())
     }
 
     /// `n` transitions drawn uniformly with replacement.
@@ -157,6 +209,15 @@ impl Replay {
     }
 }
 
+impl Replay {
+    /// Replace this buffer's contents with those saved by [`Replay::save`] (same
+    /// capacity and row sizes).
+    pub fn load_from(&mut self, ck: &Checkpoint, name: &str) -> Result<(), CheckpointError> {
+        *self = Replay::load(ck, name, self.cap, self.od, self.ad)?;
+        Ok(())
+    }
+}
+
 fn bits_eq(a: &[f32], b: &[f32]) -> bool {
     a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
@@ -204,7 +265,7 @@ mod tests {
                 r.push(&[x, x - 1.0], &[k as f32], k as f32, &next, end && k % 10 == 4);
                 x = if end { 1000.0 + k as f32 } else { x + 1.0 };
             }
-            let mut ck = Checkpoint::new(crate::Method::Sac, 0);
+            let mut ck = Checkpoint::new("sac", 0);
             r.save(&mut ck, "replay");
             let rows: Vec<u64> = ck.get("replay/next_rows").unwrap();
             // Episode ends among the rows, plus the newest row.

@@ -19,7 +19,7 @@
 
 use super::nets::Adam;
 use super::normalize::RunningMeanStd;
-use super::{AgentError, Method};
+use super::AgentError;
 use famjoco_sim::rng::{RngState, SeededRng};
 use famjoco_sim::tasks::{Env, EnvState};
 use serde::de::DeserializeOwned;
@@ -58,7 +58,7 @@ impl Blob {
 /// A training loop's state at a boundary where it can stop and resume.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Checkpoint {
-    pub method: Method,
+    pub method: String,
     /// Environment steps done.
     pub step: u64,
     /// Small state: counters, flags, generator positions (integers and text only).
@@ -68,7 +68,7 @@ pub struct Checkpoint {
 
 #[derive(Serialize, Deserialize)]
 struct Header {
-    method: Method,
+    method: String,
     step: u64,
     fields: BTreeMap<String, serde_json::Value>,
     /// (name, kind, length in elements), in file order.
@@ -141,16 +141,33 @@ impl<W: Write> Summed<W> {
     }
 }
 
-fn read_exact_summed(r: &mut impl Read, sum: &mut Checksum, n: usize) -> Result<Vec<u8>, CheckpointError> {
-    let mut buf = vec![0u8; n];
-    r.read_exact(&mut buf).map_err(|_| CheckpointError::Damaged("the file ends early".into()))?;
-    sum.add(&buf);
-    Ok(buf)
+/// A checkpoint file being read: every read is summed and bounded by the bytes the
+/// file still has, so a damaged length (a header claiming a 10¹³-float blob) is
+/// refused before anything is allocated — a damaged file, not an abort.
+struct Reader<R> {
+    r: R,
+    sum: Checksum,
+    left: u64,
+}
+
+impl<R: Read> Reader<R> {
+    /// The next `count` items of `width` bytes each.
+    fn take(&mut self, count: u64, width: u64) -> Result<Vec<u8>, CheckpointError> {
+        let n = count
+            .checked_mul(width)
+            .filter(|&n| n <= self.left)
+            .ok_or_else(|| CheckpointError::Damaged(format!("the file ends early ({count} × {width} bytes wanted, {} left)", self.left)))?;
+        let mut buf = vec![0u8; n as usize];
+        self.r.read_exact(&mut buf).map_err(|_| CheckpointError::Damaged("the file ends early".into()))?;
+        self.sum.add(&buf);
+        self.left -= n;
+        Ok(buf)
+    }
 }
 
 impl Checkpoint {
-    pub fn new(method: Method, step: u64) -> Checkpoint {
-        Checkpoint { method, step, fields: BTreeMap::new(), blobs: BTreeMap::new() }
+    pub fn new(method: &str, step: u64) -> Checkpoint {
+        Checkpoint { method: method.to_string(), step, fields: BTreeMap::new(), blobs: BTreeMap::new() }
     }
 
     // ------------------------------------------------------------ fields and blobs
@@ -307,29 +324,6 @@ impl Checkpoint {
         env.restore_state(&s).map_err(|e| CheckpointError::Mismatch { name: "env".into(), msg: e.to_string() })
     }
 
-    /// What every training loop carries besides its networks: the current observation
-    /// (empty for the on-policy methods, whose collector keeps it), its generator, the
-    /// episode and update counts, and the environment.
-    pub fn put_loop(&mut self, obs: &[f32], rng: &SeededRng, episodes: usize, updates: u64, env: &Env) {
-        self.put_f32s("loop/obs", obs);
-        self.put_rng("loop/rng", rng);
-        self.put("loop/episodes", &episodes);
-        self.put("loop/updates", &updates);
-        self.put_env(env);
-    }
-
-    /// Restore [`Checkpoint::put_loop`]'s parts: the observation into `obs` and the
-    /// environment; returns the generator, the episode and the update count.
-    pub fn load_loop(&self, obs: &mut [f32], env: &mut Env) -> Result<(SeededRng, usize, u64), CheckpointError> {
-        let saved = self.f32s("loop/obs")?;
-        if saved.len() != obs.len() {
-            return Self::mismatch("loop/obs", format!("{} values saved, the task observes {}", saved.len(), obs.len()));
-        }
-        obs.copy_from_slice(saved);
-        self.load_env(env)?;
-        Ok((self.rng("loop/rng")?, self.get("loop/episodes")?, self.get("loop/updates")?))
-    }
-
     // ------------------------------------------------------------ the file
 
     /// Write the checkpoint to `path` atomically (never half a file under the name).
@@ -338,7 +332,7 @@ impl Checkpoint {
             let f = std::fs::File::create(tmp)?;
             let mut w = Summed { w: BufWriter::with_capacity(1 << 20, f), sum: Checksum::default() };
             let header = Header {
-                method: self.method,
+                method: self.method.clone(),
                 step: self.step,
                 fields: self.fields.clone(),
                 blobs: self.blobs.iter().map(|(k, b)| (k.clone(), b.kind().to_string(), b.len() as u64)).collect(),
@@ -378,38 +372,25 @@ impl Checkpoint {
     }
 
     pub fn read(path: &Path) -> Result<Checkpoint, CheckpointError> {
-        let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(path)?);
-        let mut sum = Checksum::default();
-        if read_exact_summed(&mut r, &mut sum, MAGIC.len()).ok().as_deref() != Some(MAGIC) {
+        let file = std::fs::File::open(path)?;
+        let left = file.metadata()?.len();
+        let mut r = Reader { r: BufReader::with_capacity(1 << 20, file), sum: Checksum::default(), left };
+        if r.take(MAGIC.len() as u64, 1).ok().as_deref() != Some(MAGIC) {
             return Err(CheckpointError::Magic);
         }
-        let n = u64::from_le_bytes(read_exact_summed(&mut r, &mut sum, 8)?.try_into().unwrap()) as usize;
-        if n > 1 << 30 {
-            return Err(CheckpointError::Damaged(format!("a header of {n} bytes")));
-        }
-        let h: Header = serde_json::from_slice(&read_exact_summed(&mut r, &mut sum, n)?)
-            .map_err(|e| CheckpointError::Damaged(format!("header: {e}")))?;
+        let n = u64::from_le_bytes(r.take(8, 1)?.try_into().unwrap());
+        let h: Header = serde_json::from_slice(&r.take(n, 1)?).map_err(|e| CheckpointError::Damaged(format!("header: {e}")))?;
         let mut blobs = BTreeMap::new();
         for (name, kind, len) in h.blobs {
-            let len = len as usize;
             let blob = match kind.as_str() {
-                "u8" => Blob::U8(read_exact_summed(&mut r, &mut sum, len)?),
-                "f32" => Blob::F32(
-                    read_exact_summed(&mut r, &mut sum, 4 * len)?
-                        .chunks_exact(4)
-                        .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
-                        .collect(),
-                ),
-                "f64" => Blob::F64(
-                    read_exact_summed(&mut r, &mut sum, 8 * len)?
-                        .chunks_exact(8)
-                        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
-                        .collect(),
-                ),
+                "u8" => Blob::U8(r.take(len, 1)?),
+                "f32" => Blob::F32(r.take(len, 4)?.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect()),
+                "f64" => Blob::F64(r.take(len, 8)?.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect()),
                 k => return Err(CheckpointError::Damaged(format!("blob `{name}` of unknown kind `{k}`"))),
             };
             blobs.insert(name, blob);
         }
+        let (mut r, sum) = (r.r, r.sum);
         let mut stored = [0u8; 8];
         r.read_exact(&mut stored).map_err(|_| CheckpointError::Damaged("the file ends early".into()))?;
         if u64::from_le_bytes(stored) != sum.finish() {
@@ -432,24 +413,8 @@ pub enum Boundary {
     SaveAndStop,
 }
 
-/// At a boundary where training can stop and resume: if the observer wants a
-/// checkpoint, build it (only then) and hand it over; with `SaveAndStop`, end training
-/// with [`AgentError::Checkpointed`].
-pub fn at_boundary(observer: &mut dyn super::Observer, step: u64, build: impl FnOnce() -> Checkpoint) -> Result<(), AgentError> {
-    match observer.boundary(step) {
-        Boundary::Continue => Ok(()),
-        b => {
-            observer.checkpoint(build())?;
-            if b == Boundary::SaveAndStop {
-                return Err(AgentError::Checkpointed { step });
-            }
-            Ok(())
-        }
-    }
-}
-
 /// Check that a checkpoint is one of `method`'s, for the error naming what is wrong.
-pub fn check_method(ck: &Checkpoint, method: Method) -> Result<(), CheckpointError> {
+pub fn check_method(ck: &Checkpoint, method: &str) -> Result<(), CheckpointError> {
     if ck.method != method {
         return Err(CheckpointError::Mismatch { name: "method".into(), msg: format!("saved by {}, resumed as {method}", ck.method) });
     }
@@ -470,7 +435,7 @@ mod tests {
     fn a_checkpoint_comes_back_from_its_file_bit_for_bit() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("a.ckpt");
-        let mut ck = Checkpoint::new(Method::Sac, 12345);
+        let mut ck = Checkpoint::new("sac", 12345);
         ck.put("episodes", &7usize);
         ck.put_f64s("x", &[1.0 / 3.0, f64::MIN_POSITIVE, -0.0, f64::NAN]);
         ck.put_f32s("y", &(0..100_003).map(|i| (i as f32).sin()).collect::<Vec<_>>());
@@ -490,7 +455,7 @@ mod tests {
     fn a_damaged_or_cut_file_is_refused() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("a.ckpt");
-        let mut ck = Checkpoint::new(Method::Td3, 1);
+        let mut ck = Checkpoint::new("td3", 1);
         ck.put_f32s("w", &[0.5; 1000]);
         ck.write(&path).unwrap();
         let good = std::fs::read(&path).unwrap();
@@ -500,9 +465,32 @@ mod tests {
         std::fs::write(&path, &flipped).unwrap();
         assert_eq!(Checkpoint::read(&path).unwrap_err().to_string(), "damaged: checksum mismatch");
         std::fs::write(&path, &good[..good.len() - 9]).unwrap();
+        assert_eq!(Checkpoint::read(&path).unwrap_err().to_string(), "damaged: the file ends early (1000 × 4 bytes wanted, 3999 left)");
+        std::fs::write(&path, &good[..good.len() - 4]).unwrap();
         assert_eq!(Checkpoint::read(&path).unwrap_err().to_string(), "damaged: the file ends early");
         std::fs::write(&path, b"hello").unwrap();
         assert_eq!(Checkpoint::read(&path).unwrap_err().to_string(), "not a famjoco checkpoint (no magic line)");
+    }
+
+    #[test]
+    fn a_length_beyond_the_file_is_refused_before_it_is_allocated() {
+        // A header claiming a 10¹³-float blob: refused as damaged, not an abort on allocation.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.ckpt");
+        for len in [10_000_000_000_000u64, u64::MAX] {
+            let header = format!(r#"{{"method":"sac","step":1,"fields":{{}},"blobs":[["w","f32",{len}]]}}"#);
+            let mut bytes = MAGIC.to_vec();
+            bytes.extend((header.len() as u64).to_le_bytes());
+            bytes.extend(header.as_bytes());
+            bytes.extend([0u8; 64]);
+            std::fs::write(&path, &bytes).unwrap();
+            let msg = Checkpoint::read(&path).unwrap_err().to_string();
+            assert_eq!(msg, format!("damaged: the file ends early ({len} × 4 bytes wanted, 64 left)"));
+        }
+        let mut bytes = MAGIC.to_vec();
+        bytes.extend(u64::MAX.to_le_bytes());
+        std::fs::write(&path, &bytes).unwrap();
+        assert!(Checkpoint::read(&path).unwrap_err().to_string().starts_with("damaged: the file ends early"));
     }
 
     #[test]

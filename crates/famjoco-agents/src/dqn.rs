@@ -8,21 +8,22 @@
 //! steps (τ = 1: a hard copy). The target is r + γ·(1 − terminated)·max_a Q_target(s′, a):
 //! a time-limit truncation bootstraps (the replay keeps the true final observation).
 
-use super::buffer::{Batch, Replay};
-use super::checkpoint::{at_boundary, Checkpoint, CheckpointError};
+use super::buffer::{Batch, OffPolicy, Replay};
+use super::checkpoint::{Checkpoint, CheckpointError};
 use super::nets::{self, finite, polyak_flat, Act, Adam, FlatParams, Mlp, MlpInit};
 use super::param::{self, ParamError};
 use super::policy::{argmax, Output, Policy};
-use super::{check_obs, AgentError, Method, Observer, TrainSpec, Trained};
-use famjoco_sim::rng::SeededRng;
+use super::registry::{Actions, Algorithm};
+use super::training::{Driver, Loop, Resumable};
+use super::{AgentError, Trained};
 use famjoco_sim::tasks::{ActionSpace, Env};
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 use serde::{Deserialize, Serialize};
 use tch::nn;
 use tch::{Device, Kind, Tensor};
 
 /// DQN hyper-parameters. Defaults are CleanRL's `dqn.py` (CartPole-v1).
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
     /// Hidden layer sizes of the Q network.
@@ -69,8 +70,21 @@ impl Default for Config {
     }
 }
 
-impl Config {
-    pub fn validate(&self) -> Result<(), ParamError> {
+/// Deep Q-Network, as the registry lists it.
+pub struct Dqn;
+
+impl Algorithm for Dqn {
+    const NAME: &'static str = "dqn";
+    const ABOUT: &'static str = "Deep Q-Network, discrete actions (CleanRL's dqn.py classic-control defaults)";
+    const ACTIONS: Actions = Actions::Discrete;
+    type Config = Config;
+    fn train(c: &Config, env: &mut Env, driver: &mut Driver<'_>) -> Result<Trained, AgentError> {
+        train(c, env, driver)
+    }
+}
+
+impl super::registry::Config for Config {
+    fn validate(&self) -> Result<(), ParamError> {
         param::hidden(&self.hidden)?;
         param::positive("lr", self.lr)?;
         param::unit_interval("gamma", self.gamma)?;
@@ -78,11 +92,11 @@ impl Config {
         param::unit_interval("start_e", self.start_e)?;
         param::unit_interval("end_e", self.end_e)?;
         param::unit_interval("exploration_fraction", self.exploration_fraction)?;
-        param::at_least("batch_size", self.batch_size, 1)?;
-        param::at_least("buffer_size", self.buffer_size, 1)?;
-        param::at_least("target_network_frequency", self.target_network_frequency, 1)?;
-        param::at_least("train_frequency", self.train_frequency, 1)?;
-        param::at_least("log_every", self.log_every, 1)
+        param::count("batch_size", self.batch_size, 1, param::MAX_BATCH)?;
+        param::count("buffer_size", self.buffer_size, 1, param::MAX_BUFFER)?;
+        param::count("target_network_frequency", self.target_network_frequency, 1, param::MAX_COUNT)?;
+        param::count("train_frequency", self.train_frequency, 1, param::MAX_COUNT)?;
+        param::count("log_every", self.log_every, 1, u64::MAX)
     }
 }
 
@@ -123,7 +137,7 @@ pub fn td_target(rew: &Tensor, term: &Tensor, q_next_target: &Tensor, gamma: f64
 
 // ---------------------------------------------------------------- update
 
-struct Dqn<'a> {
+struct Agent<'a> {
     c: &'a Config,
     q: QNet,
     target: QNet,
@@ -131,15 +145,15 @@ struct Dqn<'a> {
     target_flat: FlatParams,
 }
 
-impl<'a> Dqn<'a> {
-    fn new(c: &'a Config, device: Device, od: i64, n: i64) -> Result<Dqn<'a>, AgentError> {
+impl<'a> Agent<'a> {
+    fn new(c: &'a Config, device: Device, od: i64, n: i64) -> Result<Agent<'a>, AgentError> {
         let q = QNet::new(device, od, n, c);
         let mut target = QNet::new(device, od, n, c);
         target.vs.copy(&q.vs)?;
         nets::set_trainable(&target.vs, false);
         let opt = Adam::new(FlatParams::new(q.net.params()), c.lr);
         let target_flat = FlatParams::new(target.net.params());
-        Ok(Dqn { c, q, target, opt, target_flat })
+        Ok(Agent { c, q, target, opt, target_flat })
     }
 
     /// One gradient step on a minibatch; returns (TD loss, mean Q of the taken actions).
@@ -151,6 +165,15 @@ impl<'a> Dqn<'a> {
         Ok((finite("TD loss", step, &loss)?, q_taken.mean(Kind::Float).double_value(&[])))
     }
 
+    fn greedy(&self, obs: &[f32]) -> usize {
+        let q = tch::no_grad(|| self.q.net.forward(&nets::rows(obs, obs.len(), self.q.vs.device())));
+        argmax(&nets::to_vec(&q))
+    }
+}
+
+// ---------------------------------------------------------------- training loop
+
+impl Resumable for Agent<'_> {
     /// Networks and optimizer, for a checkpoint.
     fn save(&self, ck: &mut Checkpoint) {
         ck.put_store("q", &self.q.vs);
@@ -163,84 +186,50 @@ impl<'a> Dqn<'a> {
         ck.load_store("q_target", &self.target.vs)?;
         ck.load_adam("opt", &mut self.opt)
     }
-
-    fn greedy(&self, obs: &[f32]) -> usize {
-        let q = tch::no_grad(|| self.q.net.forward(&nets::rows(obs, obs.len(), self.q.vs.device())));
-        argmax(&nets::to_vec(&q))
-    }
 }
 
-// ---------------------------------------------------------------- training loop
+/// Everything DQN carries from one env-step to the next.
+type State<'a> = OffPolicy<Agent<'a>>;
 
-pub fn train(
-    c: &Config,
-    env: &mut Env,
-    spec: TrainSpec,
-    from: Option<Checkpoint>,
-    observer: &mut dyn Observer,
-) -> Result<Trained, AgentError> {
+fn train(c: &Config, env: &mut Env, d: &mut Driver<'_>) -> Result<Trained, AgentError> {
     let ActionSpace::Discrete { n } = env.action_space() else {
-        unreachable!("train() checks the action space first");
+        unreachable!("the registry checks the action space first");
     };
+    let spec = d.spec;
     let od = env.obs_dim();
-    let mut dqn = Dqn::new(c, spec.device, od as i64, n as i64)?;
-    let mut rng = SeededRng::seed_from_u64(spec.seed ^ 0xd9);
     let cap = c.buffer_size.min(spec.steps.max(1) as usize);
-    let mut replay = Replay::new(cap, od, 1);
-
-    let (mut obs, mut next) = (vec![0f32; od], vec![0f32; od]);
-    env.reset(&mut obs);
-    let (mut episodes, mut updates, mut start) = (0usize, 0u64, 0u64);
-    if let Some(ck) = from {
-        dqn.load(&ck)?;
-        replay = Replay::load(&ck, "replay", cap, od, 1)?;
-        (rng, episodes, updates) = ck.load_loop(&mut obs, env)?;
-        start = ck.step;
-    }
+    let mut s = OffPolicy { agent: Agent::new(c, spec.device, od as i64, n as i64)?, replay: Replay::new(cap, od, 1), lp: Loop::new(spec.seed ^ 0xd9, od) };
+    env.reset(&mut s.lp.obs);
+    let start = d.start(&mut s, env)?;
+    let mut next = vec![0f32; od];
     for step in start..spec.steps {
-        at_boundary(observer, step, || {
-            let mut ck = Checkpoint::new(Method::Dqn, step);
-            dqn.save(&mut ck);
-            replay.save(&mut ck, "replay");
-            ck.put_loop(&obs, &rng, episodes, updates, env);
-            ck
-        })?;
-        let a = if rng.gen::<f64>() < epsilon(c, spec.steps, step) { rng.gen_range(0..n) } else { dqn.greedy(&obs) };
+        d.boundary(step, &s, env)?;
+        let explore = s.lp.rng.gen::<f64>() < epsilon(c, spec.steps, step);
+        let a = if explore { s.lp.rng.gen_range(0..n) } else { s.agent.greedy(&s.lp.obs) };
         let action = [a as f32];
-        let s = env.step(&action, &mut next);
-        check_obs(&next, step + 1)?;
-        replay.push(&obs, &action, s.reward as f32, &next, s.terminated);
-        if s.terminated || s.truncated {
-            let ep = env.episode();
-            observer.episode(step + 1, ep.ret, ep.steps);
-            episodes += 1;
-            env.reset(&mut obs);
-        } else {
-            std::mem::swap(&mut obs, &mut next);
-        }
-
+        s.replay.collect(env, &mut s.lp, &mut next, (&action, &action), step, d.observer())?;
         // CleanRL counts `global_step` from 0 and trains when global_step > learning_starts.
         if step > c.learning_starts {
             if step.is_multiple_of(c.train_frequency) {
-                let b = replay.sample(c.batch_size, &mut rng, spec.device);
-                let (loss, q) = dqn.update(&b, step + 1)?;
-                updates += 1;
-                if updates.is_multiple_of(c.log_every) {
-                    observer.scalars(step + 1, &[("loss/td", loss), ("q_values", q), ("epsilon", epsilon(c, spec.steps, step))]);
+                let b = s.replay.sample(c.batch_size, &mut s.lp.rng, spec.device);
+                let (loss, q) = s.agent.update(&b, step + 1)?;
+                s.lp.updates += 1;
+                if s.lp.updates.is_multiple_of(c.log_every) {
+                    d.observer().scalars(step + 1, &[("loss/td", loss), ("q_values", q), ("epsilon", epsilon(c, spec.steps, step))]);
                 }
             }
             if step.is_multiple_of(c.target_network_frequency) {
-                polyak_flat(&dqn.target_flat, &dqn.opt.p, c.tau);
+                polyak_flat(&s.agent.target_flat, &s.agent.opt.p, c.tau);
             }
         }
-        observer.steps(step + 1);
+        d.observer().steps(step + 1);
     }
-
+    let State { agent, lp, .. } = s;
     let bounds = super::policy::index_bounds(n);
-    let policy = Policy::from_export(dqn.q.net.export(), Act::Relu, Output::Argmax, &bounds.0, &bounds.1);
-    let mut state = nets::state("q", &dqn.q.vs);
-    state.extend(nets::state("q_target", &dqn.target.vs));
-    Ok(Trained { policy, state, episodes, env_steps: spec.steps, updates })
+    let policy = Policy::from_export(agent.q.net.export(), Act::Relu, Output::Argmax, &bounds.0, &bounds.1);
+    let mut state = nets::state("q", &agent.q.vs);
+    state.extend(nets::state("q_target", &agent.target.vs));
+    Ok(Trained { policy, state, episodes: lp.episodes, env_steps: spec.steps, updates: lp.updates })
 }
 
 #[cfg(test)]
@@ -269,7 +258,7 @@ mod tests {
     #[test]
     fn the_target_network_is_a_frozen_copy_until_refreshed() {
         let c = Config::default();
-        let mut d = Dqn::new(&c, Device::Cpu, 4, 2).unwrap();
+        let mut d = Agent::new(&c, Device::Cpu, 4, 2).unwrap();
         let x = Tensor::ones([1, 4], (Kind::Float, Device::Cpu));
         let before = nets::to_vec(&d.target.net.forward(&x));
         assert_eq!(before, nets::to_vec(&d.q.net.forward(&x)));
@@ -290,7 +279,7 @@ mod tests {
     #[test]
     fn the_update_bootstraps_from_the_target_network_not_the_online_one() {
         let c = Config::default();
-        let mut d = Dqn::new(&c, Device::Cpu, 4, 2).unwrap();
+        let mut d = Agent::new(&c, Device::Cpu, 4, 2).unwrap();
         // A target network that outputs 0 everywhere, the online one not: with nothing
         // terminated, y = r + γ·max Q_target = r only if the update asks the target.
         tch::no_grad(|| {

@@ -216,6 +216,34 @@ pub fn scale_unit(u: f32, low: f32, high: f32) -> f32 {
     low + (u + 1.0) * 0.5 * (high - low)
 }
 
+/// The action box of SAC and TD3: actions live in [−1, 1] inside the agent (replay,
+/// critics) and are mapped affinely onto the actuators' control range to step.
+pub struct UnitBox {
+    pub low: Vec<f64>,
+    pub high: Vec<f64>,
+    lowf: Vec<f32>,
+    highf: Vec<f32>,
+}
+
+impl UnitBox {
+    pub fn of(env: &famjoco_sim::tasks::Env) -> UnitBox {
+        let (l, h) = env.action_bounds();
+        let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect();
+        UnitBox { low: l.to_vec(), high: h.to_vec(), lowf: f32s(l), highf: f32s(h) }
+    }
+    /// A uniform random action in [−1, 1] (the warm-up before learning starts).
+    pub fn random(rng: &mut famjoco_sim::rng::SeededRng, unit: &mut [f32]) {
+        use rand::Rng;
+        unit.iter_mut().for_each(|u| *u = rng.gen_range(-1.0..1.0));
+    }
+    /// The agent's action in [−1, 1] in the environment's units.
+    pub fn to_env(&self, unit: &[f32], action: &mut [f32]) {
+        for (k, a) in action.iter_mut().enumerate() {
+            *a = scale_unit(unit[k], self.lowf[k], self.highf[k]);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

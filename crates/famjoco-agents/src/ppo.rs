@@ -9,21 +9,21 @@
 //! libtorch in minibatches.
 
 use super::actor_critic::{advantages, finish, standardize, ActorCritic};
-use super::checkpoint::{at_boundary, Checkpoint};
 use super::nets::{finite, Adam, FlatParams};
 use super::normalize::{ObsNorm, RewardNorm};
 use super::param::{self, ParamError};
-use super::rollout::Collector;
-use super::{AgentError, Method, Observer, TrainSpec, Trained};
+use super::registry::{Actions, Algorithm};
+use super::rollout::{Collector, OnPolicy};
+use super::training::{Driver, Loop};
+use super::{AgentError, Trained};
 use famjoco_sim::rng::SeededRng;
 use famjoco_sim::tasks::Env;
 use rand::seq::SliceRandom;
-use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
 
 /// PPO hyper-parameters. Defaults are Stable-Baselines3's `PPO` for MuJoCo.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
     /// Hidden layer sizes of the policy and of the value network.
@@ -88,12 +88,26 @@ impl Default for Config {
     }
 }
 
-impl Config {
-    pub fn validate(&self) -> Result<(), ParamError> {
+/// Proximal Policy Optimization, as the registry lists it.
+pub struct Ppo;
+
+impl Algorithm for Ppo {
+    const NAME: &'static str = "ppo";
+    const ABOUT: &'static str = "Proximal Policy Optimization (Stable-Baselines3's PPO for MuJoCo, with VecNormalize)";
+    const ACTIONS: Actions = Actions::Both;
+    type Config = Config;
+    fn train(c: &Config, env: &mut Env, driver: &mut Driver<'_>) -> Result<Trained, AgentError> {
+        train(c, env, driver)
+    }
+}
+
+impl super::registry::Config for Config {
+    fn validate(&self) -> Result<(), ParamError> {
         param::hidden(&self.hidden)?;
-        param::at_least("n_steps", self.n_steps, 2)?;
-        param::at_least("batch_size", self.batch_size, 2)?;
-        param::at_least("n_epochs", self.n_epochs, 1)?;
+        param::finite("log_std_init", self.log_std_init)?;
+        param::count("n_steps", self.n_steps, 2, param::MAX_ROLLOUT)?;
+        param::count("batch_size", self.batch_size, 2, param::MAX_BATCH)?;
+        param::count("n_epochs", self.n_epochs, 1, param::MAX_COUNT)?;
         param::positive("lr", self.lr)?;
         param::positive("clip_range", self.clip_range)?;
         param::positive("max_grad_norm", self.max_grad_norm)?;
@@ -196,14 +210,9 @@ pub fn annealed_lr(lr: f64, done: u64, steps: u64) -> f64 {
     lr * (1.0 - done as f64 / steps.max(1) as f64)
 }
 
-pub fn train(
-    c: &Config,
-    env: &mut Env,
-    spec: TrainSpec,
-    from: Option<Checkpoint>,
-    observer: &mut dyn Observer,
-) -> Result<Trained, AgentError> {
-    let od = env.obs_dim();
+
+fn train(c: &Config, env: &mut Env, d: &mut Driver<'_>) -> Result<Trained, AgentError> {
+    let (spec, od) = (d.spec, env.obs_dim());
     let (low, high): (Vec<f64>, Vec<f64>) = {
         let (l, h) = env.action_bounds();
         (l.to_vec(), h.to_vec())
@@ -213,43 +222,27 @@ pub fn train(
     // One optimizer over policy and value (SB3), with SB3's ε = 1e-5.
     let mut params = ac.policy_params();
     params.extend(ac.vf.params());
-    let mut opt = Adam::new(FlatParams::new(params), c.lr).eps(1e-5);
-    let mut rng = SeededRng::seed_from_u64(spec.seed ^ 0x990);
-    let mut col = Collector::new(
-        env,
-        c.norm_obs.then(|| ObsNorm::new(od, c.clip_obs)),
-        c.norm_reward.then(|| RewardNorm::new(c.gamma, c.clip_reward)),
-    );
-    let (mut done, mut updates) = (0u64, 0u64);
-    if let Some(ck) = from {
-        ck.load_store("actor_critic", &ac.vs)?;
-        ck.load_adam("opt", &mut opt)?;
-        col.load(&ck)?;
-        (rng, _, updates) = ck.load_loop(&mut [], env)?;
-        done = ck.step;
-    }
+    let opt = Adam::new(FlatParams::new(params), c.lr).eps(1e-5);
+    let col = Collector::new(env, c.norm_obs.then(|| ObsNorm::new(od, c.clip_obs)), c.norm_reward.then(|| RewardNorm::new(c.gamma, c.clip_reward)));
+    let mut s = OnPolicy { ac, opt, col, lp: Loop::new(spec.seed ^ 0x990, 0) };
+    let mut done = d.start(&mut s, env)?;
     while done < spec.steps {
-        at_boundary(observer, done, || {
-            let mut ck = Checkpoint::new(Method::Ppo, done);
-            ck.put_store("actor_critic", &ac.vs);
-            ck.put_adam("opt", &opt);
-            col.save(&mut ck);
-            ck.put_loop(&[], &rng, 0, updates, env);
-            ck
-        })?;
+        d.boundary(done, &s, env)?;
         if c.anneal_lr {
-            opt.lr = annealed_lr(c.lr, done, spec.steps);
+            s.opt.lr = annealed_lr(c.lr, done, spec.steps);
         }
-        let n = c.n_steps.min((spec.steps - done) as usize).max(2);
-        let host = ac.host_policy(&low, &high);
-        let r = col.collect(env, &host, &ac.sampler(), n, done, &mut rng, observer)?;
+        // The last rollout is cut to what is left of the budget (one step at least:
+        // `standardize` leaves a one-sample batch as it is, as SB3 does).
+        let n = c.n_steps.min((spec.steps - done) as usize);
+        let host = s.ac.host_policy(&low, &high);
+        let r = s.col.collect(env, &host, &s.ac.sampler(), n, done, &mut s.lp.rng, d.observer())?;
         done += n as u64;
 
         let (obs, act) = (r.obs_tensor(dev), r.act_tensor(dev));
-        let old_logp = tch::no_grad(|| ac.log_prob(&ac.pi.forward(&obs), &act));
-        let (adv, ret) = advantages(&ac, &r, &obs, c.gamma, c.gae_lambda);
-        let st = update(c, &ac, &mut opt, &obs, &act, &old_logp, &adv, &ret, &mut rng, done)?;
-        updates += st.n as u64;
+        let old_logp = tch::no_grad(|| s.ac.log_prob(&s.ac.pi.forward(&obs), &act));
+        let (adv, ret) = advantages(&s.ac, &r, &obs, c.gamma, c.gae_lambda);
+        let st = update(c, &s.ac, &mut s.opt, &obs, &act, &old_logp, &adv, &ret, &mut s.lp.rng, done)?;
+        s.lp.updates += st.n as u64;
         let k = st.n.max(1.0);
         let mut scalars = vec![
             ("loss/policy", st.pg / k),
@@ -258,20 +251,20 @@ pub fn train(
             ("approx_kl", st.approx_kl / k),
             ("clip_fraction", st.clip_fraction / k),
         ];
-        scalars.extend(ac.mean_std().map(|s| ("std", s)));
+        scalars.extend(s.ac.mean_std().map(|v| ("std", v)));
         if c.anneal_lr {
-            scalars.push(("lr", opt.lr));
+            scalars.push(("lr", s.opt.lr));
         }
-        observer.scalars(done, &scalars);
+        d.observer().scalars(done, &scalars);
     }
-
-    let (policy, state) = finish(&ac, &col, &low, &high);
-    Ok(Trained { policy, state, episodes: col.episodes, env_steps: done, updates })
+    let (policy, state) = finish(&s.ac, &s.col, &low, &high);
+    Ok(Trained { policy, state, episodes: s.col.episodes, env_steps: done, updates: s.lp.updates })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::SeedableRng;
     use crate::nets;
 
     #[test]

@@ -2,17 +2,28 @@
 //! TRPO. An episode end is either a termination (no bootstrap: the next value is 0) or
 //! a truncation by the time limit (bootstrap from the value of the true final state).
 
-use super::actor_critic::Sampler;
+use super::actor_critic::ActorCritic;
 use super::checkpoint::{Checkpoint, CheckpointError};
 use super::nets::rows;
+use super::nets::Adam;
 use super::normalize::{ObsNorm, RewardNorm};
 use super::policy::Policy;
-use super::{check_obs, AgentError, Observer};
+use super::training::{check_obs, Loop, Observer, Resumable};
+use super::AgentError;
 use famjoco_sim::rng::SeededRng;
 use famjoco_sim::tasks::Env;
 use rand::Rng;
 use rand_distr::StandardNormal;
 use tch::{Device, Tensor};
+
+/// How the rollout collector samples an action from the host policy's output.
+#[derive(Debug, Clone)]
+pub enum Sampler {
+    /// output + std·ε, stored unclipped (the environment clips).
+    Gaussian { std: Vec<f32> },
+    /// An index drawn from softmax(output).
+    Categorical,
+}
 
 /// One rollout of `n` steps (observations as the agent saw them, i.e. normalized).
 pub struct Rollout {
@@ -129,6 +140,32 @@ impl Collector {
 /// Collects rollouts with a diagonal-Gaussian policy whose mean network runs on the
 /// host (the weights are fixed during a rollout, so no torch call per step), keeping the
 /// environment's episode and the normalization statistics across rollouts.
+/// What an on-policy method (PPO, TRPO) carries from one rollout to the next: its actor
+/// and critic, its optimizer (PPO's for both; TRPO's for the value function, the policy
+/// stepping by its trust region), its collector (normalizers, episode state) and its
+/// loop. A checkpoint saves them all.
+pub struct OnPolicy {
+    pub ac: ActorCritic,
+    pub opt: Adam,
+    pub col: Collector,
+    pub lp: Loop,
+}
+
+impl Resumable for OnPolicy {
+    fn save(&self, ck: &mut Checkpoint) {
+        ck.put_store("actor_critic", &self.ac.vs);
+        ck.put_adam("opt", &self.opt);
+        self.col.save(ck);
+        self.lp.save(ck);
+    }
+    fn load(&mut self, ck: &Checkpoint) -> Result<(), CheckpointError> {
+        ck.load_store("actor_critic", &self.ac.vs)?;
+        ck.load_adam("opt", &mut self.opt)?;
+        self.col.load(ck)?;
+        self.lp.load(ck)
+    }
+}
+
 pub struct Collector {
     /// The current observation, normalized.
     cur: Vec<f32>,

@@ -7,22 +7,24 @@
 //! Actions live in [−1, 1] inside the agent (replay, critics) and are mapped affinely
 //! onto the actuators' control range when stepping the environment.
 
-use super::buffer::{Batch, Replay};
-use super::checkpoint::{at_boundary, Checkpoint, CheckpointError};
+use super::buffer::{Batch, OffPolicy, Replay};
+use super::checkpoint::{Checkpoint, CheckpointError};
 use super::nets::{self, finite, linear_params, polyak_flat, Act, Adam, FlatParams, LinearInit, Mlp, TwinQ};
 use super::param::{self, ParamError};
-use super::policy::{scale_unit, Output, Policy};
-use super::{check_obs, AgentError, Method, Observer, TrainSpec, Trained};
+use super::policy::{Output, Policy, UnitBox};
+use super::registry::{Actions, Algorithm};
+use super::training::{Driver, Loop, Resumable};
+use super::{AgentError, Trained};
 use famjoco_sim::rng::SeededRng;
 use famjoco_sim::tasks::Env;
-use rand::{Rng, SeedableRng};
+
 use serde::{Deserialize, Serialize};
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
 /// SAC hyper-parameters. Defaults are Stable-Baselines3's `SAC` for MuJoCo (with
 /// CleanRL's 5 000 learning starts).
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
     /// Hidden layer sizes of the actor and of each Q network.
@@ -80,16 +82,33 @@ impl Default for Config {
     }
 }
 
-impl Config {
-    pub fn validate(&self) -> Result<(), ParamError> {
+/// Soft Actor-Critic, as the registry lists it.
+pub struct Sac;
+
+impl Algorithm for Sac {
+    const NAME: &'static str = "sac";
+    const ABOUT: &'static str = "Soft Actor-Critic with automatic temperature (Stable-Baselines3's SAC for MuJoCo)";
+    const ACTIONS: Actions = Actions::Continuous;
+    type Config = Config;
+    fn train(c: &Config, env: &mut Env, driver: &mut Driver<'_>) -> Result<Trained, AgentError> {
+        train(c, env, driver)
+    }
+}
+
+impl super::registry::Config for Config {
+    fn validate(&self) -> Result<(), ParamError> {
         param::hidden(&self.hidden)?;
         param::positive("lr", self.lr)?;
         param::unit_interval("tau", self.tau)?;
         param::unit_interval("gamma", self.gamma)?;
-        param::at_least("batch_size", self.batch_size, 1)?;
-        param::at_least("buffer_size", self.buffer_size, 1)?;
-        param::at_least("train_freq", self.train_freq, 1)?;
-        param::at_least("log_every", self.log_every, 1)?;
+        param::count("batch_size", self.batch_size, 1, param::MAX_BATCH)?;
+        param::count("buffer_size", self.buffer_size, 1, param::MAX_BUFFER)?;
+        param::count("train_freq", self.train_freq, 1, param::MAX_COUNT)?;
+        param::count("gradient_steps", self.gradient_steps, 0, param::MAX_COUNT)?;
+        param::finite("log_std_min", self.log_std_min)?;
+        param::finite("log_std_max", self.log_std_max)?;
+        param::below(("log_std_min", self.log_std_min), ("log_std_max", self.log_std_max))?;
+        param::count("log_every", self.log_every, 1, u64::MAX)?;
         if let Some(a) = self.alpha {
             param::non_negative("alpha", a)?;
         }
@@ -177,7 +196,7 @@ pub fn temperature_loss(log_alpha: &Tensor, logp: &Tensor, target_entropy: f64) 
 
 // ---------------------------------------------------------------- update
 
-struct Sac<'a> {
+struct Agent<'a> {
     c: &'a Config,
     actor_vs: nn::VarStore,
     actor: Actor,
@@ -200,8 +219,8 @@ struct Losses {
     entropy: f64,
 }
 
-impl<'a> Sac<'a> {
-    fn new(c: &'a Config, device: Device, od: i64, ad: i64) -> Result<Sac<'a>, AgentError> {
+impl<'a> Agent<'a> {
+    fn new(c: &'a Config, device: Device, od: i64, ad: i64) -> Result<Agent<'a>, AgentError> {
         let actor_vs = nn::VarStore::new(device);
         let actor = Actor::new(&actor_vs.root(), od, ad, c);
         let actor_opt = Adam::new(FlatParams::new(actor.params()), c.lr);
@@ -219,7 +238,7 @@ impl<'a> Sac<'a> {
             None => Some(Adam::new(FlatParams::new(vec![log_alpha.shallow_clone()]), c.lr)),
             Some(_) => None,
         };
-        Ok(Sac {
+        Ok(Agent {
             c,
             actor_vs,
             actor,
@@ -275,6 +294,11 @@ impl<'a> Sac<'a> {
         out.copy_from_slice(&nets::to_vec(&a));
     }
 
+}
+
+// ---------------------------------------------------------------- training loop
+
+impl Resumable for Agent<'_> {
     /// Networks, targets, temperature and optimizers, for a checkpoint.
     fn save(&self, ck: &mut Checkpoint) {
         ck.put_store("actor", &self.actor_vs);
@@ -302,92 +326,47 @@ impl<'a> Sac<'a> {
     }
 }
 
-// ---------------------------------------------------------------- training loop
+/// Everything SAC carries from one env-step to the next.
+type State<'a> = OffPolicy<Agent<'a>>;
 
-pub fn train(
-    c: &Config,
-    env: &mut Env,
-    spec: TrainSpec,
-    from: Option<Checkpoint>,
-    observer: &mut dyn Observer,
-) -> Result<Trained, AgentError> {
-    let (od, ad) = (env.obs_dim(), env.act_dim());
-    let (low, high): (Vec<f64>, Vec<f64>) = {
-        let (l, h) = env.action_bounds();
-        (l.to_vec(), h.to_vec())
-    };
-    let (lowf, highf): (Vec<f32>, Vec<f32>) = (low.iter().map(|&v| v as f32).collect(), high.iter().map(|&v| v as f32).collect());
-    let mut sac = Sac::new(c, spec.device, od as i64, ad as i64)?;
-    let mut rng = SeededRng::seed_from_u64(spec.seed ^ 0x5ac);
+fn train(c: &Config, env: &mut Env, d: &mut Driver<'_>) -> Result<Trained, AgentError> {
+    let spec = d.spec;
+    let (od, ad, bounds) = (env.obs_dim(), env.act_dim(), UnitBox::of(env));
     let cap = c.buffer_size.min(spec.steps.max(1) as usize);
-    let mut replay = Replay::new(cap, od, ad);
-
-    let (mut obs, mut next) = (vec![0f32; od], vec![0f32; od]);
+    let mut s = OffPolicy { agent: Agent::new(c, spec.device, od as i64, ad as i64)?, replay: Replay::new(cap, od, ad), lp: Loop::new(spec.seed ^ 0x5ac, od) };
+    env.reset(&mut s.lp.obs);
+    let start = d.start(&mut s, env)?;
+    let mut next = vec![0f32; od];
     let (mut unit, mut action) = (vec![0f32; ad], vec![0f32; ad]);
-    env.reset(&mut obs);
-    let (mut episodes, mut updates, mut start) = (0usize, 0u64, 0u64);
-    if let Some(ck) = from {
-        sac.load(&ck)?;
-        replay = Replay::load(&ck, "replay", cap, od, ad)?;
-        (rng, episodes, updates) = ck.load_loop(&mut obs, env)?;
-        start = ck.step;
-    }
     for step in start..spec.steps {
-        at_boundary(observer, step, || {
-            let mut ck = Checkpoint::new(Method::Sac, step);
-            sac.save(&mut ck);
-            replay.save(&mut ck, "replay");
-            ck.put_loop(&obs, &rng, episodes, updates, env);
-            ck
-        })?;
+        d.boundary(step, &s, env)?;
         if step < c.learning_starts {
-            unit.iter_mut().for_each(|u| *u = rng.gen_range(-1.0..1.0));
+            UnitBox::random(&mut s.lp.rng, &mut unit);
         } else {
-            sac.act(&obs, &mut unit, &mut rng);
+            s.agent.act(&s.lp.obs, &mut unit, &mut s.lp.rng);
         }
-        for k in 0..ad {
-            action[k] = scale_unit(unit[k], lowf[k], highf[k]);
-        }
-        let s = env.step(&action, &mut next);
-        check_obs(&next, step)?;
-        replay.push(&obs, &unit, s.reward as f32, &next, s.terminated);
-        if s.terminated || s.truncated {
-            let ep = env.episode();
-            observer.episode(step + 1, ep.ret, ep.steps);
-            episodes += 1;
-            env.reset(&mut obs);
-        } else {
-            std::mem::swap(&mut obs, &mut next);
-        }
-
+        bounds.to_env(&unit, &mut action);
+        s.replay.collect(env, &mut s.lp, &mut next, (&action, &unit), step, d.observer())?;
         if step + 1 > c.learning_starts && (step + 1) % c.train_freq == 0 {
             for _ in 0..c.gradient_steps {
-                let b = replay.sample(c.batch_size, &mut rng, spec.device);
-                let l = sac.update(&b, step + 1, &mut rng)?;
-                updates += 1;
-                if updates % c.log_every == 0 {
-                    let alpha = sac.log_alpha.exp().double_value(&[0]);
-                    observer.scalars(
-                        step + 1,
-                        &[
-                            ("loss/critic", l.critic),
-                            ("loss/actor", l.actor),
-                            ("loss/alpha", l.alpha),
-                            ("alpha", alpha),
-                            ("entropy", l.entropy),
-                        ],
-                    );
+                let b = s.replay.sample(c.batch_size, &mut s.lp.rng, spec.device);
+                let l = s.agent.update(&b, step + 1, &mut s.lp.rng)?;
+                s.lp.updates += 1;
+                if s.lp.updates.is_multiple_of(c.log_every) {
+                    let alpha = s.agent.log_alpha.exp().double_value(&[0]);
+                    let values = [("loss/critic", l.critic), ("loss/actor", l.actor), ("loss/alpha", l.alpha), ("alpha", alpha), ("entropy", l.entropy)];
+                    d.observer().scalars(step + 1, &values);
                 }
             }
         }
-        observer.steps(step + 1);
+        d.observer().steps(step + 1);
     }
-
-    let mut state = nets::state("actor", &sac.actor_vs);
-    state.extend(nets::state("critic", &sac.critic.vs));
-    state.extend(nets::state("critic_target", &sac.target.vs));
-    state.push(("log_alpha".into(), sac.log_alpha.detach()));
-    Ok(Trained { policy: sac.actor.export(&low, &high), state, episodes, env_steps: spec.steps, updates })
+    let State { agent, lp, .. } = s;
+    let mut state = nets::state("actor", &agent.actor_vs);
+    state.extend(nets::state("critic", &agent.critic.vs));
+    state.extend(nets::state("critic_target", &agent.target.vs));
+    state.push(("log_alpha".into(), agent.log_alpha.detach()));
+    Ok(Trained { policy: agent.actor.export(&bounds.low, &bounds.high), state, episodes: lp.episodes, env_steps: spec.steps, updates: lp.updates })
 }
 
 #[cfg(test)]

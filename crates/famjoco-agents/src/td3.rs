@@ -7,22 +7,24 @@
 //! Actions live in [−1, 1] inside the agent and are mapped affinely onto the
 //! actuators' control range when stepping the environment.
 
-use super::buffer::{Batch, Replay};
-use super::checkpoint::{at_boundary, Checkpoint, CheckpointError};
+use super::buffer::{Batch, OffPolicy, Replay};
+use super::checkpoint::{Checkpoint, CheckpointError};
 use super::nets::{self, finite, polyak_flat, Act, Adam, FlatParams, LinearInit, Mlp, TwinQ};
 use super::param::{self, ParamError};
-use super::policy::{scale_unit, Output, Policy};
-use super::{check_obs, AgentError, Method, Observer, TrainSpec, Trained};
+use super::policy::{Output, Policy, UnitBox};
+use super::registry::{Actions, Algorithm};
+use super::training::{Driver, Loop, Resumable};
+use super::{AgentError, Trained};
 use famjoco_sim::rng::SeededRng;
 use famjoco_sim::tasks::Env;
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 use tch::nn;
 use tch::{Device, Kind, Tensor};
 
 /// TD3 hyper-parameters. Defaults are CleanRL's / SB3's for MuJoCo.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
     /// Hidden layer sizes of the actor and of each Q network.
@@ -69,16 +71,29 @@ impl Default for Config {
     }
 }
 
-impl Config {
-    pub fn validate(&self) -> Result<(), ParamError> {
+/// Twin Delayed DDPG, as the registry lists it.
+pub struct Td3;
+
+impl Algorithm for Td3 {
+    const NAME: &'static str = "td3";
+    const ABOUT: &'static str = "Twin Delayed DDPG (CleanRL's and Stable-Baselines3's TD3 for MuJoCo)";
+    const ACTIONS: Actions = Actions::Continuous;
+    type Config = Config;
+    fn train(c: &Config, env: &mut Env, driver: &mut Driver<'_>) -> Result<Trained, AgentError> {
+        train(c, env, driver)
+    }
+}
+
+impl super::registry::Config for Config {
+    fn validate(&self) -> Result<(), ParamError> {
         param::hidden(&self.hidden)?;
         param::positive("lr", self.lr)?;
         param::unit_interval("tau", self.tau)?;
         param::unit_interval("gamma", self.gamma)?;
-        param::at_least("batch_size", self.batch_size, 1)?;
-        param::at_least("buffer_size", self.buffer_size, 1)?;
-        param::at_least("policy_delay", self.policy_delay, 1)?;
-        param::at_least("log_every", self.log_every, 1)?;
+        param::count("batch_size", self.batch_size, 1, param::MAX_BATCH)?;
+        param::count("buffer_size", self.buffer_size, 1, param::MAX_BUFFER)?;
+        param::count("policy_delay", self.policy_delay, 1, param::MAX_COUNT)?;
+        param::count("log_every", self.log_every, 1, u64::MAX)?;
         param::non_negative("exploration_noise", self.exploration_noise)?;
         param::non_negative("target_noise", self.target_noise)?;
         param::non_negative("noise_clip", self.noise_clip)
@@ -121,7 +136,7 @@ pub fn clipped_double_q_target(rew: &Tensor, term: &Tensor, t1: &Tensor, t2: &Te
 
 // ---------------------------------------------------------------- update
 
-struct Td3<'a> {
+struct Agent<'a> {
     c: &'a Config,
     actor: Actor,
     actor_target: Actor,
@@ -134,8 +149,8 @@ struct Td3<'a> {
     last_actor_loss: f64,
 }
 
-impl<'a> Td3<'a> {
-    fn new(c: &'a Config, device: Device, od: i64, ad: i64) -> Result<Td3<'a>, AgentError> {
+impl<'a> Agent<'a> {
+    fn new(c: &'a Config, device: Device, od: i64, ad: i64) -> Result<Agent<'a>, AgentError> {
         let actor = Actor::new(device, od, ad, c);
         let mut actor_target = Actor::new(device, od, ad, c);
         actor_target.vs.copy(&actor.vs)?;
@@ -149,7 +164,7 @@ impl<'a> Td3<'a> {
         let actor_target_flat = FlatParams::new(actor_target.net.params());
         let critic_opt = Adam::new(FlatParams::new(critic.params()), c.lr);
         let critic_target_flat = FlatParams::new(critic_target.params());
-        Ok(Td3 {
+        Ok(Agent {
             c,
             actor,
             actor_target,
@@ -193,6 +208,11 @@ impl<'a> Td3<'a> {
         out.copy_from_slice(&nets::to_vec(&a));
     }
 
+}
+
+// ---------------------------------------------------------------- training loop
+
+impl Resumable for Agent<'_> {
     /// Networks, targets and optimizers, for a checkpoint.
     fn save(&self, ck: &mut Checkpoint) {
         ck.put_store("actor", &self.actor.vs);
@@ -216,85 +236,48 @@ impl<'a> Td3<'a> {
     }
 }
 
-// ---------------------------------------------------------------- training loop
+/// Everything TD3 carries from one env-step to the next.
+type State<'a> = OffPolicy<Agent<'a>>;
 
-pub fn train(
-    c: &Config,
-    env: &mut Env,
-    spec: TrainSpec,
-    from: Option<Checkpoint>,
-    observer: &mut dyn Observer,
-) -> Result<Trained, AgentError> {
-    let (od, ad) = (env.obs_dim(), env.act_dim());
-    let (low, high): (Vec<f64>, Vec<f64>) = {
-        let (l, h) = env.action_bounds();
-        (l.to_vec(), h.to_vec())
-    };
-    let (lowf, highf): (Vec<f32>, Vec<f32>) = (low.iter().map(|&v| v as f32).collect(), high.iter().map(|&v| v as f32).collect());
-    let mut td3 = Td3::new(c, spec.device, od as i64, ad as i64)?;
-    let mut rng = SeededRng::seed_from_u64(spec.seed ^ 0x7d3);
+fn train(c: &Config, env: &mut Env, d: &mut Driver<'_>) -> Result<Trained, AgentError> {
+    let spec = d.spec;
+    let (od, ad, bounds) = (env.obs_dim(), env.act_dim(), UnitBox::of(env));
     let cap = c.buffer_size.min(spec.steps.max(1) as usize);
-    let mut replay = Replay::new(cap, od, ad);
-
-    let (mut obs, mut next) = (vec![0f32; od], vec![0f32; od]);
+    let mut s = OffPolicy { agent: Agent::new(c, spec.device, od as i64, ad as i64)?, replay: Replay::new(cap, od, ad), lp: Loop::new(spec.seed ^ 0x7d3, od) };
+    env.reset(&mut s.lp.obs);
+    let start = d.start(&mut s, env)?;
+    let mut next = vec![0f32; od];
     let (mut unit, mut action) = (vec![0f32; ad], vec![0f32; ad]);
-    env.reset(&mut obs);
-    let (mut episodes, mut updates, mut start) = (0usize, 0u64, 0u64);
-    if let Some(ck) = from {
-        td3.load(&ck)?;
-        replay = Replay::load(&ck, "replay", cap, od, ad)?;
-        (rng, episodes, updates) = ck.load_loop(&mut obs, env)?;
-        start = ck.step;
-    }
     for step in start..spec.steps {
-        at_boundary(observer, step, || {
-            let mut ck = Checkpoint::new(Method::Td3, step);
-            td3.save(&mut ck);
-            replay.save(&mut ck, "replay");
-            ck.put_loop(&obs, &rng, episodes, updates, env);
-            ck
-        })?;
+        d.boundary(step, &s, env)?;
         if step < c.learning_starts {
-            unit.iter_mut().for_each(|u| *u = rng.gen_range(-1.0..1.0));
+            UnitBox::random(&mut s.lp.rng, &mut unit);
         } else {
-            td3.mu(&obs, &mut unit);
+            s.agent.mu(&s.lp.obs, &mut unit);
             for u in unit.iter_mut() {
-                let n: f32 = rng.sample(StandardNormal);
+                let n: f32 = s.lp.rng.sample(StandardNormal);
                 *u = (*u + n * c.exploration_noise as f32).clamp(-1.0, 1.0);
             }
         }
-        for k in 0..ad {
-            action[k] = scale_unit(unit[k], lowf[k], highf[k]);
-        }
-        let s = env.step(&action, &mut next);
-        check_obs(&next, step)?;
-        replay.push(&obs, &unit, s.reward as f32, &next, s.terminated);
-        if s.terminated || s.truncated {
-            let ep = env.episode();
-            observer.episode(step + 1, ep.ret, ep.steps);
-            episodes += 1;
-            env.reset(&mut obs);
-        } else {
-            std::mem::swap(&mut obs, &mut next);
-        }
-
+        bounds.to_env(&unit, &mut action);
+        s.replay.collect(env, &mut s.lp, &mut next, (&action, &unit), step, d.observer())?;
         if step + 1 > c.learning_starts {
-            let b = replay.sample(c.batch_size, &mut rng, spec.device);
-            updates += 1;
-            let (cl, al) = td3.update(&b, updates, step + 1, &mut rng)?;
-            if updates % c.log_every == 0 {
-                observer.scalars(step + 1, &[("loss/critic", cl), ("loss/actor", al)]);
+            let b = s.replay.sample(c.batch_size, &mut s.lp.rng, spec.device);
+            s.lp.updates += 1;
+            let (cl, al) = s.agent.update(&b, s.lp.updates, step + 1, &mut s.lp.rng)?;
+            if s.lp.updates.is_multiple_of(c.log_every) {
+                d.observer().scalars(step + 1, &[("loss/critic", cl), ("loss/actor", al)]);
             }
         }
-        observer.steps(step + 1);
+        d.observer().steps(step + 1);
     }
-
-    let policy = Policy::from_export(td3.actor.net.export(), Act::Relu, Output::TanhScaled, &low, &high);
+    let State { agent: td3, lp, .. } = s;
+    let policy = Policy::from_export(td3.actor.net.export(), Act::Relu, Output::TanhScaled, &bounds.low, &bounds.high);
     let mut state = nets::state("actor", &td3.actor.vs);
     state.extend(nets::state("actor_target", &td3.actor_target.vs));
     state.extend(nets::state("critic", &td3.critic.vs));
     state.extend(nets::state("critic_target", &td3.critic_target.vs));
-    Ok(Trained { policy, state, episodes, env_steps: spec.steps, updates })
+    Ok(Trained { policy, state, episodes: lp.episodes, env_steps: spec.steps, updates: lp.updates })
 }
 
 #[cfg(test)]

@@ -7,22 +7,21 @@
 //! the observation / reward normalization are PPO's.
 
 use super::actor_critic::{advantages, finish, standardize, ActorCritic};
-use super::checkpoint::{at_boundary, Checkpoint};
 use super::nets::{finite, Adam, FlatParams};
 use super::normalize::{ObsNorm, RewardNorm};
 use super::param::{self, ParamError};
-use super::rollout::Collector;
-use super::{AgentError, Method, Observer, TrainSpec, Trained};
-use famjoco_sim::rng::SeededRng;
+use super::registry::{Actions, Algorithm};
+use super::rollout::{Collector, OnPolicy, Rollout};
+use super::training::{Driver, Loop};
+use super::{AgentError, Trained};
 use famjoco_sim::tasks::Env;
 use rand::seq::SliceRandom;
-use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
 
 /// TRPO hyper-parameters. Defaults are SB3-contrib's `TRPO` for MuJoCo (15
 /// conjugate-gradient iterations: its `cg_max_steps`).
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
     /// Hidden layer sizes of the policy and of the value network.
@@ -100,13 +99,28 @@ impl Default for Config {
     }
 }
 
-impl Config {
-    pub fn validate(&self) -> Result<(), ParamError> {
+/// Trust Region Policy Optimization, as the registry lists it.
+pub struct Trpo;
+
+impl Algorithm for Trpo {
+    const NAME: &'static str = "trpo";
+    const ABOUT: &'static str = "Trust Region Policy Optimization (Stable-Baselines3-contrib's TRPO for MuJoCo)";
+    const ACTIONS: Actions = Actions::Both;
+    type Config = Config;
+    fn train(c: &Config, env: &mut Env, driver: &mut Driver<'_>) -> Result<Trained, AgentError> {
+        train(c, env, driver)
+    }
+}
+
+impl super::registry::Config for Config {
+    fn validate(&self) -> Result<(), ParamError> {
         param::hidden(&self.hidden)?;
-        param::at_least("n_steps", self.n_steps, 2)?;
-        param::at_least("cg_iters", self.cg_iters, 1)?;
-        param::at_least("line_search_max_iter", self.line_search_max_iter, 1)?;
-        param::at_least("vf_batch_size", self.vf_batch_size, 1)?;
+        param::finite("log_std_init", self.log_std_init)?;
+        param::count("n_steps", self.n_steps, 2, param::MAX_ROLLOUT)?;
+        param::count("cg_iters", self.cg_iters, 1, param::MAX_COUNT)?;
+        param::count("line_search_max_iter", self.line_search_max_iter, 1, param::MAX_COUNT)?;
+        param::count("vf_batch_size", self.vf_batch_size, 1, param::MAX_BATCH)?;
+        param::count("vf_epochs", self.vf_epochs, 0, param::MAX_COUNT)?;
         param::positive("target_kl", self.target_kl)?;
         param::non_negative("cg_damping", self.cg_damping)?;
         param::positive("vf_lr", self.vf_lr)?;
@@ -241,91 +255,80 @@ fn policy_step(
 
 // ---------------------------------------------------------------- training loop
 
-pub fn train(
-    c: &Config,
-    env: &mut Env,
-    spec: TrainSpec,
-    from: Option<Checkpoint>,
-    observer: &mut dyn Observer,
-) -> Result<Trained, AgentError> {
-    let od = env.obs_dim();
+
+/// Value regression on the returns, in shuffled minibatches: the mean loss.
+fn fit_value(c: &Config, s: &mut OnPolicy, obs: &Tensor, ret: &Tensor, step: u64) -> Result<f64, AgentError> {
+    let n = obs.size()[0];
+    let mut idx: Vec<i64> = (0..n).collect();
+    let (mut sum, mut count) = (0.0, 0.0f64);
+    for _ in 0..c.vf_epochs {
+        idx.shuffle(&mut s.lp.rng);
+        for chunk in idx.chunks(c.vf_batch_size) {
+            let i = Tensor::from_slice(chunk).to_device(obs.device());
+            let loss = s.ac.vf.forward(&obs.index_select(0, &i)).mse_loss(&ret.index_select(0, &i), tch::Reduction::Mean);
+            s.opt.minimize(&loss, false, None);
+            sum += finite("value loss", step, &loss)?;
+            count += 1.0;
+        }
+    }
+    Ok(sum / count.max(1.0))
+}
+
+/// One rollout's update: the natural-gradient policy step, then the value fit.
+fn update(c: &Config, s: &mut OnPolicy, flat: &Flat, r: &Rollout, done: u64) -> Result<Vec<(&'static str, f64)>, AgentError> {
+    let dev = flat.0.flat.device();
+    let (obs, act) = (r.obs_tensor(dev), r.act_tensor(dev));
+    let (mut adv, ret) = advantages(&s.ac, r, &obs, c.gamma, c.gae_lambda);
+    if c.normalize_advantage {
+        adv = standardize(&adv);
+    }
+    let st = policy_step(c, &s.ac, flat, &obs, &act, &adv, done)?;
+    let vf_loss = fit_value(c, s, &obs, &ret, done)?;
+    let mut scalars = vec![
+        ("loss/value", vf_loss),
+        ("surrogate_improvement", st.improve),
+        ("approx_kl", st.kl),
+        ("full_step_kl", st.full_kl),
+        ("step_accepted", if st.accepted { 1.0 } else { 0.0 }),
+    ];
+    scalars.extend(s.ac.mean_std().map(|v| ("std", v)));
+    Ok(scalars)
+}
+
+fn train(c: &Config, env: &mut Env, d: &mut Driver<'_>) -> Result<Trained, AgentError> {
+    let (spec, od) = (d.spec, env.obs_dim());
     let (low, high): (Vec<f64>, Vec<f64>) = {
         let (l, h) = env.action_bounds();
         (l.to_vec(), h.to_vec())
     };
-    let dev = spec.device;
-    let ac = ActorCritic::new(dev, od as i64, env.action_space(), &c.hidden, c.log_std_init);
+    let ac = ActorCritic::new(spec.device, od as i64, env.action_space(), &c.hidden, c.log_std_init);
     let flat = Flat(FlatParams::new(ac.policy_params()));
     // The value network has its own optimizer; the policy moves only by the natural step.
-    let mut vf_opt = Adam::new(FlatParams::new(ac.vf.params()), c.vf_lr);
-    let mut rng = SeededRng::seed_from_u64(spec.seed ^ 0x7790);
-    let mut col = Collector::new(
-        env,
-        c.norm_obs.then(|| ObsNorm::new(od, c.clip_obs)),
-        c.norm_reward.then(|| RewardNorm::new(c.gamma, c.clip_reward)),
-    );
-    let (mut done, mut updates) = (0u64, 0u64);
-    if let Some(ck) = from {
-        ck.load_store("actor_critic", &ac.vs)?;
-        ck.load_adam("vf_opt", &mut vf_opt)?;
-        col.load(&ck)?;
-        (rng, _, updates) = ck.load_loop(&mut [], env)?;
-        done = ck.step;
-    }
+    let vf_opt = Adam::new(FlatParams::new(ac.vf.params()), c.vf_lr);
+    let col = Collector::new(env, c.norm_obs.then(|| ObsNorm::new(od, c.clip_obs)), c.norm_reward.then(|| RewardNorm::new(c.gamma, c.clip_reward)));
+    let mut s = OnPolicy { ac, opt: vf_opt, col, lp: Loop::new(spec.seed ^ 0x7790, 0) };
+    let mut done = d.start(&mut s, env)?;
     while done < spec.steps {
-        at_boundary(observer, done, || {
-            let mut ck = Checkpoint::new(Method::Trpo, done);
-            ck.put_store("actor_critic", &ac.vs);
-            ck.put_adam("vf_opt", &vf_opt);
-            col.save(&mut ck);
-            ck.put_loop(&[], &rng, 0, updates, env);
-            ck
-        })?;
-        let n = c.n_steps.min((spec.steps - done) as usize).max(2);
-        let host = ac.host_policy(&low, &high);
-        let r = col.collect(env, &host, &ac.sampler(), n, done, &mut rng, observer)?;
+        d.boundary(done, &s, env)?;
+        // The last rollout is cut to what is left of the budget (one step at least:
+        // `standardize` leaves a one-sample batch as it is, as SB3 does).
+        let n = c.n_steps.min((spec.steps - done) as usize);
+        let host = s.ac.host_policy(&low, &high);
+        let r = s.col.collect(env, &host, &s.ac.sampler(), n, done, &mut s.lp.rng, d.observer())?;
         done += n as u64;
-
-        let (obs, act) = (r.obs_tensor(dev), r.act_tensor(dev));
-        let (mut adv, ret) = advantages(&ac, &r, &obs, c.gamma, c.gae_lambda);
-        if c.normalize_advantage {
-            adv = standardize(&adv);
-        }
-        let st = policy_step(c, &ac, &flat, &obs, &act, &adv, done)?;
-
-        // Value regression on the returns, in minibatches.
-        let mut idx: Vec<i64> = (0..n as i64).collect();
-        let mut vf_loss_sum = 0.0;
-        let mut vf_n = 0.0f64;
-        for _ in 0..c.vf_epochs {
-            idx.shuffle(&mut rng);
-            for chunk in idx.chunks(c.vf_batch_size) {
-                let i = Tensor::from_slice(chunk).to_device(dev);
-                let loss = ac.vf.forward(&obs.index_select(0, &i)).mse_loss(&ret.index_select(0, &i), tch::Reduction::Mean);
-                vf_opt.minimize(&loss, false, None);
-                vf_loss_sum += finite("value loss", done, &loss)?;
-                vf_n += 1.0;
-            }
-        }
-        updates += 1;
-        let mut scalars = vec![
-            ("loss/value", vf_loss_sum / vf_n.max(1.0)),
-            ("surrogate_improvement", st.improve),
-            ("approx_kl", st.kl),
-            ("full_step_kl", st.full_kl),
-            ("step_accepted", if st.accepted { 1.0 } else { 0.0 }),
-        ];
-        scalars.extend(ac.mean_std().map(|s| ("std", s)));
-        observer.scalars(done, &scalars);
+        let scalars = update(c, &mut s, &flat, &r, done)?;
+        s.lp.updates += 1;
+        d.observer().scalars(done, &scalars);
     }
-
-    let (policy, state) = finish(&ac, &col, &low, &high);
-    Ok(Trained { policy, state, episodes: col.episodes, env_steps: done, updates })
+    let (policy, state) = finish(&s.ac, &s.col, &low, &high);
+    Ok(Trained { policy, state, episodes: s.col.episodes, env_steps: done, updates: s.lp.updates })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use famjoco_sim::rng::SeededRng;
+    use rand::SeedableRng;
     use crate::actor_critic::gaussian_kl;
     use crate::nets;
     use rand::Rng;

@@ -4,7 +4,8 @@
 //! scalars — for every method.
 
 use famjoco_agents::checkpoint::{Boundary, Checkpoint};
-use famjoco_agents::{resume, train, AgentError, Hyper, Method, Observer, TrainSpec, Trained};
+use famjoco_agents::registry::set_value;
+use famjoco_agents::{AgentError, Hyper, Observer, TrainSpec, Trained};
 use famjoco_family::Family;
 use famjoco_sim::tasks::Env;
 use std::path::PathBuf;
@@ -78,8 +79,8 @@ fn bits(t: &Trained) -> Vec<(String, Vec<u32>)> {
 }
 
 /// Train in one go, then with periodic saves and stops; compare.
-fn check(method: Method, sets: &[(&str, &str)], family: &str, episode_steps: usize, steps: u64, save_at: &[u64], stop_at: &[u64]) {
-    let sets: Vec<(String, String)> = sets.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+fn check(method: &str, sets: &[(&str, &str)], family: &str, episode_steps: usize, steps: u64, save_at: &[u64], stop_at: &[u64]) {
+    let sets: Vec<(String, toml::Value, String)> = sets.iter().map(|(k, v)| (k.to_string(), set_value(v), v.to_string())).collect();
     let hyper = Hyper::resolve(method, None, &sets).unwrap();
     let spec = TrainSpec { steps, seed: 3, device: tch::Device::Cpu };
 
@@ -87,7 +88,7 @@ fn check(method: Method, sets: &[(&str, &str)], family: &str, episode_steps: usi
     let whole = {
         let mut e = env(family, episode_steps, 77);
         let mut obs = Stopper { log: &mut once, save_at: vec![], stop_at: vec![], path: PathBuf::new(), saves: 0 };
-        train(&hyper, &mut e, spec, &mut obs).unwrap()
+        hyper.train(&mut e, spec, None, &mut obs).unwrap()
     };
 
     let dir = tempfile::tempdir().unwrap();
@@ -106,7 +107,7 @@ fn check(method: Method, sets: &[(&str, &str)], family: &str, episode_steps: usi
             path: path.clone(),
             saves: 0,
         };
-        let r = resume(&hyper, &mut e, spec, from.take(), &mut obs);
+        let r = hyper.train(&mut e, spec, from.take(), &mut obs);
         saves += obs.saves;
         match r {
             Ok(t) => break t,
@@ -143,47 +144,47 @@ fn check(method: Method, sets: &[(&str, &str)], family: &str, episode_steps: usi
 fn sac_resumed_equals_uninterrupted() {
     let s = [("hidden", "[32, 32]"), ("learning_starts", "100"), ("batch_size", "32"), ("buffer_size", "250"), ("log_every", "20")];
     // The buffer (250 rows) wraps before the second stop.
-    check(Method::Sac, &s, "pendulum", 70, 600, &[130], &[211, 377]);
+    check("sac", &s, "pendulum", 70, 600, &[130], &[211, 377]);
 }
 
 #[test]
 fn td3_resumed_equals_uninterrupted() {
     let s = [("hidden", "[32, 32]"), ("learning_starts", "100"), ("batch_size", "32"), ("buffer_size", "250"), ("log_every", "20")];
-    check(Method::Td3, &s, "pendulum", 70, 600, &[130], &[211, 377]);
+    check("td3", &s, "pendulum", 70, 600, &[130], &[211, 377]);
 }
 
 #[test]
 fn dqn_resumed_equals_uninterrupted() {
     let s =
         [("hidden", "[32]"), ("learning_starts", "100"), ("batch_size", "32"), ("buffer_size", "300"), ("target_network_frequency", "50")];
-    check(Method::Dqn, &s, "cartpole", 60, 900, &[150], &[333, 701]);
+    check("dqn", &s, "cartpole", 60, 900, &[150], &[333, 701]);
 }
 
 #[test]
 fn ppo_resumed_equals_uninterrupted() {
     let s = [("hidden", "[16]"), ("n_steps", "128"), ("batch_size", "32"), ("n_epochs", "2")];
-    check(Method::Ppo, &s, "pendulum", 50, 900, &[200], &[300, 650]);
+    check("ppo", &s, "pendulum", 50, 900, &[200], &[300, 650]);
     // Discrete actions (categorical head), annealed learning rate.
     let s = [("hidden", "[16]"), ("n_steps", "128"), ("batch_size", "32"), ("n_epochs", "2"), ("anneal_lr", "true")];
-    check(Method::Ppo, &s, "cartpole", 60, 900, &[], &[300]);
+    check("ppo", &s, "cartpole", 60, 900, &[], &[300]);
 }
 
 #[test]
 fn trpo_resumed_equals_uninterrupted() {
     let s = [("hidden", "[16]"), ("n_steps", "128"), ("vf_batch_size", "32"), ("vf_epochs", "2")];
-    check(Method::Trpo, &s, "pendulum", 50, 900, &[200], &[300, 650]);
+    check("trpo", &s, "pendulum", 50, 900, &[200], &[300, 650]);
 }
 
 #[test]
 fn ars_resumed_equals_uninterrupted() {
-    check(Method::Ars, &[("n_directions", "4"), ("deltas_used", "2")], "cartpole", 60, 4000, &[900], &[1500, 2600]);
+    check("ars", &[("n_directions", "4"), ("deltas_used", "2")], "cartpole", 60, 4000, &[900], &[1500, 2600]);
 }
 
 #[test]
 fn a_checkpoint_of_another_method_is_refused() {
     let mut e = env("pendulum", 50, 0);
-    let ck = Checkpoint::new(Method::Td3, 10);
+    let ck = Checkpoint::new("td3", 10);
     let spec = TrainSpec { steps: 100, seed: 0, device: tch::Device::Cpu };
-    let err = resume(&Hyper::defaults(Method::Sac), &mut e, spec, Some(ck), &mut famjoco_agents::Quiet).err().unwrap();
+    let err = Hyper::defaults("sac").unwrap().train(&mut e, spec, Some(ck), &mut famjoco_agents::Quiet).err().unwrap();
     assert_eq!(err.to_string(), "cannot resume from the checkpoint: method: saved by td3, resumed as sac");
 }

@@ -69,7 +69,11 @@ fn render(stem: &Path, size: (u32, u32), f: &dyn Fn(Area) -> Result<(), DynErr>)
                 let root = BitMapBackend::new(&tmp, size).into_drawing_area();
                 f(Area::Png(root))
             };
-            res.map_err(|e| err(e.to_string()))?;
+            if let Err(e) = res {
+                // A full disk fails the drawing itself: no temporary file is left behind.
+                let _ = std::fs::remove_file(&tmp);
+                return Err(err(e.to_string()));
+            }
         }
         famjoco_atomic::commit(&tmp, &dst).map_err(|e| {
             let _ = std::fs::remove_file(&tmp);
@@ -167,7 +171,7 @@ where
 }
 
 /// Score histograms, one panel per method: the importance mass of the point MDPs per
-/// score bin (SPEC §5: each point weighs p_i), the number of points on each bar, and
+/// score bin (methodology §5: each point weighs p_i), the number of points on each bar, and
 /// the family's failure threshold.
 #[allow(clippy::too_many_arguments)]
 pub fn histogram_chart(
@@ -393,6 +397,22 @@ pub fn trend_chart(stem: &Path, title: &str, y_desc: &str, nights: &[String], po
     render(stem, (900, 360), &|area| on_area!(area, |root| draw_trend(&root, title, y_desc, nights, points)))
 }
 
+/// The y range of a trend: every value, interval and baseline (one unit around a
+/// single value).
+fn trend_range(points: &[TrendPoint]) -> (f64, f64) {
+    let lo =
+        points.iter().map(|p| p.interval.map_or(p.value, |i| i.0).min(p.baseline.unwrap_or(f64::INFINITY))).fold(f64::INFINITY, f64::min);
+    let hi = points
+        .iter()
+        .map(|p| p.interval.map_or(p.value, |i| i.1).max(p.baseline.unwrap_or(f64::NEG_INFINITY)))
+        .fold(f64::NEG_INFINITY, f64::max);
+    if lo.is_finite() && hi > lo {
+        (lo, hi)
+    } else {
+        (lo - 1.0, lo + 1.0)
+    }
+}
+
 fn draw_trend<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     title: &str,
@@ -404,13 +424,7 @@ where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE)?;
-    let lo =
-        points.iter().map(|p| p.interval.map_or(p.value, |i| i.0).min(p.baseline.unwrap_or(f64::INFINITY))).fold(f64::INFINITY, f64::min);
-    let hi = points
-        .iter()
-        .map(|p| p.interval.map_or(p.value, |i| i.1).max(p.baseline.unwrap_or(f64::NEG_INFINITY)))
-        .fold(f64::NEG_INFINITY, f64::max);
-    let (lo, hi) = if lo.is_finite() && hi > lo { (lo, hi) } else { (lo - 1.0, lo + 1.0) };
+    let (lo, hi) = trend_range(points);
     let pad = (hi - lo) * 0.1;
     let n = nights.len().max(1);
     let mut chart = ChartBuilder::on(root)
@@ -474,4 +488,28 @@ where
         .label_font(("sans-serif", 11))
         .draw()?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_drawing_that_fails_leaves_no_file_behind() {
+        // On a full disk the drawing itself fails; it left a 0-byte temporary SVG.
+        let d = tempfile::tempdir().unwrap();
+        let stem = d.path().join("chart");
+        let e = render(&stem, (64, 64), &|area| {
+            let drawn: Result<(), DynErr> = on_area!(area, |root| root.fill(&WHITE));
+            drawn?;
+            Err("No space left on device".into())
+        })
+        .unwrap_err();
+        assert_eq!(e.to_string(), format!("chart {}: No space left on device", stem.display()));
+        assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 0, "files left behind");
+        // The same drawing, succeeding, leaves exactly the two charts.
+        let files = render(&stem, (64, 64), &|area| on_area!(area, |root| root.fill(&WHITE))).unwrap();
+        assert_eq!(files, vec![d.path().join("chart.svg"), d.path().join("chart.png")]);
+        assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 2);
+    }
 }

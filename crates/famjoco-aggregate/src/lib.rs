@@ -1,4 +1,4 @@
-//! Aggregation: from per-point scores to the conclusions of `../shared/SPEC.md` §1–§6.
+//! Aggregation: from per-point scores to the conclusions of the methodology (`docs/src/methodology.md`) §1–§6.
 //!
 //! Pure math over tables. Nothing here imports MuJoCo or torch (the module only uses
 //! the pure `family` data), so it can be built and tested on its own.
@@ -7,21 +7,21 @@
 //!   results directory or an imported CSV.
 //! - [`stats`]: overall performance E_R, bootstrap intervals, weighted median, IQM,
 //!   failure mass, worst decile.
-//! - [`select`]: budgeted selections M1/M2/M3 (SPEC §3).
-//! - [`sensitivity`]: how good each selection method is (SPEC §4).
-//! - [`profile`]: weighted performance profiles and dominance (SPEC §5).
-//! - [`report`]: the point-MDP-vs-family headline (SPEC §6); [`charts`] draws it.
+//! - [`select`]: budgeted selections M1/M2/M3 (methodology §3).
+//! - [`sensitivity`]: how good each selection method is (methodology §4).
+//! - [`profile`]: weighted performance profiles and dominance (methodology §5).
+//! - [`report`]: the point-MDP-vs-family headline (methodology §6); [`charts`] draws it.
 
 pub mod charts;
 pub mod nightly;
 pub mod profile;
 pub mod report;
-pub mod results;
 pub mod select;
 pub mod sensitivity;
 pub mod stats;
 
 use famjoco_family::Family;
+use famjoco_results::{JobStatus, Layout, RecordError};
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
@@ -31,27 +31,20 @@ pub enum TableError {
     Bad { file: String, msg: String },
     #[error("{file}: row {row}: {msg}")]
     Row { file: String, row: usize, msg: String },
+    /// A results directory's record that cannot be used (see `famjoco_results::read`).
+    #[error(transparent)]
+    Record(#[from] RecordError),
 }
 
 impl TableError {
-    /// Whether the error is in the user's input (exit status 2): always, a score table is the user's.
+    /// Whether the error is in the user's input (exit status 2): a score table or
+    /// record is the user's; failing to read one (I/O) is not.
     pub fn is_usage(&self) -> bool {
-        true
+        match self {
+            TableError::Record(e) => e.is_usage(),
+            _ => true,
+        }
     }
-}
-
-/// One job's score as `famjoco run` records it (`records/*.json` in a results dir).
-#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
-pub struct ScoreRecord {
-    pub point: usize,
-    pub method: String,
-    pub seed: u64,
-    /// Only `ok` records carry a usable score.
-    pub status: results::JobStatus,
-    /// The family's score metric (raw) of the final evaluation.
-    pub score_raw: Option<f64>,
-    /// The point's context, checked against the family.
-    pub context: Vec<f64>,
 }
 
 /// The scored points of a table ([`ScoreTable::complete`]), as parallel arrays.
@@ -89,7 +82,7 @@ pub struct ScoreTable {
     pub methods: Vec<String>,
     pub scores: Vec<Vec<Vec<f64>>>,
     /// The raw scores behind `scores`, same shape: a point's score is the mean of its
-    /// raw seeds, normalized once (SPEC §1), not a mean of rounded normalized values.
+    /// raw seeds, normalized once (methodology §1), not a mean of rounded normalized values.
     pub raw: Vec<Vec<Vec<f64>>>,
     /// Where the table came from, for messages.
     pub source: String,
@@ -149,7 +142,7 @@ impl ScoreTable {
         Ok(means.into_iter().map(|x| x.unwrap_or(0.0)).collect())
     }
 
-    /// The points every analysis over re-weightings or selections may use (SPEC §3,
+    /// The points every analysis over re-weightings or selections may use (methodology §3,
     /// "Missing scores"): a point with p > 0 must have a score for every method (else
     /// an error naming the points: never a zero in its place), and a point with p = 0
     /// is kept only where every method has a score.
@@ -168,7 +161,7 @@ impl ScoreTable {
     }
 
     /// Estimate from a selection instead of the whole family: the importance becomes
-    /// the selection's weights (SPEC §3). Returns a description of the estimate.
+    /// the selection's weights (methodology §3). Returns a description of the estimate.
     pub fn use_selection(&mut self, sel: &select::SelectionFile, path: &Path) -> String {
         let mut p = vec![0.0; self.family.points.len()];
         for c in sel.chosen() {
@@ -249,27 +242,20 @@ impl ScoreTable {
         Ok(table)
     }
 
-    /// Read a `famjoco run` results directory: `records/*.json`, one per job.
+    /// Read a `famjoco run` results directory: `records/*.json`, one per job, read by
+    /// `famjoco_results::read` (a damaged, misplaced or foreign record file is an
+    /// error naming it, never skipped).
     pub fn from_results(family: Family, dir: &Path) -> Result<ScoreTable, TableError> {
         let file = dir.display().to_string();
-        let bad = |msg: String| TableError::Bad { file: file.clone(), msg };
-        let layout = results::Layout::new(dir);
-        let paths = layout.record_files().map_err(|e| bad(format!("cannot read {}: {e}", layout.records_dir().display())))?;
+        let layout = Layout::new(dir);
+        if !layout.records_dir().is_dir() {
+            return Err(TableError::Bad { file, msg: format!("cannot read {}: no such directory", layout.records_dir().display()) });
+        }
+        let records = famjoco_results::read::scan(&layout)?.checked()?;
         let mut table = ScoreTable::new(family, &file);
         let mut by_key: BTreeMap<(usize, String, u64), f64> = BTreeMap::new();
-        for p in &paths {
-            let pf = p.display().to_string();
-            let text = std::fs::read_to_string(p).map_err(|e| TableError::Bad { file: pf.clone(), msg: format!("cannot read: {e}") })?;
-            let r: ScoreRecord = serde_json::from_str(&text).map_err(|e| TableError::Bad { file: pf.clone(), msg: damaged_record(&e) })?;
-            // A record lives under its job's key and nowhere else: a copy under another
-            // name would count the same seed twice, or one of the two would silently win.
-            let key = results::job_key(r.point, &r.method, r.seed);
-            if p.file_stem().and_then(|s| s.to_str()) != Some(key.as_str()) {
-                return Err(TableError::Bad {
-                    file: pf.clone(),
-                    msg: format!("holds the record of job {key}, whose file is records/{key}.json: a stray copy? move it out of records/ (one record per job)"),
-                });
-            }
+        for r in records {
+            let pf = layout.record(&r.key()).display().to_string();
             let n = table.family.points.len();
             let point = table.family.points.get(r.point).ok_or_else(|| TableError::Bad {
                 file: pf.clone(),
@@ -284,20 +270,20 @@ impl ScoreTable {
                     ),
                 });
             }
-            if r.status != results::JobStatus::Ok {
+            if r.status != JobStatus::Ok {
                 continue;
             }
             let raw = r
                 .score_raw
                 .filter(|s| s.is_finite())
                 .ok_or_else(|| TableError::Bad { file: pf.clone(), msg: "status ok without a finite score_raw".into() })?;
-            by_key.insert((r.point, r.method, r.seed), raw);
+            by_key.insert((r.point, r.method.to_string(), r.seed), raw);
         }
         for ((point, method, _), raw) in by_key {
             table.push_raw(&method, point, raw);
         }
         if table.methods.is_empty() {
-            return Err(bad("no finished (status ok) records".into()));
+            return Err(TableError::Bad { file, msg: "no finished (status ok) records".into() });
         }
         Ok(table)
     }
@@ -401,14 +387,6 @@ pub fn load(family: Family, path: &Path) -> Result<ScoreTable, TableError> {
     } else {
         ScoreTable::from_csv(family, path)
     }
-}
-
-/// The message for a record file that does not parse. Records are written atomically,
-/// so this is damage from outside (a disk, an editor, a copy): say how to recover.
-pub fn damaged_record(e: &serde_json::Error) -> String {
-    format!(
-        "not a job record ({e}); records are written atomically, so it was damaged after famjoco wrote it: delete it to have the next `famjoco run` redo that job, or rerun with --retry-failed"
-    )
 }
 
 #[cfg(test)]

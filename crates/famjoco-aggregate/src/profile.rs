@@ -1,4 +1,4 @@
-//! Performance profiles (SPEC §5).
+//! Performance profiles (methodology §5).
 //!
 //! F_R(τ) = Σ_i p_i · 1[s_i > τ] for higher-better scores, Σ_i p_i · 1[s_i ≤ τ] for
 //! lower-better ones: in both cases the probability mass doing at least that well, so
@@ -13,7 +13,7 @@ use rand::SeedableRng;
 use serde::Serialize;
 
 /// Profiles and histograms of every method over the scored points that carry
-/// importance (SPEC §5), with the per-point means and importance they used.
+/// importance (methodology §5), with the per-point means and importance they used.
 pub struct Profiles {
     pub profiles: Vec<Profile>,
     pub histograms: Vec<Histogram>,

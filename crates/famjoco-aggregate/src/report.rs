@@ -1,4 +1,4 @@
-//! The point-MDP-vs-family headline (SPEC §6) and its Markdown / CSV / JSON forms.
+//! The point-MDP-vs-family headline (methodology §6) and its Markdown / CSV / JSON forms.
 
 use super::profile::dominance_pairs;
 use super::stats::{summarize, MethodSummary};

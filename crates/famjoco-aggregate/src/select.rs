@@ -1,4 +1,4 @@
-//! Budgeted approximations (SPEC §3): choose K = ⌊N/n⌋ points before training.
+//! Budgeted approximations (methodology §3): choose K = ⌊N/n⌋ points before training.
 //!
 //! Every method returns points with weights; the estimate is Σ weight_i · s_i:
 //! - M1: K i.i.d. draws from p; weight = draws / K (repeats count again).
@@ -163,13 +163,13 @@ pub fn m2u(p: &[f64], k: usize, rng: &mut StdRng) -> Vec<Chosen> {
 pub struct Clustering {
     /// Cluster of each point.
     pub labels: Vec<usize>,
-    /// The exact mean of each cluster's members in standardized space (SPEC §3: not
+    /// The exact mean of each cluster's members in standardized space (methodology §3: not
     /// an iterate of the solver, which stops about 1e-7 away and would break ties by
     /// accident).
     pub centroids: Vec<Vec<f64>>,
 }
 
-/// Relative tolerance for comparing squared distances (SPEC §3): equidistant members
+/// Relative tolerance for comparing squared distances (methodology §3): equidistant members
 /// tie, and the lowest id wins.
 pub const TIE_TOLERANCE: f64 = 1e-9;
 
@@ -212,7 +212,7 @@ impl Clustering {
         z.iter().zip(&self.labels).map(|(r, &c)| sq_dist(r, &self.centroids[c])).sum()
     }
 
-    /// The selection for importance `p` (SPEC §3): each cluster weighs the summed p of
+    /// The selection for importance `p` (methodology §3): each cluster weighs the summed p of
     /// its members and is represented by the point nearest its centroid among those
     /// with p > 0 (ties within [`TIE_TOLERANCE`]: lowest id; a point already taken by
     /// another cluster: the next nearest). A cluster of zero weight gets no
@@ -556,7 +556,7 @@ mod tests {
     #[test]
     fn m3_ties_go_to_the_lowest_id_whatever_the_seed() {
         // Four pairs on a line, each pair symmetric about its mean: both members of a
-        // pair are equidistant from the exact centroid, so SPEC picks the lower id.
+        // pair are equidistant from the exact centroid, so the rule picks the lower id.
         let xs = [0.0, 1.0, 10.0, 11.0, 20.0, 21.0, 30.0, 31.0];
         let z: Vec<Vec<f64>> = xs.iter().map(|&x| vec![x / 10.0, 0.0]).collect();
         let p = uniform(8);

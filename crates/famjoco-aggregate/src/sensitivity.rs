@@ -1,4 +1,4 @@
-//! Sensitivity analysis (SPEC §4): for a budget sweep and each selection method,
+//! Sensitivity analysis (methodology §4): for a budget sweep and each selection method,
 //! repeat the selection R times with different seeds and compare the estimates with
 //! the ground truth E_R, under the original importance and three re-weightings.
 //!
@@ -101,7 +101,7 @@ fn rep_seed(seed: u64, k: usize, r: usize) -> u64 {
 
 /// The sensitivity rows of a score table, over its scored points only, and their
 /// number: a point of p = 0 without scores is in no re-weighting and no selection
-/// (SPEC §3), and p > 0 without scores is an error. `budgets` defaults to
+/// (methodology §3), and p > 0 without scores is an error. `budgets` defaults to
 /// [`default_budgets`].
 pub fn of_table(
     t: &crate::ScoreTable,

@@ -1,4 +1,4 @@
-//! Overall performance and its companions (SPEC §2).
+//! Overall performance and its companions (methodology §2).
 //!
 //! All weighted statistics treat the importance p as a probability distribution over
 //! point MDPs. Direction matters only where "worst" or "better" is asked.
@@ -120,7 +120,7 @@ pub fn bootstrap_ci(p: &[f64], seeds: &[Vec<f64>], reps: usize, level: f64, seed
     (percentile(&est, alpha / 2.0), percentile(&est, 1.0 - alpha / 2.0))
 }
 
-/// The SPEC §2 summary of one method.
+/// The methodology §2 summary of one method.
 #[derive(Debug, Clone, Serialize)]
 pub struct MethodSummary {
     pub method: String,

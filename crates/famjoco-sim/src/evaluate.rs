@@ -1,6 +1,6 @@
 //! Running episodes with a policy and turning them into the family's score.
 
-use crate::tasks::{ActionSpace, Env, EpisodeStats};
+use crate::tasks::{ActionSpace, Env, EpisodeStats, StepOut};
 use famjoco_family::Family;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -38,23 +38,50 @@ impl RandomPolicy {
     }
 }
 
-/// Run `episodes` full episodes; `policy(obs, action)` fills the action.
-pub fn run_episodes(env: &mut Env, episodes: usize, mut policy: impl FnMut(&[f32], &mut [f32])) -> Vec<EpisodeStats> {
+/// What acts in an episode of [`episode`], and what watches it.
+pub trait Actor {
+    /// An episode started (the environment was just reset).
+    fn start(&mut self, _env: &Env) {}
+    /// Fill `action` for `obs`; `false` ends the episode here, before the step (a
+    /// training budget that ran out).
+    fn act(&mut self, obs: &[f32], action: &mut [f32]) -> bool;
+    /// The step just taken, and the observation after it.
+    fn stepped(&mut self, _env: &Env, _obs: &[f32], _out: &StepOut) {}
+}
+
+/// A closure `policy(obs, action)` as an [`Actor`] that never stops early.
+pub struct ByFn<F>(pub F);
+
+impl<F: FnMut(&[f32], &mut [f32])> Actor for ByFn<F> {
+    fn act(&mut self, obs: &[f32], action: &mut [f32]) -> bool {
+        (self.0)(obs, action);
+        true
+    }
+}
+
+/// The one episode loop: reset `env`, then step it with `actor`'s actions until the
+/// episode terminates or is truncated. `None` when the actor ended it early.
+pub fn episode(env: &mut Env, actor: &mut dyn Actor) -> Option<EpisodeStats> {
     let mut obs = vec![0.0f32; env.obs_dim()];
     let mut act = vec![0.0f32; env.act_dim()];
-    let mut out = Vec::with_capacity(episodes);
-    for _ in 0..episodes {
-        env.reset(&mut obs);
-        loop {
-            policy(&obs, &mut act);
-            let s = env.step(&act, &mut obs);
-            if s.terminated || s.truncated {
-                break;
-            }
+    env.reset(&mut obs);
+    actor.start(env);
+    loop {
+        if !actor.act(&obs, &mut act) {
+            return None;
         }
-        out.push(env.episode());
+        let s = env.step(&act, &mut obs);
+        actor.stepped(env, &obs, &s);
+        if s.terminated || s.truncated {
+            return Some(env.episode());
+        }
     }
-    out
+}
+
+/// Run `episodes` full episodes; `policy(obs, action)` fills the action.
+pub fn run_episodes(env: &mut Env, episodes: usize, policy: impl FnMut(&[f32], &mut [f32])) -> Vec<EpisodeStats> {
+    let mut actor = ByFn(policy);
+    (0..episodes).map(|_| episode(env, &mut actor).expect("a closure actor never stops early")).collect()
 }
 
 /// How often MuJoCo reset the simulation in these episodes because its state or

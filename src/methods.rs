@@ -1,0 +1,47 @@
+//! The methods a command can name: the built-in algorithms of the registry
+//! (`famjoco_agents::ALGORITHMS`), in its order. Every list of methods the command line
+//! prints — its help, errors, `famjoco show` — comes from here.
+
+use crate::agents::{registry, AgentError, ALGORITHMS};
+use crate::results::Method;
+use crate::Error;
+
+/// The method `name` names (case and surrounding spaces ignored), if it is registered.
+pub fn resolve(name: &str) -> Result<Method, Error> {
+    let n = name.trim().to_ascii_lowercase();
+    registry::entry(&n)?;
+    Method::new(&n).map_err(|_| Error::Agent(AgentError::UnknownMethod { name: name.to_string(), known: known() }))
+}
+
+/// A comma-separated list of names, each resolved.
+pub fn resolve_all(names: &[String]) -> Result<Vec<Method>, Error> {
+    names.iter().map(|n| resolve(n)).collect()
+}
+
+/// Every registered name: `sac, td3, ppo, trpo, dqn, ars`.
+pub fn known() -> String {
+    registry::names(", ")
+}
+
+/// The registered names for a `--methods` help line.
+pub fn help_list() -> String {
+    ALGORITHMS.iter().map(|e| e.name).collect::<Vec<_>>().join(", ")
+}
+
+/// The registered methods that can act in `task`'s action space, in registry order
+/// (none for an external family).
+pub fn for_task(task: crate::family::TaskKind) -> Vec<&'static str> {
+    use crate::agents::registry::Actions;
+    if task == crate::family::TaskKind::External {
+        return Vec::new();
+    }
+    let discrete = task.has_discrete_actions();
+    let fits = |a: Actions| matches!((a, discrete), (Actions::Both, _) | (Actions::Continuous, false) | (Actions::Discrete, true));
+    ALGORITHMS.iter().filter(|e| fits(e.actions)).map(|e| e.name).collect()
+}
+
+/// The registry's rank of a method (unregistered names after every registered one):
+/// the order tables list methods in.
+pub fn rank(m: &Method) -> usize {
+    ALGORITHMS.iter().position(|e| e.name == m.as_str()).unwrap_or(ALGORITHMS.len())
+}
