@@ -66,7 +66,7 @@ pub fn measure(r: &Request) -> Result<Anchor, Error> {
     let point = f.point(r.point)?.id;
     check_samples(r)?;
     let seeds: Vec<u64> = (0..r.seeds).collect();
-    let (value, ci95, steps, policy) = match r.which {
+    let (value, ci95, steps, policy, numerics) = match r.which {
         Which::Low => {
             let base = compile_base(f)?;
             let pm = compile_point(f, &base, &f.points[point])?;
@@ -78,7 +78,7 @@ pub fn measure(r: &Request) -> Result<Anchor, Error> {
                 raw.extend(eps.iter().map(|e| e.metric(&f.score.metric).unwrap_or(f64::NAN)));
             }
             let (m, sd) = mean_sd(&raw);
-            (m, 1.96 * sd / (raw.len() as f64).sqrt(), None, "random".to_string())
+            (m, 1.96 * sd / (raw.len() as f64).sqrt(), None, "random".to_string(), None)
         }
         Which::High => {
             let args = crate::run::RunArgs {
@@ -100,7 +100,8 @@ pub fn measure(r: &Request) -> Result<Anchor, Error> {
                 return Err(Error::Incomplete(format!("{} of {} calibration jobs have a score", raw.len(), seeds.len())));
             }
             let (m, sd) = mean_sd(&raw);
-            (m, t975(raw.len()) * sd / (raw.len() as f64).sqrt(), Some(r.steps), r.method.to_string())
+            let numerics = outcome.records.iter().find_map(|rec| rec.provenance.as_ref()).map(anchor_numerics);
+            (m, t975(raw.len()) * sd / (raw.len() as f64).sqrt(), Some(r.steps), r.method.to_string(), numerics)
         }
     };
     if !value.is_finite() {
@@ -117,7 +118,17 @@ pub fn measure(r: &Request) -> Result<Anchor, Error> {
         command: r.command.clone(),
         famjoco: crate::version_string(),
         date: crate::results::record::today(),
+        numerics,
     })
+}
+
+/// How an anchor's jobs computed: `reproducible`, or the mode with the machine.
+fn anchor_numerics(p: &crate::results::Provenance) -> String {
+    match &p.numerics {
+        Some(n) if n.mode == crate::results::Numerics::Reproducible && n.honoured => "reproducible".into(),
+        Some(n) => format!("{} on {}", n.mode.name(), p.cpu),
+        None => format!("unrecorded, on {}", p.cpu),
+    }
 }
 
 /// An anchor is written with its 95 % interval, which one sample does not give (it
@@ -183,6 +194,9 @@ pub fn rewrite(f: &Family, text: &str, which: Which, anchor: &Anchor, dir: Optio
     t.insert("command", anchor.command.as_str().into());
     t.insert("famjoco", anchor.famjoco.as_str().into());
     t.insert("date", anchor.date.as_str().into());
+    if let Some(n) = &anchor.numerics {
+        t.insert("numerics", n.as_str().into());
+    }
     anchors.insert(if which == Which::Low { "low" } else { "high" }, toml_edit::value(t));
     let out = doc.to_string();
     Family::parse(&out, &f.source, dir)?;

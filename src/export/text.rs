@@ -159,8 +159,9 @@ fn show_score(out: &mut impl Write, f: &Family) -> Result<()> {
 /// "-286.1 ± 4.2: random policy, point 62, 2 seeds × 50 episodes; famjoco 0.2.0, 2026-12-15; `famjoco calibrate …`".
 pub fn anchor_line(a: &Anchor) -> String {
     let trained = a.steps.map(|s| format!(" trained {s} env-steps per seed,")).unwrap_or_default();
+    let numerics = a.numerics.as_ref().map(|n| format!(", numerics {n}")).unwrap_or_default();
     format!(
-        "{} ± {} (95 %): {} policy,{trained} point {}, {} seed(s) × {} episodes; famjoco {}, {}; reproduce: `{}`",
+        "{} ± {} (95 %): {} policy,{trained} point {}, {} seed(s) × {} episodes; famjoco {}, {}{numerics}; reproduce: `{}`",
         a.value,
         a.ci95,
         a.policy,

@@ -19,8 +19,18 @@ use std::collections::BTreeMap;
 const W: f32 = 1.6;
 const H: f32 = 1.0;
 
-/// A colour for normalized score `s` (0 worst … 1 best, clamped), on a perceptually
-/// ordered ramp (viridis' ends and middle); grey where there is no score.
+/// How good normalized score `s` is on the family's scale, 0 (worst) … 1 (best): the
+/// score itself when higher is better, 1 − s when lower is, so the bright end of the
+/// colour ramp is always the better one.
+pub fn goodness(family: &Family, s: f64) -> f64 {
+    match family.score.direction {
+        Direction::Higher => s,
+        Direction::Lower => 1.0 - s,
+    }
+}
+
+/// A colour for goodness `g` (0 worst … 1 best, clamped; see [`goodness`]), on a
+/// perceptually ordered ramp (viridis' ends and middle); grey where there is no score.
 pub fn score_color(s: f64) -> rr::Color {
     if !s.is_finite() {
         return rr::Color::from_rgb(140, 140, 140);
@@ -165,7 +175,7 @@ pub fn log(rec: &rr::RecordingStream, family: &Family, methods: &BTreeMap<String
             for &(id, s) in scores.iter().filter(|s| members.contains(&s.0)) {
                 let c = &family.points[id].context;
                 pos.push([px(c[x]), py(c[y])]);
-                col.push(score_color(s));
+                col.push(score_color(goodness(family, s)));
                 let rest: Vec<String> =
                     (0..c.len()).filter(|&i| i != x && i != y).map(|i| format!("{} {}", family.features[i].name, c[i])).collect();
                 let rest = if rest.is_empty() { String::new() } else { format!(" ({})", rest.join(", ")) };
@@ -229,8 +239,13 @@ fn log_colour_bar(rec: &rr::RecordingStream, base: &str, higher: bool) {
     // Thick line segments: rerun draws 2-D boxes as outlines only.
     let segments: Vec<Vec<[f32; 2]>> = centres.iter().map(|c| vec![[c[0] - w / 2.0, 0.0], [c[0] + w / 2.0, 0.0]]).collect();
     let _ = rec.log_static(format!("{base}/bar"), &rr::LineStrips2D::new(segments).with_colors(colours).with_radii([h / 2.0]));
-    let raw = if higher { "" } else { "; the raw metric is lower-is-better" };
-    let labels = ["0 (low anchor)".to_string(), "0.25".into(), "0.5".into(), "0.75".into(), "1 (high anchor)".into()];
+    // Left to right: worst to best, whichever way the family's score runs.
+    let labels: Vec<String> = if higher {
+        vec!["0 (low anchor)".into(), "0.25".into(), "0.5".into(), "0.75".into(), "1 (high anchor)".into()]
+    } else {
+        vec!["1 (worst)".into(), "0.75".into(), "0.5".into(), "0.25".into(), "0 (best)".into()]
+    };
+    let raw = if higher { "higher is better" } else { "lower is better" };
     let at: Vec<[f32; 2]> = (0..5).map(|i| [i as f32 * W / 2.0, -0.1]).collect();
     let _ = rec.log_static(
         format!("{base}/labels"),
@@ -243,7 +258,7 @@ fn log_colour_bar(rec: &rr::RecordingStream, base: &str, higher: bool) {
     let _ = rec.log_static(
         format!("{base}/title"),
         &rr::Points2D::new([[W, 0.1]])
-            .with_labels([format!("normalized score, clamped to [0, 1]; grey: no score{raw}")])
+            .with_labels([format!("normalized score ({raw}): bright = better, clamped to [0, 1]; grey: no score")])
             .with_radii([0.001])
             .with_colors([rr::Color::from_rgb(170, 170, 170)])
             .with_show_labels(true),

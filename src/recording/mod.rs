@@ -59,6 +59,25 @@ pub type Series = (String, String, Vec<i64>, Vec<f64>);
 /// The timelines scalars are logged on.
 pub const TIMELINES: [&str; 2] = ["env_step", "eval_frame"];
 
+/// How normalized score `s` reads on the family's scale, for a recording's text: which
+/// way is better, and whether it is a failure (on a lower-is-better family a 1.0 is the
+/// worst there is, and nothing but these words says so).
+pub fn verdict(f: &crate::family::Family, s: f64) -> String {
+    use crate::family::Direction;
+    let sc = &f.score;
+    let (scale, beyond) = match sc.direction {
+        Direction::Higher => ("higher is better", "≤"),
+        Direction::Lower => ("lower is better", "≥"),
+    };
+    if !s.is_finite() {
+        format!("no score ({scale})")
+    } else if sc.is_failure(s) {
+        format!("**a failure** ({scale}; the family counts {beyond} {} as failing)", sc.failure)
+    } else {
+        format!("not a failure ({scale}; the family counts {beyond} {} as failing)", sc.failure)
+    }
+}
+
 /// Whether a `rerun` viewer executable is on PATH (what `--rerun spawn` starts).
 pub fn viewer_on_path() -> bool {
     crate::on_path("rerun")

@@ -168,19 +168,33 @@ impl RunView {
         let _ = super::layout::send(rec, root, "env_step");
     }
 
-    /// A Markdown table: per method, jobs, points, and the normalized score's mean over
-    /// points (uniform; the run's report has the weighted estimate and intervals).
+    /// A Markdown table: per method, jobs, points, the normalized score's mean over
+    /// points (uniform; the run's report has the weighted estimate and intervals), the
+    /// worst and best point in the family's score direction, and the failures.
     fn summary(&self, scores: &BTreeMap<String, Vec<(usize, f64)>>) -> String {
+        let sc = &self.family.score;
+        let higher = sc.direction == crate::family::Direction::Higher;
         let mut md = format!("# {} — {} finished jobs\n\n", self.family.name, self.jobs.len());
-        md += "| method | jobs | points | mean score over points | worst | best |\n|---|---|---|---|---|---|\n";
+        md += &format!("score: `{}`, normalized, **{}**\n\n", sc.metric, sc.direction.word());
+        md += "| method | jobs | points | mean score over points | worst point | best point | failures |\n|---|---|---|---|---|---|---|\n";
         for (m, pts) in scores {
             let jobs = self.jobs.values().filter(|j| &j.method == m).count();
-            let v: Vec<f64> = pts.iter().map(|p| p.1).filter(|s| s.is_finite()).collect();
-            let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
-            let (lo, hi) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &s| (a.min(s), b.max(s)));
-            md += &format!("| {m} | {jobs} | {} | {mean:.3} | {lo:.3} | {hi:.3} |\n", pts.len());
+            let v: Vec<(usize, f64)> = pts.iter().copied().filter(|p| p.1.is_finite()).collect();
+            let mean = v.iter().map(|p| p.1).sum::<f64>() / v.len().max(1) as f64;
+            // "Better" follows the score's direction: on a lower-is-better family the
+            // largest normalized score is the worst point.
+            let better = |a: &(usize, f64), b: &(usize, f64)| if higher { a.1.total_cmp(&b.1) } else { b.1.total_cmp(&a.1) };
+            let cell = |p: Option<&(usize, f64)>| p.map_or("-".to_string(), |p| format!("{:.3} (point {})", p.1, p.0));
+            let failures = v.iter().filter(|p| sc.is_failure(p.1)).count();
+            md += &format!(
+                "| {m} | {jobs} | {} | {mean:.3} | {} | {} | {failures} of {} |\n",
+                pts.len(),
+                cell(v.iter().min_by(|a, b| better(a, b))),
+                cell(v.iter().max_by(|a, b| better(a, b))),
+                v.len()
+            );
         }
-        md += "\nScores are normalized (0 = the family's low anchor, 1 = its high anchor); the mean is uniform over the points finished so far. `famjoco report` gives the importance-weighted estimate with its interval.\n";
+        md += "\nScores are normalized (the family's anchors; see `famjoco show`); the mean is uniform over the points finished so far. `famjoco report` gives the importance-weighted estimate with its interval.\n";
         md
     }
 }

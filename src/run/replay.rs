@@ -52,16 +52,7 @@ pub fn replay(results: &Path, point: &str, method: &str, seed: u64, episodes: Op
     let base = compile_base(&family)?;
     let pm = compile_point(&family, &base, &p)?;
     let mut env = pm.env(&family, eval_seed(r.settings.seed_scheme.stream(seed, p.id)))?;
-    if policy.obs_dim() != env.obs_dim() || policy.act_dim() != env.act_dim() {
-        return Err(Error::Usage(format!(
-            "{}: the policy takes {} observations and gives {} actions, the task has {} and {}",
-            l.job_policy(&key).display(),
-            policy.obs_dim(),
-            policy.act_dim(),
-            env.obs_dim(),
-            env.act_dim()
-        )));
-    }
+    policy.fits(env.obs_dim(), env.action_space()).map_err(|e| Error::Usage(format!("{}: {e}", l.job_policy(&key).display())))?;
     let mut rec = Recording::open(Mode::Save, out, &format!("{} {key} replay", family.name))?;
     rec.context(&family, &p, Some(method.as_str()), Some(seed));
     rec.episode_layout();
@@ -71,10 +62,11 @@ pub fn replay(results: &Path, point: &str, method: &str, seed: u64, episodes: Op
     rec.scalar("env_step", r.settings.steps, "eval/return", ev.mean_return);
     rec.scalar("env_step", r.settings.steps, "eval/score", ev.score);
     rec.outcome(&format!(
-        "**replay** of {key}'s saved policy, {} episodes from its evaluation seed: mean return {:.4}, score {:.4} (the job recorded {})",
+        "**replay** of {key}'s saved policy, {} episodes from its evaluation seed: mean return {:.4}, score {:.4}, {} (the job recorded {})",
         eps.len(),
         ev.mean_return,
         ev.score,
+        crate::recording::verdict(&family, ev.score),
         r.score.map_or("no score".into(), |s| format!("{s:.4}"))
     ));
     rec.finish()?;

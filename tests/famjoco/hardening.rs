@@ -320,6 +320,12 @@ fn a_family_name_is_a_safe_identifier() {
         let p = edited(d.path(), "pendulum5", &[("name = \"pendulum5\"", &format!("name = {name:?}"))]);
         fails_with(&["show", "--family-file", &p], &format!("pendulum5.toml: field `name` = {name:?}: "));
     }
+    // Non-ASCII letters are refused, and the message says ASCII (it said "letters").
+    let p = edited(d.path(), "pendulum5", &[("name = \"pendulum5\"", "name = \"pendülum\"")]);
+    fails_with(
+        &["show", "--family-file", &p],
+        "field `name` = \"pendülum\": must be 1-64 characters of ASCII letters, ASCII digits, `_`, `-` and `.`, starting with an ASCII letter or digit",
+    );
 }
 
 #[test]
@@ -687,6 +693,12 @@ fn a_damaged_record_says_how_to_recover_and_retry_failed_redoes_it() {
     std::fs::write(&rp, &bytes[..bytes.len() / 2]).unwrap();
     let hint = "delete it to have the next `famjoco run` redo that job, or rerun with --retry-failed";
     fails_with(&["aggregate", out.to_str().unwrap()], hint);
+    // `status` lists it as damaged, not as a job a rerun would start (a rerun refuses it).
+    famjoco().args(["status", out.to_str().unwrap()]).assert().success().stdout(
+        predicate::str::contains("4 done, 0 failed or unstable, 0 running, 0 pending on Slurm, 0 checkpointed (unfinished, resume from their checkpoint), 0 not started")
+            .and(predicate::str::contains("; 1 damaged record file(s), counted neither done nor to start (a run stops on them):"))
+            .and(predicate::str::contains("p0002-ppo-s0.json: not a job record")),
+    );
     famjoco()
         .args(&args)
         .assert()

@@ -2,29 +2,37 @@
 //! They go through the binary, so they also cover the run, the saved policy and the
 //! deterministic evaluation.
 //!
+//! Every bar below is set from the distribution of the test's own configuration over
+//! seeds 0–9, measured with the default reproducible numerics (which give the same
+//! numbers on every x86-64 machine: docs/src/reproducibility.md), so that a correct
+//! method fails it with probability about 10⁻³ under a normal fit: for the median of
+//! n seeds that is the per-seed quantile p with P(Binomial(n, p) ≥ ⌈n/2⌉) = 10⁻³
+//! (n = 1: p = 0.001, z = −3.09; n = 5: p = 0.048, z = −1.67; n = 9: p = 0.10,
+//! z = −1.27). A bar measured on a single machine's native kernels did not carry
+//! to another CPU (TRPO's half_cheetah median was 1 620 on one, 1 054 on the next).
+//!
 //! Pendulum (nominal: m = 1 kg, l = 1 m, g = 10): the reward is −(θ² + 0.1 θ̇² + 0.001 u²)
-//! per step over 200 steps from a uniformly random angle. Holding the pole up from the
-//! start of the episode costs only the swing itself: well-trained agents score about
-//! −150 on average (−0 from upright starts, about −400 from the bottom). A policy that
-//! does not swing up stays near the bottom, costing ≥ π²/2 ≈ 5 per step on average,
-//! about −1 000 per episode; a uniform-random policy scores about −1 300. So a mean
-//! return above −400 over 10 evaluation episodes means the pole is swung up and held in
-//! most episodes, which the swing-up metric checks too.
+//! per step over 200 steps from a uniformly random angle. A policy that does not swing
+//! up stays near the bottom, costing ≥ π²/2 ≈ 5 per step, about −1 000 per episode; a
+//! uniform-random policy scores about −1 300. One seed, 15 000 steps, 10 evaluation
+//! episodes. TD3 over seeds 0–9: returns −200, −189, −125, −194, −124, −204, −165,
+//! −178, −162, −109 (mean −165, sd 35), swing-up steps 26–45 (mean 34.5, sd 6.1).
+//! SAC: see `sac_learns_the_pendulum_swing_up`.
 //!
 //! Cart-pole (the classic discrete task, `tests/fixtures/cartpole_classic.toml`): +1 per
 //! step until the pole falls, 500 steps at most; a random policy lasts about 22 steps.
-//! A working method balances it for most of the episode: the median over 3 seeds of
-//! the mean evaluation return must reach 400 (PPO, TRPO and ARS reach 500 within the
-//! budgets below on every seed, DQN 407–500).
+//! Median over 5 seeds of the mean of 10 evaluation returns. PPO, TRPO and ARS reach
+//! 500 on all ten seeds 0–9 (bar 400); DQN after 200k steps: 324, 498, 492, 500, 500,
+//! 500, 488, 463, 500, 500 (mean 477, sd 55: bar 385).
 //!
-//! Half-cheetah (nominal, 6 action dimensions): the uniform random policy returns
-//! −286; PPO's median over 3 seeds after 100 000 steps must exceed 300. TRPO's must
-//! exceed 1 200: it reaches 1 623, 806, 1 620 (median 1 620), while a trust region 6×
-//! too small (the KL summed over the 6 dimensions) gives 5, 637, 218, one 6× too large
-//! 1 513, −288, 748, and 1 or 3 conjugate-gradient iterations 782, 1 228, 731 and
-//! 844, 1 396, 973 — mistakes the cart-pole test does not see (one CG iteration and
-//! the 6× larger bound reach 500 on its three seeds; with one action dimension the
-//! summed KL is the mean).
+//! Half-cheetah (nominal, 6 action dimensions; the uniform random policy returns −286):
+//! median over 9 seeds after 100 000 steps, 5 evaluation episodes. TRPO over seeds 0–9:
+//! 1 751, 1 037, 624, 234, 871, 1 179, 1 188, 1 859, 942, 2 109 (mean 1 180, sd 580:
+//! bar 440); PPO: 1 656, 841, 860, 1 160, 774, 442, 411, 363, 1 518, 1 555 (mean 958,
+//! sd 492: bar 330). The seed-to-seed spread is wide, so these only say "runs
+//! forward"; the trust region, the natural step and the conjugate gradient are pinned by
+//! TRPO's unit tests (a 6× too small trust region, the KL summed over the 6 dimensions,
+//! once gave 5, 637, 218 here).
 use crate::common::*;
 
 /// Train `method` on the nominal point for `seeds` seeds; the records.
@@ -63,38 +71,38 @@ fn classic_cartpole() -> String {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/cartpole_classic.toml").display().to_string()
 }
 
-fn cartpole_balance(method: &str, steps: u64) {
+fn cartpole_balance(method: &str, steps: u64, bar: f64) {
     let f = classic_cartpole();
-    let recs = train_seeds(&["--family-file", &f], method, steps, 3, 10);
+    let recs = train_seeds(&["--family-file", &f], method, steps, 5, 10);
     let (med, all) = median_return(&recs);
     eprintln!("{method}: mean returns {all:?}");
-    assert!(med >= 400.0, "{method} on the classic cart-pole: median return {med:.1} of 500 over seeds {all:?}");
+    assert!(med >= bar, "{method} on the classic cart-pole: median return {med:.1} of 500 (bar {bar}) over seeds {all:?}");
 }
 
 #[test]
 fn ppo_balances_the_cartpole() {
-    cartpole_balance("ppo", 50_000);
+    cartpole_balance("ppo", 50_000, 400.0);
 }
 
 #[test]
 fn trpo_balances_the_cartpole() {
-    cartpole_balance("trpo", 50_000);
+    cartpole_balance("trpo", 50_000, 400.0);
 }
 
 #[test]
 fn dqn_balances_the_cartpole() {
-    cartpole_balance("dqn", 200_000);
+    cartpole_balance("dqn", 200_000, 385.0);
 }
 
 #[test]
 fn ars_balances_the_cartpole() {
-    cartpole_balance("ars", 60_000);
+    cartpole_balance("ars", 60_000, 400.0);
 }
 
-/// The median over 3 seeds of `method` on the nominal half_cheetah after 100k steps
+/// The median over 9 seeds of `method` on the nominal half_cheetah after 100k steps
 /// must exceed `bar` (the uniform random policy: −286).
 fn half_cheetah_forward(method: &str, bar: f64) {
-    let recs = train_seeds(&["half_cheetah"], method, 100_000, 3, 5);
+    let recs = train_seeds(&["half_cheetah"], method, 100_000, 9, 5);
     let (med, all) = median_return(&recs);
     eprintln!("{method} half_cheetah: mean returns {all:?}");
     assert!(med > bar, "{method} on half_cheetah after 100k steps: median return {med:.1} (bar {bar}, random -286) over {all:?}");
@@ -102,12 +110,12 @@ fn half_cheetah_forward(method: &str, bar: f64) {
 
 #[test]
 fn ppo_runs_forward_on_the_six_dimensional_half_cheetah() {
-    half_cheetah_forward("ppo", 300.0);
+    half_cheetah_forward("ppo", 330.0);
 }
 
 #[test]
 fn trpo_runs_forward_on_the_six_dimensional_half_cheetah() {
-    half_cheetah_forward("trpo", 1200.0);
+    half_cheetah_forward("trpo", 440.0);
 }
 
 fn train(family: &str, method: &str, steps: u64, extra: &[&str]) -> serde_json::Value {
@@ -141,22 +149,24 @@ fn train(family: &str, method: &str, steps: u64, extra: &[&str]) -> serde_json::
     r
 }
 
-fn pendulum_swing_up(method: &str) {
+/// One seed: the mean return must exceed `return_bar` and the pole be up within
+/// `swing_bar` steps on average (both the 10⁻³ quantiles of the method's seeds 0–9).
+fn pendulum_swing_up(method: &str, return_bar: f64, swing_bar: f64) {
     let ls = format!("{method}.learning_starts=1000");
     let r = train("pendulum", method, 15_000, &["--set", &ls]);
     let ret = r["mean_return"].as_f64().unwrap();
     let swing = r["metrics"]["swing_up_steps"].as_f64().unwrap();
     eprintln!("{method}: mean return {ret:.1}, swing-up steps {swing:.1}, returns {}", r["eval_returns"]);
-    assert!(ret > -400.0, "{method} did not learn the swing-up: mean return {ret:.1}");
-    assert!(swing < 120.0, "{method}: pole up only after {swing:.1} of 200 steps on average");
+    assert!(ret > return_bar, "{method} did not learn the swing-up: mean return {ret:.1} (bar {return_bar})");
+    assert!(swing < swing_bar, "{method}: pole up only after {swing:.1} of 200 steps on average (bar {swing_bar})");
 }
 
 #[test]
 fn sac_learns_the_pendulum_swing_up() {
-    pendulum_swing_up("sac");
+    pendulum_swing_up("sac", -270.0, 55.0);
 }
 
 #[test]
 fn td3_learns_the_pendulum_swing_up() {
-    pendulum_swing_up("td3");
+    pendulum_swing_up("td3", -270.0, 55.0);
 }

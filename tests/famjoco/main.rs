@@ -12,6 +12,7 @@ mod every_point;
 mod hardening;
 mod learning;
 mod nightly;
+mod numerics;
 #[cfg(feature = "rerun")]
 mod recording;
 mod run;

@@ -437,3 +437,32 @@ fn a_resumed_job_records_its_whole_training() {
         assert_eq!(sa, sb, "{e}: the resumed job's recording differs");
     }
 }
+
+#[test]
+fn discrete_jobs_replay_to_their_recorded_score() {
+    // `replay` compared a discrete policy's logits with the task's one action number
+    // and refused every cart-pole job (PPO and DQN alike).
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("res");
+    let o = out.to_str().unwrap();
+    let cartpole = fixture("cartpole_classic.toml");
+    famjoco()
+        .args(["run", "--family-file", cartpole.to_str().unwrap(), "--points", "nominal", "--methods", "ppo,dqn", "--steps", "600"])
+        .args(["--set", "ppo.n_steps=200", "--set", "dqn.learning_starts=200", "--eval-episodes", "2", "--out", o])
+        .assert()
+        .success();
+    for m in ["ppo", "dqn"] {
+        let rec: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join(format!("records/p0000-{m}-s0.json"))).unwrap()).unwrap();
+        let file = dir.path().join(format!("{m}.rrd"));
+        famjoco().args(["replay", o, "--point", "nominal", "--method", m, "--out", file.to_str().unwrap()]).assert().success().stdout(
+            predicate::str::contains(format!(
+                "score {:.4} (recorded at the end of training: {:.4})",
+                rec["score"].as_f64().unwrap(),
+                rec["score"].as_f64().unwrap()
+            )),
+        );
+        let rrd = Rrd::read(&file);
+        assert!(!rrd.translations("world/geoms/2_pole", "eval_frame").is_empty(), "{m}: the pole is recorded: {:?}", rrd.entities());
+    }
+}

@@ -8,6 +8,7 @@
 
 use super::nets::Act;
 use super::AgentError;
+use famjoco_sim::tasks::ActionSpace;
 use nalgebra::{DMatrix, DVector};
 use std::path::Path;
 use tch::Tensor;
@@ -59,8 +60,30 @@ impl Policy {
     pub fn obs_dim(&self) -> usize {
         self.layers[0].w.ncols()
     }
-    pub fn act_dim(&self) -> usize {
+    /// The network's outputs: the action's numbers, or a discrete policy's logits (one
+    /// per choice).
+    pub fn out_dim(&self) -> usize {
         self.layers.last().unwrap().w.nrows()
+    }
+
+    /// Whether this policy acts in a task of `obs_dim` observations and `space`
+    /// actions; else what differs, in words.
+    pub fn fits(&self, obs_dim: usize, space: ActionSpace) -> Result<(), String> {
+        let (got, want) = match (self.output, space) {
+            (Output::Argmax, ActionSpace::Discrete { n }) => ((self.obs_dim(), self.out_dim()), (obs_dim, n)),
+            (Output::Argmax, ActionSpace::Continuous { .. }) => {
+                return Err("the policy chooses among discrete actions, the task's actions are continuous".into())
+            }
+            (_, ActionSpace::Discrete { .. }) => return Err("the policy's actions are continuous, the task's are discrete".into()),
+            (_, ActionSpace::Continuous { dim }) => ((self.obs_dim(), self.out_dim()), (obs_dim, dim)),
+        };
+        let what = if self.output == Output::Argmax { "choices" } else { "action numbers" };
+        match got == want {
+            true => Ok(()),
+            false => {
+                Err(format!("the policy takes {} observations and gives {} {what}, the task has {} and {}", got.0, got.1, want.0, want.1))
+            }
+        }
     }
 
     /// The raw network output for an (already normalized) input.
@@ -187,7 +210,7 @@ impl Policy {
             _ => return Err(bad("obs.mean and obs.var come together".into())),
         };
         let p = Policy { layers, hidden, output, low, high, obs_norm };
-        if p.low.len() != p.act_dim() || p.high.len() != p.act_dim() {
+        if p.low.len() != p.out_dim() || p.high.len() != p.out_dim() {
             return Err(bad("action bounds do not match the output size".into()));
         }
         Ok(p)
@@ -272,6 +295,28 @@ mod tests {
         assert_eq!(a, b);
         assert_eq!(q.obs_norm, p.obs_norm);
         assert!(Policy::load(&dir.path().join("none")).unwrap_err().to_string().contains("no such file"));
+    }
+
+    #[test]
+    fn a_discrete_policy_fits_its_task_by_its_choices_not_its_logits() {
+        // replay compared a cart-pole policy's 2 logits with the task's 1 action number.
+        let vs = nn::VarStore::new(Device::Cpu);
+        let m = Mlp::new(&vs.root(), &[4, 8, 2], Act::Tanh, false, MlpInit::TchDefault);
+        let (low, high) = index_bounds(2);
+        let d = Policy::from_export(m.export(), Act::Tanh, Output::Argmax, &low, &high);
+        assert_eq!(d.fits(4, ActionSpace::Discrete { n: 2 }), Ok(()));
+        assert_eq!(
+            d.fits(4, ActionSpace::Discrete { n: 3 }),
+            Err("the policy takes 4 observations and gives 2 choices, the task has 4 and 3".into())
+        );
+        assert!(d.fits(4, ActionSpace::Continuous { dim: 2 }).is_err());
+        let c = Policy::from_export(m.export(), Act::Tanh, Output::Clipped, &[-1.0, -1.0], &[1.0, 1.0]);
+        assert_eq!(c.fits(4, ActionSpace::Continuous { dim: 2 }), Ok(()));
+        assert_eq!(
+            c.fits(5, ActionSpace::Continuous { dim: 2 }),
+            Err("the policy takes 4 observations and gives 2 action numbers, the task has 5 and 2".into())
+        );
+        assert!(c.fits(4, ActionSpace::Discrete { n: 2 }).is_err());
     }
 
     #[test]

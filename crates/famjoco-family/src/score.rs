@@ -64,6 +64,11 @@ pub struct Anchor {
     pub famjoco: String,
     /// UTC date of the measurement.
     pub date: String,
+    /// The numeric mode of a trained policy's jobs (`reproducible`, or `native` with the
+    /// machine: see the book's reproducibility chapter); absent for the random policy,
+    /// which runs no numeric library.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub numerics: Option<String>,
 }
 
 /// Relative tolerance for comparing normalized scores (failure threshold, ties in

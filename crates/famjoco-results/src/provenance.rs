@@ -131,10 +131,15 @@ pub struct Group {
 pub fn groups(records: &[crate::JobRecord]) -> Vec<Group> {
     let mut by: BTreeMap<String, Group> = BTreeMap::new();
     for r in records {
-        let (key, machine) = match &r.provenance {
+        let (mut key, machine) = match &r.provenance {
             Some(p) => (p.numbers_key(), p.machine()),
             None => ("provenance not recorded (a record of an older famjoco)".to_string(), "unknown".to_string()),
         };
+        // Parallel reductions split by thread count: numbers are comparable only at the
+        // same number of torch threads.
+        if r.threads != 1 {
+            key += &format!("; {} torch threads", r.threads);
+        }
         let g = by.entry(key.clone()).or_insert_with(|| Group { key, records: 0, machines: Default::default() });
         g.records += 1;
         g.machines.insert(machine);

@@ -113,10 +113,11 @@ pub fn rollout(out: &mut Out, r: &RolloutCmd) -> Result<(), Error> {
         eps.push(record_episode(&mut env, &mut rec, &pm.model, None, |o, a| act(std::mem::take(&mut start), o, a)));
         let ev = summarize(&f, &eps);
         rec.outcome(&format!(
-            "**{policy} policy**, last of {} episodes: return {:.4}, score {:.4}",
+            "**{policy} policy**, last of {} episodes: return {:.4}, score {:.4}, {}",
             eps.len(),
             eps[eps.len() - 1].ret,
-            ev.score
+            ev.score,
+            crate::recording::verdict(&f, ev.score)
         ));
         rec.finish()?;
     }

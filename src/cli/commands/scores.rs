@@ -29,8 +29,19 @@ pub fn select(out: &mut Out, s: &SelectCmd) -> Result<(), Error> {
     Ok(())
 }
 
+/// Warn (on stderr) when a results directory's records come from different builds,
+/// machines or numeric modes; the provenance groups, for a report to print.
+fn warn_mixed(cmd: &str, table: &TableArgs) -> Result<Vec<crate::results::provenance::Group>, Error> {
+    let groups = table.records_provenance()?;
+    if let Some(w) = crate::results::provenance::mixed_warning(&groups) {
+        eprintln!("famjoco {cmd}: warning: {w}");
+    }
+    Ok(groups)
+}
+
 pub fn aggregate(out: &mut Out, table: &TableArgs, format: Format, reps: usize, level: f64) -> Result<(), Error> {
     let l = table.load()?;
+    warn_mixed("aggregate", table)?;
     let h = headline::headline(&l.table, &l.estimate, reps, level, table.seed)?;
     match format {
         Format::Md => write!(out, "{}", headline::markdown(&h))?,
@@ -58,6 +69,7 @@ pub fn sensitivity(out: &mut Out, s: &SensitivityCmd) -> Result<(), Error> {
 
 pub fn profile(out: &mut Out, table: &TableArgs, reps: usize, dir: Option<&Path>) -> Result<(), Error> {
     let l = table.load()?;
+    warn_mixed("profile", table)?;
     let (t, f) = (&l.table, &l.table.family);
     let pr = profiles::of_table(t, reps, table.seed)?;
     text::profiles(out, f, &pr.profiles)?;
@@ -88,10 +100,7 @@ pub fn profile(out: &mut Out, table: &TableArgs, reps: usize, dir: Option<&Path>
 pub fn report(out: &mut Out, table: &TableArgs, dir: &Path, reps: usize, sensitivity_reps: usize) -> Result<(), Error> {
     let l = table.load()?;
     // Sensitivity needs full-family scores; a selection has no ground truth.
-    let groups = table.records_provenance()?;
-    if let Some(w) = crate::results::provenance::mixed_warning(&groups) {
-        eprintln!("famjoco report: warning: {w}");
-    }
+    let groups = warn_mixed("report", table)?;
     let spec = export::report::ReportSpec {
         estimate: &l.estimate,
         reps,

@@ -55,12 +55,12 @@ pub fn evaluate(j: &Loaded, t: &Trained, recording: &mut Recording, rec: &mut Jo
     recording.scalar("env_step", steps, "eval/score_raw", ev.score_raw);
     let f = &j.family;
     recording.outcome(&format!(
-        "**final evaluation** ({} episodes): score {:.4} (`{}` = {:.4}, {}), mean return {:.1}",
+        "**final evaluation** ({} episodes): score {:.4}, {} (`{}` = {:.4}), mean return {:.1}",
         eps.len(),
         ev.score,
+        crate::recording::verdict(f, ev.score),
         f.score.metric,
         ev.score_raw,
-        f.score.direction.word(),
         ev.mean_return
     ));
     let resets = crate::evaluate::engine_resets(&eps);
