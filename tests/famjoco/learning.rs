@@ -16,8 +16,9 @@
 //! up stays near the bottom, costing ≥ π²/2 ≈ 5 per step, about −1 000 per episode; a
 //! uniform-random policy scores about −1 300. One seed, 15 000 steps, 10 evaluation
 //! episodes. TD3 over seeds 0–9: returns −200, −189, −125, −194, −124, −204, −165,
-//! −178, −162, −109 (mean −165, sd 35), swing-up steps 26–45 (mean 34.5, sd 6.1).
-//! SAC: see `sac_learns_the_pendulum_swing_up`.
+//! −178, −162, −109 (mean −165, sd 35), swing-up steps 26–45 (mean 34.5, sd 6.1):
+//! bars −270 and 55 steps. SAC: −197, −134, −117, −179, −117, −195, −165, −175, −161,
+//! −108 (mean −155, sd 33), swing-up steps 25–39 (mean 31.8, sd 4.9): bars −260, 50.
 //!
 //! Cart-pole (the classic discrete task, `tests/fixtures/cartpole_classic.toml`): +1 per
 //! step until the pole falls, 500 steps at most; a random policy lasts about 22 steps.
@@ -163,7 +164,7 @@ fn pendulum_swing_up(method: &str, return_bar: f64, swing_bar: f64) {
 
 #[test]
 fn sac_learns_the_pendulum_swing_up() {
-    pendulum_swing_up("sac", -270.0, 55.0);
+    pendulum_swing_up("sac", -260.0, 50.0);
 }
 
 #[test]

@@ -7,8 +7,9 @@
 //!   estimator has a small bias, as any successive-sampling ratio estimator does.)
 //! - M3: k-means (linfa) with k = K on the standardized features (log first where a
 //!   feature declares it), points weighted equally, seeded, with restarts; each
-//!   centroid is replaced by its nearest family member (ties: lowest id; a member
-//!   already taken goes to the next nearest); weight = the summed p of the cluster.
+//!   centroid is replaced by its nearest family member (ties: uniformly at random
+//!   among the tied members, from the selection's seed; a member already taken goes
+//!   to the next nearest); weight = the summed p of the cluster.
 //!
 //! With K ≥ |U| every method returns the whole family with weights p, so the
 //! estimate is E_R exactly.
@@ -170,7 +171,7 @@ pub struct Clustering {
 }
 
 /// Relative tolerance for comparing squared distances (methodology §3): equidistant members
-/// tie, and the lowest id wins.
+/// tie, and a tie is broken at random (see [`Clustering::weights`]).
 pub const TIE_TOLERANCE: f64 = 1e-9;
 
 /// Is `a` smaller than `b` beyond the relative tolerance?
@@ -214,12 +215,17 @@ impl Clustering {
 
     /// The selection for importance `p` (methodology §3): each cluster weighs the summed p of
     /// its members and is represented by the point nearest its centroid among those
-    /// with p > 0 (ties within [`TIE_TOLERANCE`]: lowest id; a point already taken by
-    /// another cluster: the next nearest). A cluster of zero weight gets no
-    /// representative and trains nothing: K shrinks by one (the other clusters' weights
-    /// already sum to 1, so nothing is redistributed). Clusters are served in the order
-    /// of their lowest member id, so the result does not depend on the solver's labels.
-    pub fn weights(&self, z: &[Vec<f64>], p: &[f64]) -> Vec<Chosen> {
+    /// with p > 0 and not taken by another cluster. Members within [`TIE_TOLERANCE`] of
+    /// the nearest tie, and the tie is broken uniformly at random by a generator
+    /// derived from `seed`. Why not the lowest id: on symmetric grids the exact
+    /// centroids are often equidistant from 2–8 members, and the lowest id is always
+    /// the lowest value of the first features — a systematic choice that biased M3
+    /// (+0.048 on a three-feature grid at K = 10, worse than M1). A cluster of zero
+    /// weight gets no representative and trains nothing: K shrinks by one. Clusters are
+    /// served in the order of their lowest member id and tied members are drawn from in
+    /// id order, so the result depends on the seed, not on the solver's labels or the
+    /// points' order in memory.
+    pub fn weights(&self, z: &[Vec<f64>], p: &[f64], seed: u64) -> Vec<Chosen> {
         let k = self.centroids.len();
         let mut w = vec![0.0; k];
         let mut first = vec![usize::MAX; k];
@@ -229,17 +235,16 @@ impl Clustering {
         }
         let mut order: Vec<usize> = (0..k).filter(|&c| w[c] > 0.0).collect();
         order.sort_by_key(|&c| first[c]);
+        let mut rng = StdRng::seed_from_u64(seed ^ TIE_STREAM);
         let mut taken = vec![false; z.len()];
         let mut out = Vec::with_capacity(order.len());
         for c in order {
-            let mut best: Option<(f64, usize)> = None;
-            for i in (0..z.len()).filter(|&i| p[i] > 0.0 && !taken[i]) {
-                let d2 = sq_dist(&z[i], &self.centroids[c]);
-                if best.is_none_or(|(b, _)| clearly_less(d2, b)) {
-                    best = Some((d2, i));
-                }
-            }
-            let (_, id) = best.expect("no more clusters of positive weight than points of positive importance");
+            let free = |i: &usize| p[*i] > 0.0 && !taken[*i];
+            let d2: Vec<(usize, f64)> = (0..z.len()).filter(free).map(|i| (i, sq_dist(&z[i], &self.centroids[c]))).collect();
+            let nearest = d2.iter().map(|&(_, d)| d).fold(f64::INFINITY, f64::min);
+            assert!(nearest.is_finite(), "no more clusters of positive weight than points of positive importance");
+            let tied: Vec<usize> = d2.iter().filter(|&&(_, d)| !clearly_less(nearest, d)).map(|&(i, _)| i).collect();
+            let id = tied[if tied.len() > 1 { rng.gen_range(0..tied.len()) } else { 0 }];
             taken[id] = true;
             out.push(Chosen { id, weight: w[c], draws: 1 });
         }
@@ -247,6 +252,10 @@ impl Clustering {
         out
     }
 }
+
+/// Mixed into a selection's seed for M3's tie-breaking, so that its stream is not
+/// k-means++'s.
+const TIE_STREAM: u64 = 0x7469_655f_6272_6b21;
 
 /// k-means++ seeding (D² sampling), O(n·k·d) with running minimum distances.
 fn kmeans_pp(z: &[Vec<f64>], k: usize, rng: &mut StdRng) -> Array2<f64> {
@@ -315,7 +324,7 @@ pub fn m3(z: &[Vec<f64>], p: &[f64], k: usize, seed: u64, restarts: usize) -> Ve
     if k >= p.len() {
         return whole(p);
     }
-    cluster(z, k, seed, restarts).weights(z, p)
+    cluster(z, k, seed, restarts).weights(z, p, seed)
 }
 
 /// Run one selection method with K points.
@@ -525,11 +534,11 @@ mod tests {
                     assert_eq!(cl.labels[i] == cl.labels[j], truth[i] == truth[j]);
                 }
             }
-            let mut w: Vec<f64> = cl.weights(&z, &p).iter().map(|c| c.weight * 15.0).collect();
+            let mut w: Vec<f64> = cl.weights(&z, &p, seed).iter().map(|c| c.weight * 15.0).collect();
             w.sort_by(f64::total_cmp);
             assert!(w.iter().zip([4.0, 5.0, 6.0]).all(|(a, b)| (a - b).abs() < 1e-9), "{w:?}");
             // Each representative is a member of its own blob.
-            let sel = cl.weights(&z, &p);
+            let sel = cl.weights(&z, &p, seed);
             let mut blobs: Vec<usize> = sel.iter().map(|c| truth[c.id]).collect();
             blobs.sort_unstable();
             assert_eq!(blobs, vec![0, 1, 2]);
@@ -540,7 +549,7 @@ mod tests {
     fn m3_representatives_are_distinct_members() {
         let z: Vec<Vec<f64>> = (0..30).map(|i| vec![(i / 3) as f64, 0.0]).collect(); // triplicated values
         let cl = cluster(&z, 12, 1, 3);
-        let mut reps: Vec<usize> = cl.weights(&z, &uniform(30)).iter().map(|c| c.id).collect();
+        let mut reps: Vec<usize> = cl.weights(&z, &uniform(30), 1).iter().map(|c| c.id).collect();
         let n = reps.len();
         reps.sort_unstable();
         reps.dedup();
@@ -554,29 +563,73 @@ mod tests {
     }
 
     #[test]
-    fn m3_ties_go_to_the_lowest_id_whatever_the_seed() {
+    fn m3_ties_are_broken_at_random_by_the_seed_and_reproducibly() {
         // Four pairs on a line, each pair symmetric about its mean: both members of a
-        // pair are equidistant from the exact centroid, so the rule picks the lower id.
+        // pair are equidistant from the exact centroid, so each pair's representative
+        // is a coin flip of the seed.
         let xs = [0.0, 1.0, 10.0, 11.0, 20.0, 21.0, 30.0, 31.0];
         let z: Vec<Vec<f64>> = xs.iter().map(|&x| vec![x / 10.0, 0.0]).collect();
         let p = uniform(8);
-        for seed in 0..12 {
+        let mut upper = [0usize; 4];
+        let seeds = 400;
+        for seed in 0..seeds {
             let sel = m3(&z, &p, 4, seed, 3);
-            assert_eq!(sel.iter().map(|c| c.id).collect::<Vec<_>>(), vec![0, 2, 4, 6], "seed {seed}");
-            assert!(sel.iter().all(|c| (c.weight - 0.25).abs() < 1e-12));
+            assert_eq!(sel, m3(&z, &p, 4, seed, 3), "a seed reproduces its selection");
+            assert_eq!(sel.len(), 4);
+            for (pair, c) in sel.iter().enumerate() {
+                assert!(c.id / 2 == pair && (c.weight - 0.25).abs() < 1e-12, "seed {seed}: {sel:?}");
+                upper[pair] += c.id % 2;
+            }
+        }
+        // Each pair's upper member wins with probability 1/2: within 4 standard errors.
+        for (pair, &u) in upper.iter().enumerate() {
+            let frac = u as f64 / seeds as f64;
+            assert!((frac - 0.5).abs() < 4.0 * (0.25 / seeds as f64).sqrt(), "pair {pair}: upper member chosen {frac}");
         }
     }
 
     #[test]
+    fn m3_is_unbiased_on_a_symmetric_grid_where_lowest_id_ties_are_not() {
+        // A 4 × 4 × 4 grid, K = 8: k-means splits it into octants whose exact centroids
+        // are equidistant from the 8 members around them. The score rises with every
+        // feature, so picking the lowest id (the lowest corner) underestimates.
+        let grid: Vec<Vec<f64>> = (0..64).map(|i| vec![(i / 16) as f64, ((i / 4) % 4) as f64, (i % 4) as f64]).collect();
+        let s: Vec<f64> = grid.iter().map(|r| r[0] + 0.5 * r[1] + 0.25 * r[2] + 0.1 * r[0] * r[1]).collect();
+        let p = uniform(64);
+        let truth: f64 = s.iter().sum::<f64>() / 64.0;
+        let reps = 200;
+        let est: Vec<f64> = (0..reps).map(|seed| estimate(&m3(&grid, &p, 8, seed, 3), &s)).collect();
+        let mean = est.iter().sum::<f64>() / reps as f64;
+        let var = est.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / (reps - 1) as f64;
+        let se = (var / reps as f64).sqrt();
+        assert!((mean - truth).abs() < 3.0 * se + 1e-9, "mean {mean} truth {truth} se {se}");
+        // The lowest-id rule (first of the tied members) is biased far beyond that.
+        let low: f64 = {
+            let cl = cluster(&grid, 8, 0, 3);
+            let mut sum = 0.0;
+            for c in 0..8 {
+                let members: Vec<usize> = (0..64).filter(|&i| cl.labels[i] == c).collect();
+                let d = |i: usize| sq_dist(&grid[i], &cl.centroids[c]);
+                let near = members.iter().map(|&i| d(i)).fold(f64::INFINITY, f64::min);
+                let lowest = *members.iter().find(|&&i| !clearly_less(near, d(i))).unwrap();
+                sum += s[lowest] * members.len() as f64 / 64.0;
+            }
+            sum
+        };
+        assert!(truth - low > 10.0 * se, "lowest-id estimate {low} vs truth {truth} (se {se})");
+    }
+
+    #[test]
     fn m3_never_spends_budget_on_zero_importance_points() {
-        // Pair (0, 1): the lower id has p = 0, so 1 represents. Pair (6, 7) weighs
-        // nothing: it gets no representative and K shrinks to 3.
+        // Pair (0, 1): 0 has p = 0, so 1 represents, whatever the tie's draw. Pair (6, 7)
+        // weighs nothing: it gets no representative and K shrinks to 3.
         let xs = [0.0, 1.0, 10.0, 11.0, 20.0, 21.0, 30.0, 31.0];
         let z: Vec<Vec<f64>> = xs.iter().map(|&x| vec![x / 10.0]).collect();
         let p = [0.0, 0.2, 0.2, 0.2, 0.2, 0.2, 0.0, 0.0];
         for seed in 0..6 {
             let sel = m3(&z, &p, 4, seed, 3);
-            assert_eq!(sel.iter().map(|c| c.id).collect::<Vec<_>>(), vec![1, 2, 4], "seed {seed}");
+            let ids: Vec<usize> = sel.iter().map(|c| c.id).collect();
+            assert!(ids.len() == 3 && ids[0] == 1 && ids[1] / 2 == 1 && ids[2] / 2 == 2, "seed {seed}: {ids:?}");
             let w: Vec<f64> = sel.iter().map(|c| c.weight).collect();
             assert!((w[0] - 0.2).abs() < 1e-12 && (w[1] - 0.4).abs() < 1e-12 && (w[2] - 0.4).abs() < 1e-12, "{w:?}");
         }

@@ -139,7 +139,7 @@ pub fn analyse(methods: &[String], means: &[Vec<f64>], p: &[f64], z: &[Vec<f64>]
                 let sels: [Vec<Chosen>; NS] = [
                     m1(pw, k, &mut StdRng::seed_from_u64(s ^ 1 ^ ((wi as u64) << 8))),
                     m2(pw, k, &mut StdRng::seed_from_u64(s ^ 2 ^ ((wi as u64) << 8))),
-                    clustering.weights(z, pw),
+                    clustering.weights(z, pw, s),
                     m2u(pw, k, &mut StdRng::seed_from_u64(s ^ 2 ^ ((wi as u64) << 8))),
                 ];
                 for (si, sel) in sels.iter().enumerate() {
