@@ -8,7 +8,8 @@
 //! PPO over rollouts and updates; each figure is the best of FAMJOCO_BENCH_REPS
 //! (default 3) runs, the modes alternating so that a noisy neighbour hits each alike.
 //! It prints env-steps/s per mode and the ratio pinned / native (target ≥ 0.95: the
-//! default must not make training noticeably slower), and whether the pinned runs gave
+//! default must not make training noticeably slower; measured: SAC 0.874, PPO 0.938, see
+//! docs/src/measurements.md), and whether the pinned runs gave
 //! the same policy digest every time (they must).
 //!
 //! Sizes: FAMJOCO_BENCH_SAC_STEPS (SAC env-steps after 256 random ones, default 2000),

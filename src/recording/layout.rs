@@ -12,7 +12,7 @@ use rr::blueprint::components::{ContainerKind, Corner2D, IncludedContent, PlaySt
 use rr::external::re_log_types::BlueprintActivationCommand;
 use rr::external::re_sdk_types::blueprint::archetypes as bp;
 use rr::external::re_sdk_types::blueprint::components::TimeRange;
-use rr::external::re_sdk_types::datatypes::{TimeRange as Range, TimeRangeBoundary, Uuid};
+use rr::external::re_sdk_types::datatypes::{TimeInt, TimeRange as Range, TimeRangeBoundary, Uuid};
 use rr::{AsComponents, SerializedComponentBatch};
 
 /// One node of a layout: a view or a container of nodes.
@@ -58,6 +58,15 @@ pub fn series(name: &str, origin: &str) -> View {
 }
 
 /// A 3D view; with `track`, its camera follows that entity.
+/// Curves over the training timeline from 0 to `end` (fixed, so a last sample at the
+/// budget is not drawn on the plot's edge).
+pub fn series_upto(name: &str, origin: &str, end: u64) -> View {
+    let range = Range { start: TimeRangeBoundary::Absolute(TimeInt(0)), end: TimeRangeBoundary::Absolute(TimeInt(end as i64)) };
+    View::new("TimeSeries", name, origin)
+        .property("TimeAxis", &bp::TimeAxis::new().with_view_range(TimeRange(range)))
+        .property("PlotLegend", &bp::PlotLegend::new().with_corner(Corner2D::LeftBottom))
+}
+
 pub fn space3d(name: &str, origin: &str, track: Option<&str>) -> View {
     let v = View::new("3D", name, origin);
     match track {

@@ -6,7 +6,7 @@
 
 pub use re_sdk::{blueprint, RecordingStream, RecordingStreamBuilder, RecordingStreamResult};
 pub use re_sdk_types::archetypes::*;
-pub use re_sdk_types::components::Color;
+pub use re_sdk_types::components::{Color, MarkerShape};
 pub use re_sdk_types::datatypes::Quaternion;
 pub use re_sdk_types::{AsComponents, SerializedComponentBatch};
 

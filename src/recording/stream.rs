@@ -32,6 +32,8 @@ pub struct Recording {
 #[derive(Default)]
 struct Pending {
     scalars: BTreeMap<Series, (Vec<i64>, Vec<f64>)>,
+    /// Every scalar entity logged so far (sent or not): the layout plots each.
+    seen: std::collections::BTreeSet<String>,
     poses: BTreeMap<Series, Poses>,
     sent: Option<Instant>,
 }
@@ -136,6 +138,9 @@ impl Recording {
             return;
         }
         let mut p = self.pending.lock().unwrap_or_else(|e| e.into_inner());
+        if !p.seen.contains(key) {
+            p.seen.insert(key.to_string());
+        }
         let s = p.scalars.entry((key.to_string(), timeline)).or_default();
         s.0.push(t as i64);
         s.1.push(v);
@@ -182,6 +187,7 @@ impl Recording {
         let mut p = self.pending.lock().unwrap_or_else(|e| e.into_inner());
         for (k, tl, t, v) in series {
             let Some(tl) = super::TIMELINES.iter().find(|x| **x == tl) else { continue };
+            p.seen.insert(k.clone());
             let s = p.scalars.entry((k, tl)).or_default();
             s.0.extend(t);
             s.1.extend(v);
@@ -204,29 +210,58 @@ impl Recording {
         let _ = rec.log_static("info/result", &rr::TextDocument::from_markdown(markdown));
     }
 
-    /// The layout a job's recording opens on (see [`layout`]): the return curves
-    /// (training episodes and the final evaluation), the losses, the algorithm's other
-    /// statistics (training speed stays in the streams: its scale would flatten them);
-    /// the context and the final score, the evaluation episode in 3D with the camera
-    /// following the body, and its rewards (on the `eval_frame` timeline). Every plot
-    /// spans its whole timeline; the time panel sits at the end of `env_step`.
-    pub fn job_layout(&self) {
-        use super::layout::{horizontal, series, space3d, text, vertical};
+    /// The layout a job's recording opens on (see [`layout`]), from what it has logged.
+    /// Two tabs, one per timeline, so no view of the default tab lacks its timeline:
+    /// "training" (`env_step`, the default): the return curves with the final
+    /// evaluation as a marker, one plot per loss and one per statistic (each its own
+    /// y scale: an entropy of 8 and a KL of 0.01 cannot share one), the context and
+    /// the final score; "final evaluation" (`eval_frame`): the episode in 3D with the
+    /// camera following the body, its reward per frame, the context. The training
+    /// plots span [0, 1.03 · steps] so the final marker is not cut at the edge. A
+    /// file gets its layout once, at the end (`done`); a live viewer at the start too.
+    pub fn job_layout(&self, steps: u64, done: bool) {
+        use super::layout::{horizontal, series_upto, tabs, text, vertical};
         let Some(rec) = &self.rec else { return };
-        let curves = vertical(vec![
-            series("returns: training episodes, final evaluation", "/").contents(["/train/episode_return", "/eval/return"]).node(),
-            series("losses", "/train/loss").node(),
-            series("statistics", "/train")
-                .contents(["/train/**", "- /train/loss/**", "- /train/episode_return", "- /train/steps_per_second"])
-                .node(),
-        ]);
-        let point = vertical(vec![
-            horizontal(vec![text("context", "/info/summary").node(), text("final score", "/info/result").node()]),
-            space3d("final evaluation episode (timeline eval_frame plays it)", "/world", Some(&format!("/{FOLLOW}"))).node(),
-            series("evaluation reward per frame (timeline eval_frame)", "/eval/reward").node(),
+        if !done && self.live.is_none() {
+            return;
+        }
+        let seen = self.pending.lock().unwrap_or_else(|e| e.into_inner()).seen.clone();
+        let end = steps + steps.div_ceil(33);
+        let _ = rec.log_static(
+            "eval/return",
+            &rr::SeriesPoints::new().with_markers([rr::MarkerShape::Circle]).with_marker_sizes([6.0]).with_names(["final evaluation"]),
+        );
+        let _ = rec.log_static("train/episode_return", &rr::SeriesLines::new().with_names(["training episodes"]));
+        let plot = |key: &String| series_upto(&format!("{} (env_step)", key.trim_start_matches("train/")), &format!("/{key}"), end).node();
+        let losses: Vec<_> = seen.iter().filter(|k| k.starts_with("train/loss/")).map(plot).collect();
+        let stats: Vec<_> = seen
+            .iter()
+            .filter(|k| k.starts_with("train/") && !k.starts_with("train/loss/") && *k != "train/episode_return")
+            .map(plot)
+            .collect();
+        let mut curves = vec![series_upto("returns: training episodes, final evaluation (env_step)", "/", end)
+            .contents(["/train/episode_return", "/eval/return"])
+            .node()];
+        if losses.is_empty() && stats.is_empty() {
+            let note = "No losses or statistics: the algorithm made no update in this job (off-policy methods start after `learning_starts` env-steps).";
+            let _ = rec.log_static("info/updates", &rr::TextDocument::from_markdown(note));
+            curves.push(text("updates", "/info/updates").node());
+        }
+        curves.extend([losses, stats].into_iter().filter(|g| !g.is_empty()).map(|g| grid_of(g).named("plots")));
+        let n = curves.len();
+        let curves = vertical(curves).shares(&[[2.0].as_slice(), &vec![1.5; n - 1]].concat());
+        let side = vertical(vec![text("context", "/info/summary").node(), text("final score", "/info/result").node()]).shares(&[2.0, 1.0]);
+        let training = horizontal(vec![curves, side]).shares(&[3.0, 1.0]).named("training (timeline env_step)");
+        let evaluation = horizontal(vec![
+            super::layout::space3d("final evaluation episode (eval_frame)", "/world", Some(&format!("/{FOLLOW}"))).node(),
+            vertical(vec![
+                super::layout::series("reward per frame (eval_frame)", "/eval/reward").node(),
+                text("context", "/info/summary").node(),
+            ]),
         ])
-        .shares(&[1.0, 2.0, 1.0]);
-        let _ = super::layout::send(rec, horizontal(vec![curves, point]), "env_step");
+        .shares(&[2.0, 1.0])
+        .named("final evaluation (timeline eval_frame)");
+        let _ = super::layout::send(rec, tabs(vec![training, evaluation]), "env_step");
     }
 
     /// The family view of `methods` (name, per-point normalized scores) at features
@@ -366,6 +401,12 @@ impl Recording {
     }
 }
 
+/// Plots in a grid of at most three columns.
+fn grid_of(views: Vec<super::layout::Node>) -> super::layout::Node {
+    let cols = views.len().clamp(1, 3) as u32;
+    super::layout::grid(views, cols)
+}
+
 /// A MuJoCo rotation matrix (row-major `xmat`) as a quaternion [x, y, z, w].
 pub fn quaternion(xmat: &[f64]) -> [f32; 4] {
     let m = Matrix3::from_row_slice(xmat);
@@ -415,7 +456,6 @@ mod tests {
         let path = dir.path().join("recording.rrd");
         let mut rec = Recording::open(Mode::Save, &path, "size").unwrap();
         rec.context(&family, &family.points[0], Some("sac"), Some(0));
-        rec.job_layout();
         let mut scalars = 0u64;
         for step in (1000..=1_000_000u64).step_by(1000) {
             rec.scalar("env_step", step, "train/episode_return", step as f64 * 1e-3);
@@ -435,6 +475,7 @@ mod tests {
             rec.scalar("env_step", 1_000_000, k, ep.ret);
         }
         rec.outcome("final evaluation");
+        rec.job_layout(1_000_000, true);
         rec.finish().unwrap();
         let bytes = std::fs::metadata(&path).unwrap().len();
         eprintln!("1M-step SAC half_cheetah recording: {bytes} B ({scalars} scalars, 1 001 frames × {} geoms)", pm.model.ngeom());

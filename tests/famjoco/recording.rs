@@ -42,6 +42,27 @@ impl Rrd {
         }
         names
     }
+    /// The blueprint's views as (display name, space origin).
+    fn view_origins(&self) -> Vec<(String, String)> {
+        let strings = |c: &Chunk, field: &str| -> Vec<String> {
+            let Some(desc) = c.component_descriptors().find(|d| d.component.as_str().ends_with(field)) else { return Vec::new() };
+            c.iter_slices::<String>(desc.component).flat_map(|s| s.iter().map(|x| x.to_string()).collect::<Vec<_>>()).collect()
+        };
+        let views = self.1.iter().filter(|c| c.entity_path().to_string().trim_start_matches('/').starts_with("view/"));
+        views.filter_map(|c| Some((strings(c, "display_name").pop()?, strings(c, "space_origin").pop()?))).collect()
+    }
+    /// The names of the blueprint's containers (tab titles).
+    fn containers(&self) -> BTreeSet<String> {
+        let mut names = BTreeSet::new();
+        for c in self.1.iter().filter(|c| c.entity_path().to_string().trim_start_matches('/').starts_with("container/")) {
+            if let Some(desc) = c.component_descriptors().find(|d| d.component.as_str().ends_with("display_name")) {
+                for s in c.iter_slices::<String>(desc.component) {
+                    names.extend(s.iter().map(|x| x.to_string()));
+                }
+            }
+        }
+        names
+    }
     /// The blueprint's view properties of archetype `name` (`EyeControls3D`, `TimeAxis`):
     /// per property entity, its string components `field` (e.g. `tracking_entity`).
     fn view_property(&self, name: &str, field: &str) -> Vec<Vec<String>> {
@@ -203,22 +224,7 @@ fn a_job_recording_holds_curves_context_and_the_moving_model() {
         let ours: Vec<_> = c.timelines().keys().filter(|t| t.as_str() != "log_time" && t.as_str() != "log_tick").collect();
         assert!(ours.len() <= 1, "a pose sample on several timelines: {ours:?}");
     }
-    // The layout it opens on: the curves, the context with the score, the 3D rollout.
-    let views = rrd.views();
-    for v in [
-        "returns: training episodes, final evaluation",
-        "losses",
-        "statistics",
-        "context",
-        "final score",
-        "final evaluation episode (timeline eval_frame plays it)",
-    ] {
-        assert!(views.contains(v), "view `{v}` missing from the blueprint's {views:?}");
-    }
-    // The 3D view's camera tracks the followed body; every plot spans its timeline.
-    assert_eq!(rrd.view_property("EyeControls3D", "tracking_entity"), vec![vec!["/world/follow".to_string()]]);
-    let axes = rrd.1.iter().filter(|c| c.entity_path().to_string().ends_with("/TimeAxis")).count();
-    assert_eq!(axes, 4, "one whole-range time axis per plot");
+    layout_has_a_tab_per_timeline_and_no_empty_plot(&rrd);
     // The followed body is the pendulum's pole, whose frame is the pivot: it stays put.
     let follow = rrd.translations("world/follow", "eval_frame");
     assert_eq!(follow.len(), 201);
@@ -244,6 +250,42 @@ fn a_job_recording_holds_curves_context_and_the_moving_model() {
     }
     run_view_overlays_the_job(&out, &rrd, &r);
     frames_are_where_the_saved_policy_puts_the_pole(&out, &rrd, &f);
+}
+
+/// The layout a job opens on: a tab per timeline, each plot's title naming its timeline,
+/// and every plot's entity holding data on that timeline (no empty, badged view).
+fn layout_has_a_tab_per_timeline_and_no_empty_plot(rrd: &Rrd) {
+    let tabs = rrd.containers();
+    assert!(tabs.contains("training (timeline env_step)") && tabs.contains("final evaluation (timeline eval_frame)"), "{tabs:?}");
+    let views = rrd.views();
+    for v in [
+        "returns: training episodes, final evaluation (env_step)",
+        "loss/policy (env_step)",
+        "loss/value (env_step)",
+        "approx_kl (env_step)",
+        "steps_per_second (env_step)",
+        "context",
+        "final score",
+        "final evaluation episode (eval_frame)",
+        "reward per frame (eval_frame)",
+    ] {
+        assert!(views.contains(v), "view `{v}` missing from the blueprint's {views:?}");
+    }
+    let mut plots = 0;
+    for (name, origin) in rrd.view_origins() {
+        let Some(tl) = ["env_step", "eval_frame"].into_iter().find(|t| name.ends_with(&format!("({t})"))) else { continue };
+        plots += 1;
+        let entity = origin.trim_start_matches('/');
+        if !entity.is_empty() && entity != "world" {
+            assert!(!rrd.scalars(entity, tl).is_empty(), "view `{name}` plots `{origin}`, which has no data on {tl}");
+        }
+    }
+    // The final evaluation is drawn as a marker, not a one-sample line.
+    assert!(rrd.of("eval/return").any(|c| c.component_descriptors().any(|d| d.component.as_str().ends_with("markers"))));
+    // The 3D view's camera tracks the followed body; every plot has its time axis.
+    assert_eq!(rrd.view_property("EyeControls3D", "tracking_entity"), vec![vec!["/world/follow".to_string()]]);
+    let axes = rrd.1.iter().filter(|c| c.entity_path().to_string().ends_with("/TimeAxis")).count();
+    assert_eq!(axes, plots - 1, "one time axis per plot (the 3D view has none)");
 }
 
 /// The run's recording overlays the job's curves under method / point / seed, and has

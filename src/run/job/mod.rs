@@ -96,7 +96,7 @@ fn train_and_record(j: &Loaded, stop: Arc<AtomicBool>) -> Result<(), Error> {
     let resume = observer::load_checkpoint(&ckpt_path, &j.layout.job_stale_checkpoint(&key), spec)?;
     let mut recording = Recording::open(spec.rerun, &j.layout.job_recording(&key), &format!("{} {key}", j.family.name))?;
     recording.context(&j.family, &j.point, Some(spec.method.as_str()), Some(spec.seed));
-    recording.job_layout();
+    recording.job_layout(spec.settings.steps, false);
     if let Some(w) = crate::numerics::warning(&crate::numerics::record(spec.numerics)) {
         eprintln!("famjoco job {key}: warning: {w}");
     }
@@ -150,6 +150,7 @@ fn train_and_record(j: &Loaded, stop: Arc<AtomicBool>) -> Result<(), Error> {
 
 /// The recording, the record (the job's last act), and the checkpoint's removal.
 fn finish(j: &Loaded, recording: Recording, mut rec: JobRecord, wall: f64, ckpt_path: &Path) -> Result<(), Error> {
+    recording.job_layout(j.spec.settings.steps, true);
     if let Some(p) = recording.finish()? {
         rec.recording = Some(j.layout.relative(&p));
     }
