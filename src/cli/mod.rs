@@ -156,12 +156,13 @@ enum Cmd {
     FamilyView {
         /// A `famjoco run` results directory.
         results: PathBuf,
-        /// Feature on the horizontal axis.
+        /// Feature on the horizontal axis (default: of the two features that vary most
+        /// among the results' points, the earlier).
         #[arg(long)]
-        x: String,
-        /// Feature on the vertical axis.
+        x: Option<String>,
+        /// Feature on the vertical axis (default: the other of those two).
         #[arg(long)]
-        y: String,
+        y: Option<String>,
         #[arg(long, value_name = "FILE.rrd")]
         out: PathBuf,
     },
@@ -457,7 +458,7 @@ pub fn run() -> Result<(), Error> {
         Cmd::Replay { results, point, method, seed, episodes, out: file } => {
             commands::replay(out, &results, &point, &method, seed, episodes, &file)
         }
-        Cmd::FamilyView { results, x, y, out: file } => commands::family_view(out, &results, &x, &y, &file),
+        Cmd::FamilyView { results, x, y, out: file } => commands::family_view(out, &results, x.as_deref(), y.as_deref(), &file),
         Cmd::Nightly(n) => commands::nightly(out, &n),
         Cmd::Status { results, wait, poll } => commands::status(out, &results, wait, poll),
         Cmd::NightlyReport { history, out: dir, baseline_nights } => commands::nightly_report(out, &history, &dir, baseline_nights),

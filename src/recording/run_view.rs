@@ -2,7 +2,7 @@
 //! jobs. It holds every finished job's curves (read back from the job's own recording)
 //! under `returns|losses|statistics/<method>/p<point>/s<seed>/<series>`, each point's final normalized score per method
 //! (`scores/<method>` on the `point` timeline: x = point id), a summary table, and the
-//! family view at the family's first two features. It is rewritten, atomically, as jobs
+//! family view at the two features that vary most among its points. It is rewritten, atomically, as jobs
 //! finish (at most every [`REWRITE_EVERY`], and once when the run ends).
 
 use super::rr;
@@ -146,8 +146,8 @@ impl RunView {
             );
         }
         let _ = rec.log_static("info/summary", &rr::TextDocument::from_markdown(self.summary(&scores)));
-        let x = 0;
-        let y = if self.family.features.len() > 1 { 1 } else { 0 };
+        let shown: Vec<usize> = scores.values().flatten().map(|p| p.0).collect();
+        let (x, y) = crate::family::plotting::varying_pair(&self.family, &shown);
         let family = super::family_view::log(rec, &self.family, &scores, x, y);
         let per = |group: &str, title: &str| {
             grid(methods.iter().map(|m| series(&format!("{m}: {title}"), &format!("/{group}/{m}")).node()).collect(), 2)

@@ -9,8 +9,9 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Per method, the mean normalized score of each point over its `ok` seeds (the score
-/// table's own per-point means), drawn over features `x` and `y` into `out`.
-pub fn family_view(results: &Path, x: &str, y: &str, out: &Path) -> Result<BTreeMap<String, Vec<(usize, f64)>>, Error> {
+/// table's own per-point means), drawn over features `x` and `y` (by default the two
+/// that vary most among the points) into `out`.
+pub fn family_view(results: &Path, x: Option<&str>, y: Option<&str>, out: &Path) -> Result<BTreeMap<String, Vec<(usize, f64)>>, Error> {
     let l = Layout::new(results);
     let family = crate::results::dir::recorded_family(&l)?;
     let feat = |name: &str| {
@@ -22,7 +23,6 @@ pub fn family_view(results: &Path, x: &str, y: &str, out: &Path) -> Result<BTree
             ))
         })
     };
-    let (xi, yi) = (feat(x)?, feat(y)?);
     let table = ScoreTable::from_results(family.clone(), results).map_err(|e| match e {
         crate::aggregate::TableError::Bad { msg, .. } if msg.starts_with("no finished") => {
             Error::Usage(format!("{}: no finished (status ok) records", results.display()))
@@ -35,6 +35,10 @@ pub fn family_view(results: &Path, x: &str, y: &str, out: &Path) -> Result<BTree
         .enumerate()
         .map(|(m, name)| (name.clone(), table.point_means(m).into_iter().enumerate().filter_map(|(p, s)| s.map(|s| (p, s))).collect()))
         .collect();
+    let shown: Vec<usize> = by_method.values().flatten().map(|p| p.0).collect();
+    let (vx, vy) = crate::family::plotting::varying_pair(&family, &shown);
+    let xi = x.map(feat).transpose()?.unwrap_or(vx);
+    let yi = y.map(feat).transpose()?.unwrap_or(if xi == vx { vy } else { vx });
     let rec = Recording::open(Mode::Save, out, &format!("{} family view", family.name))?;
     rec.family_views(&family, &by_method, xi, yi);
     rec.finish()?;

@@ -15,6 +15,7 @@
 
 pub mod formula;
 pub mod mjcf;
+pub mod plotting;
 mod points;
 mod schema;
 mod score;

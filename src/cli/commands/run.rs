@@ -88,7 +88,7 @@ pub fn replay(
     Ok(())
 }
 
-pub fn family_view(out: &mut Out, results: &Path, x: &str, y: &str, file: &Path) -> Result<(), Error> {
+pub fn family_view(out: &mut Out, results: &Path, x: Option<&str>, y: Option<&str>, file: &Path) -> Result<(), Error> {
     let by = crate::run::family_view::family_view(results, x, y, file)?;
     for (m, pts) in &by {
         writeln!(out, "{m}: {} points", pts.len())?;
