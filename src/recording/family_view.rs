@@ -199,6 +199,49 @@ pub fn log(rec: &rr::RecordingStream, family: &Family, methods: &BTreeMap<String
     .shares(&[8.0, 1.5])
 }
 
+/// Per method, a colour for its points and lines (a colour-blind-safe palette).
+pub fn method_color(k: usize) -> rr::Color {
+    const P: [[u8; 3]; 6] = [[0, 114, 178], [230, 159, 0], [0, 158, 115], [204, 121, 167], [86, 180, 233], [213, 94, 0]];
+    let c = P[k % P.len()];
+    rr::Color::from_rgb(c[0], c[1], c[2])
+}
+
+/// The final normalized score of every point, all methods on one plot with one y scale
+/// (x = point id, y = normalized score on [0, 1]: a 0.013 does not fill the panel as
+/// 1.0 does). A score outside [0, 1] is drawn on the edge it passed, its label giving
+/// the value; hovering a point gives method, id, score and context.
+pub fn log_by_point(rec: &rr::RecordingStream, family: &Family, methods: &BTreeMap<String, Vec<(usize, f64)>>) -> Node {
+    let ids = methods.values().flatten().map(|p| p.0 as f64);
+    let (lo, hi) = ids.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), c| (a.min(c), b.max(c)));
+    let (lo, hi) = if hi > lo { (lo, hi) } else { (lo - 0.5, hi + 0.5) };
+    let ax = Axis { name: "point id", unit: "1", lo, hi, log: false };
+    let ay = Axis { name: "normalized score", unit: "1", lo: 0.0, hi: 1.0, log: false };
+    let mut legend = Vec::new();
+    for (k, (method, scores)) in methods.iter().enumerate() {
+        let (mut pos, mut lab) = (Vec::new(), Vec::new());
+        for &(id, s) in scores.iter().filter(|p| p.1.is_finite()) {
+            let c = &family.points[id].context;
+            let ctx: Vec<String> = family.features.iter().zip(c).map(|(f, v)| format!("{} {v}", f.name)).collect();
+            pos.push([ax.at(id as f64) * W, -(ay.at(s.clamp(0.0, 1.0)) * H)]);
+            lab.push(format!("{method} p{id}: {s:.3} ({})", ctx.join(", ")));
+        }
+        let points = rr::Points2D::new(pos).with_colors([method_color(k)]).with_labels(lab).with_show_labels(false).with_radii([-6.0]);
+        let _ = rec.log_static(format!("by_point/{method}"), &points);
+        legend.push(([W + 0.1, -H + 0.1 * k as f32], method.clone(), method_color(k)));
+    }
+    let (at, names, colors): (Vec<_>, Vec<_>, Vec<_>) = legend.into_iter().fold((vec![], vec![], vec![]), |mut acc, (a, n, c)| {
+        acc.0.push(a);
+        acc.1.push(n);
+        acc.2.push(c);
+        acc
+    });
+    let _ = rec.log_static("by_point/legend", &rr::Points2D::new(at).with_labels(names).with_colors(colors).with_radii([-6.0]));
+    log_axes(rec, "by_point", &ax, &ay);
+    let dir = family.score.direction.word();
+    space2d(&format!("final normalized score per point, all methods on one scale ({dir}; hover a point for its context)"), "/by_point")
+        .node()
+}
+
 /// Axes along the panel's left and bottom edges, ticks at round values with their
 /// labels, and the features' names and units.
 fn log_axes(rec: &rr::RecordingStream, base: &str, x: &Axis<'_>, y: &Axis<'_>) {

@@ -21,7 +21,7 @@ pub enum Node {
     Container { kind: ContainerKind, name: Option<String>, children: Vec<Node>, shares: Option<Vec<f32>>, grid_columns: Option<u32> },
 }
 
-/// A view: its class (`TimeSeries`, `3D`, `2D`, `TextDocument`, `BarChart`), name,
+/// A view: its class (`TimeSeries`, `3D`, `2D`, `TextDocument`), name,
 /// origin, content queries and properties (archetype name, components).
 pub struct View {
     class: &'static str,
@@ -67,6 +67,21 @@ pub fn series_upto(name: &str, origin: &str, end: u64) -> View {
         .property("PlotLegend", &bp::PlotLegend::new().with_corner(Corner2D::LeftBottom))
 }
 
+impl View {
+    /// No legend (overlays of many series: the legend would cover the plot; hovering
+    /// a curve names it).
+    pub fn no_legend(mut self) -> View {
+        self.properties.retain(|(n, _)| *n != "PlotLegend");
+        self.property("PlotLegend", &bp::PlotLegend::new().with_visible(false))
+    }
+    /// Fix the y axis to [lo, hi] (a robust range: one diverged job's −26 000 would
+    /// otherwise squash every other curve).
+    pub fn y_range(self, lo: f64, hi: f64) -> View {
+        let range = rr::external::re_sdk_types::components::Range1D(rr::external::re_sdk_types::datatypes::Range1D([lo, hi]));
+        self.property("ScalarAxis", &bp::ScalarAxis::new().with_range(range))
+    }
+}
+
 pub fn space3d(name: &str, origin: &str, track: Option<&str>) -> View {
     let v = View::new("3D", name, origin);
     match track {
@@ -81,10 +96,6 @@ pub fn space2d(name: &str, origin: &str) -> View {
 
 pub fn text(name: &str, origin: &str) -> View {
     View::new("TextDocument", name, origin)
-}
-
-pub fn bars(name: &str, origin: &str) -> View {
-    View::new("BarChart", name, origin)
 }
 
 fn container(kind: ContainerKind, children: Vec<Node>) -> Node {

@@ -1,10 +1,13 @@
 //! `OUT/run.rrd`: one recording for a whole run, so a single viewer window compares its
 //! jobs. It holds every finished job's curves (read back from the job's own recording)
-//! under `returns|losses|statistics/<method>/p<point>/s<seed>/<series>`, each point's final normalized score per method
-//! (`scores/<method>` on the `point` timeline: x = point id), a summary table, and the
+//! under `returns/<method>/p<point>/s<seed>/{train,eval}` and
+//! `losses|statistics/<method>/<series>/p<point>/s<seed>` (one plot per series, a colour
+//! per point), every point's final normalized score on one shared scale (`by_point/`), a
+//! summary table, and the
 //! family view at the two features that vary most among its points. It is rewritten, atomically, as jobs
 //! finish (at most every [`REWRITE_EVERY`], and once when the run ends).
 
+use super::layout::{series_upto, Node};
 use super::rr;
 use super::{Mode, Recording, RecordingError};
 use crate::family::Family;
@@ -103,69 +106,109 @@ impl RunView {
     }
 
     fn log(&self, rec: &rr::RecordingStream) {
-        use super::layout::{bars, grid, horizontal, series, tabs, text, vertical};
+        use super::layout::{horizontal, tabs, text};
         let scores = self.scores();
         let methods: Vec<String> = scores.keys().cloned().collect();
+        let shown: Vec<usize> = scores.values().flatten().map(|p| p.0).collect();
+        let mut points = shown.clone();
+        points.sort_unstable();
+        points.dedup();
+        let mut leaves: BTreeMap<(&str, String), std::collections::BTreeSet<String>> = BTreeMap::new();
+        let mut returns = Vec::new();
+        let end_of_curves =
+            self.jobs.values().filter_map(|j| j.curves.iter().flat_map(|c| c.1.last()).max().copied()).max().unwrap_or(1) as u64;
         for j in self.jobs.values() {
+            let colour = super::family_view::method_color(points.binary_search(&j.point).unwrap_or(0));
+            let label = format!("p{} s{}", j.point, j.seed);
             for (entity, t, v) in &j.curves {
-                // Grouped by kind first: a view's contents are path prefixes (rerun's
-                // queries have no `**` inside a path).
-                let (group, leaf) = match entity.as_str() {
-                    "train/episode_return" => ("returns", "train"),
-                    "eval/return" => ("returns", "eval"),
-                    "eval/score" | "eval/score_raw" => ("scores", entity.trim_start_matches("eval/")),
-                    e if e.starts_with("train/loss/") => ("losses", e.trim_start_matches("train/loss/")),
-                    e => ("statistics", e.trim_start_matches("train/")),
+                let Some((group, leaf)) = group_of(entity) else { continue };
+                let path = match group {
+                    "returns" => format!("returns/{}/p{:04}/s{}/{leaf}", j.method, j.point, j.seed),
+                    _ => format!("{group}/{}/{leaf}/p{:04}/s{}", j.method, j.point, j.seed),
                 };
-                if group == "scores" {
-                    continue; // the per-point scores below show them
-                }
-                let path = format!("{group}/{}/p{:04}/s{}/{leaf}", j.method, j.point, j.seed);
-                let label = format!("p{} s{} {leaf}", j.point, j.seed);
+                leaves.entry((group, j.method.clone())).or_default().insert(leaf.to_string());
                 let _ = if leaf == "eval" {
                     // One value at the end of training: a marker, not a line.
-                    rec.log_static(path.as_str(), &rr::SeriesPoints::new().with_names([label]).with_marker_sizes([5.0]))
+                    let m = rr::SeriesPoints::new().with_names([format!("{label} final")]).with_marker_sizes([6.0]).with_colors([colour]);
+                    rec.log_static(path.as_str(), &m)
                 } else {
-                    rec.log_static(path.as_str(), &rr::SeriesLines::new().with_names([label]))
+                    rec.log_static(path.as_str(), &rr::SeriesLines::new().with_names([label.clone()]).with_colors([colour]))
                 };
-                let time = rr::log::TimeColumn::new_sequence("env_step", t.iter().copied());
-                let _ = rec.send_columns(
-                    path.as_str(),
-                    [time],
-                    rr::Scalars::new(v.iter().copied()).columns_of_unit_batches().into_iter().flatten(),
-                );
+                let (t, v) = binned(t, v, end_of_curves.div_ceil(BINS as u64).max(1) as i64);
+                if group == "returns" {
+                    // The range of what is drawn (bin means), not of the raw episodes:
+                    // a failing point's many short episodes would outnumber the rest.
+                    returns.extend(v.iter().copied());
+                }
+                let time = rr::log::TimeColumn::new_sequence("env_step", t);
+                let _ = rec.send_columns(path.as_str(), [time], rr::Scalars::new(v).columns_of_unit_batches().into_iter().flatten());
             }
         }
-        for (m, pts) in &scores {
-            // A static bar chart (x = point id): it shows whatever timeline is active.
-            let ids: Vec<i64> = pts.iter().map(|p| p.0 as i64).collect();
-            let values: Vec<f64> = pts.iter().map(|p| p.1).collect();
-            let _ = rec.log_static(
-                format!("scores/{m}"),
-                &rr::BarChart::new(values.as_slice()).with_abscissa(ids.as_slice()).with_color(rr::Color::from_rgb(33, 145, 140)),
-            );
-        }
         let _ = rec.log_static("info/summary", &rr::TextDocument::from_markdown(self.summary(&scores)));
-        let shown: Vec<usize> = scores.values().flatten().map(|p| p.0).collect();
         let (x, y) = crate::family::plotting::varying_pair(&self.family, &shown);
         let family = super::family_view::log(rec, &self.family, &scores, x, y);
-        let per = |group: &str, title: &str| {
-            grid(methods.iter().map(|m| series(&format!("{m}: {title}"), &format!("/{group}/{m}")).node()).collect(), 2)
+        let by_point =
+            horizontal(vec![super::family_view::log_by_point(rec, &self.family, &scores), text("summary", "/info/summary").node()])
+                .shares(&[2.0, 1.0]);
+        let end = end_of_curves + end_of_curves.div_ceil(33);
+        let (lo, hi) = robust_range(&mut returns);
+        let returns = methods
+            .iter()
+            .map(|m| {
+                series_upto(
+                    &format!("{m}: returns, binned training episodes and final evaluation (env_step)"),
+                    &format!("/returns/{m}"),
+                    end,
+                )
+                .y_range(lo, hi)
+                .node()
+            })
+            .collect();
+        let per = |group: &'static str| -> Vec<Node> {
+            let views = methods.iter().flat_map(|m| {
+                let l = leaves.get(&(group, m.clone())).cloned().unwrap_or_default();
+                l.into_iter().map(move |leaf| {
+                    series_upto(&format!("{m}: {leaf} (env_step)"), &format!("/{group}/{m}/{leaf}"), end).no_legend().node()
+                })
+            });
+            views.collect()
         };
-        let returns = per("returns", "returns (training episodes; final evaluation)");
-        let losses = per("losses", "losses");
-        let stats = per("statistics", "statistics");
-        let bars =
-            methods.iter().map(|m| bars(&format!("{m}: final normalized score per point (x = point id)"), &format!("/scores/{m}")).node());
-        let by_point = horizontal(vec![vertical(bars.collect()), text("summary", "/info/summary").node()]).shares(&[2.0, 1.0]);
+        let _ = rec.log_static("info/points", &rr::TextDocument::from_markdown(self.points_table(&points)));
+        let returns = horizontal(vec![grid_of(returns), text("points (colour: p0 blue, p1 orange, … in id order)", "/info/points").node()])
+            .shares(&[4.0, 1.0]);
         let root = tabs(vec![
-            vertical(vec![returns]).named("returns"),
+            returns.named("returns (env_step)"),
             by_point.named("scores by point"),
             family.named("family view"),
-            vertical(vec![losses]).named("losses"),
-            vertical(vec![stats]).named("statistics"),
+            grid_of(per("losses")).named("losses (env_step)"),
+            grid_of(per("statistics")).named("statistics (env_step)"),
         ]);
         let _ = super::layout::send(rec, root, "env_step");
+    }
+
+    /// The run's points, their colour in the overlays and their context in the features
+    /// that vary among them (hovering a curve names its `p<id> s<seed>`).
+    fn points_table(&self, points: &[usize]) -> String {
+        const NAMES: [&str; 6] = ["blue", "orange", "green", "pink", "sky blue", "vermillion"];
+        let mut md = String::from("| point | colour | context |\n|---|---|---|\n");
+        for (k, &p) in points.iter().enumerate() {
+            md += &format!("| p{p} | {} | {} |\n", NAMES[k % NAMES.len()], self.context_label(p, points));
+        }
+        md + "\nCurves are means over bins of 1/50 of the budget; the final evaluation is a marker at the budget. The y range of the returns runs from their 2nd percentile to their maximum (a far worse outlier falls outside).\n"
+    }
+
+    /// The context of `point` in the features that vary among the run's `points` (at
+    /// most three), e.g. `gravity 9.8, pole_length 0.5`.
+    fn context_label(&self, point: usize, points: &[usize]) -> String {
+        let c = &self.family.points[point].context;
+        let varies = |f: usize| points.iter().any(|&p| self.family.points[p].context[f] != c[f]);
+        let parts: Vec<String> =
+            (0..c.len()).filter(|&f| varies(f)).take(3).map(|f| format!("{} {}", self.family.features[f].name, c[f])).collect();
+        if parts.is_empty() {
+            "the only point".into()
+        } else {
+            parts.join(", ")
+        }
     }
 
     /// A Markdown table: per method, jobs, points, the normalized score's mean over
@@ -199,6 +242,52 @@ impl RunView {
     }
 }
 
+/// Curves are drawn as means over this many bins of the run's budget.
+const BINS: usize = 50;
+
+/// Which tab a job's series goes to, and its name there (None: not drawn; the scores
+/// by point show the per-job scores).
+fn group_of(entity: &str) -> Option<(&'static str, &str)> {
+    match entity {
+        "train/episode_return" => Some(("returns", "train")),
+        "eval/return" => Some(("returns", "eval")),
+        "eval/score" | "eval/score_raw" => None,
+        e if e.starts_with("train/loss/") => Some(("losses", e.trim_start_matches("train/loss/"))),
+        e => Some(("statistics", e.trim_start_matches("train/"))),
+    }
+}
+
+/// `(t, v)` as the means over bins of `width` env-steps, each at its samples' mean
+/// time (the same bins for every job, so curves are comparable; a DQN run's thousands
+/// of episode returns are a hairball drawn raw).
+fn binned(t: &[i64], v: &[f64], width: i64) -> (Vec<i64>, Vec<f64>) {
+    let mut bins: BTreeMap<i64, (f64, f64, usize)> = BTreeMap::new();
+    for (&ti, &vi) in t.iter().zip(v) {
+        let b = bins.entry(ti.max(1).saturating_sub(1) / width.max(1)).or_insert((0.0, 0.0, 0));
+        (b.0, b.1, b.2) = (b.0 + ti as f64, b.1 + vi, b.2 + 1);
+    }
+    bins.values().map(|&(st, sv, n)| ((st / n as f64).round() as i64, sv / n as f64)).unzip()
+}
+
+/// The y range of the returns plots: from the 2nd percentile of what is drawn to its
+/// maximum, widened by a tenth. Returns are bounded above (the best a task allows) but
+/// not below: a job whose heavy pendulum spins at −26 000 per episode would squash
+/// every other curve, while the best curves are the ones to see.
+fn robust_range(v: &mut [f64]) -> (f64, f64) {
+    v.sort_by(f64::total_cmp);
+    let finite: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    let (Some(&lowest), Some(&hi)) = (finite.first(), finite.last()) else { return (0.0, 1.0) };
+    let lo = finite[((finite.len() - 1) as f64 * 0.02).round() as usize].max(lowest);
+    let pad = ((hi - lo) * 0.1).max(1e-6 * hi.abs().max(1.0));
+    (lo - pad, hi + pad)
+}
+
+/// Plots in a grid of at most three columns.
+fn grid_of(views: Vec<Node>) -> Node {
+    let cols = views.len().clamp(1, 3) as u32;
+    super::layout::grid(views, cols)
+}
+
 /// The `env_step` scalar series of a job recording (training curves, evaluation return
 /// and score; not the per-frame evaluation reward). An unreadable file gives what was
 /// read before the damage: the run recording is a view, the records are the results.
@@ -230,4 +319,24 @@ fn read_curves(path: &Path) -> Vec<(String, Vec<i64>, Vec<f64>)> {
             (e, s.iter().map(|p| p.0).collect(), s.iter().map(|p| p.1).collect())
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn long_curves_are_drawn_as_bin_means_and_outliers_do_not_set_the_range() {
+        let t: Vec<i64> = (1..=1000).collect();
+        let v: Vec<f64> = t.iter().map(|&x| x as f64).collect();
+        let (bt, bv) = binned(&t, &v, 10);
+        assert_eq!((bt.len(), bv.len()), (100, 100));
+        assert_eq!((bt[0], bv[0]), (6, 5.5));
+        assert_eq!(binned(&t[..50], &v[..50], 1).0.len(), 50, "bins of one step keep every sample");
+        let mut r: Vec<f64> = (0..100).map(|i| -100.0 - i as f64).collect();
+        r.push(-26_000.0);
+        r.push(-50.0);
+        let (lo, hi) = robust_range(&mut r);
+        assert!(lo > -300.0 && (-50.0..-30.0).contains(&hi), "the low outlier is out, the best curve in: ({lo}, {hi})");
+    }
 }

@@ -78,24 +78,18 @@ impl Rrd {
         }
         out
     }
-    /// A static bar chart's abscissa and values.
-    fn bars(&self, entity: &str) -> (Vec<i64>, Vec<f64>) {
-        use re_sdk_types::datatypes::TensorBuffer;
-        let tensor = |field: &str| {
-            let c = self.of(entity).next().unwrap_or_else(|| panic!("no {entity}"));
-            let d = c.component_descriptors().find(|d| d.component.as_str().ends_with(field)).unwrap();
-            let item = c.iter_component::<re_sdk_types::components::TensorData>(d.component).next().unwrap();
-            item[0].0.buffer.clone()
-        };
-        let ids = match tensor("abscissa") {
-            TensorBuffer::I64(v) => v.to_vec(),
-            b => panic!("{b:?}"),
-        };
-        let vals = match tensor("values") {
-            TensorBuffer::F64(v) => v.to_vec(),
-            b => panic!("{b:?}"),
-        };
-        (ids, vals)
+    /// The labels of a static `Points2D` (or any entity's `labels` strings).
+    fn labels(&self, entity: &str) -> Vec<String> {
+        let mut out = Vec::new();
+        for c in self.of(entity) {
+            // `:labels`, not `show_labels`.
+            if let Some(desc) = c.component_descriptors().find(|d| d.component.as_str().ends_with(":labels")) {
+                for s in c.iter_slices::<String>(desc.component) {
+                    out.extend(s.iter().map(|x| x.to_string()));
+                }
+            }
+        }
+        out
     }
     /// Every scalar sample in the recording, on any timeline.
     fn scalar_count(&self) -> usize {
@@ -294,13 +288,18 @@ fn run_view_overlays_the_job(out: &Path, rrd: &Rrd, r: &serde_json::Value) {
     let run = Rrd::read(&out.join("run.rrd"));
     assert_eq!(run.scalars("returns/ppo/p0000/s0/train", "env_step"), rrd.scalars("train/episode_return", "env_step"));
     assert_eq!(run.scalars("returns/ppo/p0000/s0/eval", "env_step"), rrd.scalars("eval/return", "env_step"));
-    assert_eq!(run.scalars("losses/ppo/p0000/s0/policy", "env_step"), rrd.scalars("train/loss/policy", "env_step"));
-    assert_eq!(run.bars("scores/ppo"), (vec![0], vec![r["score"].as_f64().unwrap()]));
+    assert_eq!(run.scalars("losses/ppo/policy/p0000/s0", "env_step"), rrd.scalars("train/loss/policy", "env_step"));
+    assert_eq!(run.scalars("statistics/ppo/approx_kl/p0000/s0", "env_step"), rrd.scalars("train/approx_kl", "env_step"));
+    // The scores by point: one shared-scale plot, each point labelled with its score.
+    let label = format!("ppo p0: {:.3}", r["score"].as_f64().unwrap());
+    assert!(run.labels("by_point/ppo").iter().any(|l| l.starts_with(&label)), "{:?}", run.labels("by_point/ppo"));
     assert!(run.entities().contains("family/ppo/panel0/points"), "{:?}", run.entities());
     let views = run.views();
     assert!(
-        views.contains("ppo: returns (training episodes; final evaluation)")
-            && views.contains("ppo: final normalized score per point (x = point id)"),
+        views.contains("ppo: returns, binned training episodes and final evaluation (env_step)")
+            && views.contains("ppo: approx_kl (env_step)")
+            && views.contains("ppo: policy (env_step)")
+            && views.iter().any(|v| v.starts_with("final normalized score per point, all methods on one scale")),
         "{views:?}"
     );
 }
