@@ -29,11 +29,20 @@ pub struct View {
     origin: String,
     contents: Vec<String>,
     properties: Vec<(&'static str, Vec<SerializedComponentBatch>)>,
+    /// A 3D view's tracked entity.
+    tracking: Option<String>,
 }
 
 impl View {
     fn new(class: &'static str, name: &str, origin: &str) -> View {
-        View { class, name: name.into(), origin: origin.into(), contents: vec!["$origin/**".into()], properties: Vec::new() }
+        View {
+            class,
+            name: name.into(),
+            origin: origin.into(),
+            contents: vec!["$origin/**".into()],
+            properties: Vec::new(),
+            tracking: None,
+        }
     }
     fn property(mut self, name: &'static str, archetype: &dyn AsComponents) -> View {
         self.properties.push((name, archetype.as_serialized_batches()));
@@ -68,6 +77,16 @@ pub fn series_upto(name: &str, origin: &str, end: u64) -> View {
 }
 
 impl View {
+    /// A 3D view's camera starting at `eye`, looking at the origin (with a tracked
+    /// entity, the camera keeps this offset from it).
+    pub fn eye_at(mut self, eye: [f32; 3]) -> View {
+        self.properties.retain(|(n, _)| *n != "EyeControls3D");
+        let mut e = bp::EyeControls3D::new().with_position(eye).with_look_target([0.0f32, 0.0, 0.0]);
+        if let Some(entity) = &self.tracking {
+            e = e.with_tracking_entity(entity.as_str());
+        }
+        self.property("EyeControls3D", &e)
+    }
     /// No legend (overlays of many series: the legend would cover the plot; hovering
     /// a curve names it).
     pub fn no_legend(mut self) -> View {
@@ -83,7 +102,8 @@ impl View {
 }
 
 pub fn space3d(name: &str, origin: &str, track: Option<&str>) -> View {
-    let v = View::new("3D", name, origin);
+    let mut v = View::new("3D", name, origin);
+    v.tracking = track.map(str::to_string);
     match track {
         Some(e) => v.property("EyeControls3D", &bp::EyeControls3D::new().with_tracking_entity(e)),
         None => v,

@@ -20,6 +20,8 @@ pub struct Recording {
     planes: Vec<usize>,
     /// The body the 3D view's camera follows (`world/follow`).
     followed: usize,
+    /// The moving bodies' extent (m): the 3D camera stands back in proportion.
+    extent: f32,
     /// Samples not yet sent (see [`Pending`]).
     pending: Mutex<Pending>,
     /// Send pending samples at least this often (a live viewer); `None` sends them once,
@@ -72,7 +74,7 @@ fn floor_tile(hx: f32, hy: f32, color: rr::Color) -> rr::LineStrips3D {
 
 impl Recording {
     fn with(rec: Option<rr::RecordingStream>, files: Option<(PathBuf, PathBuf)>, live: Option<Duration>) -> Recording {
-        Recording { rec, files, geoms: Vec::new(), planes: Vec::new(), followed: 0, pending: Mutex::default(), live }
+        Recording { rec, files, geoms: Vec::new(), planes: Vec::new(), followed: 0, extent: 1.0, pending: Mutex::default(), live }
     }
 
     pub fn disabled() -> Recording {
@@ -253,7 +255,9 @@ impl Recording {
         let side = vertical(vec![text("context", "/info/summary").node(), text("final score", "/info/result").node()]).shares(&[2.0, 1.0]);
         let training = horizontal(vec![curves, side]).shares(&[3.0, 1.0]).named("training (timeline env_step)");
         let evaluation = horizontal(vec![
-            super::layout::space3d("final evaluation episode (eval_frame)", "/world", Some(&format!("/{FOLLOW}"))).node(),
+            super::layout::space3d("final evaluation episode (eval_frame)", "/world", Some(&format!("/{FOLLOW}")))
+                .eye_at(self.eye())
+                .node(),
             vertical(vec![
                 super::layout::series("reward per frame (eval_frame)", "/eval/reward").node(),
                 text("context", "/info/summary").node(),
@@ -262,6 +266,12 @@ impl Recording {
         .shares(&[2.0, 1.0])
         .named("final evaluation (timeline eval_frame)");
         let _ = super::layout::send(rec, tabs(vec![training, evaluation]), "env_step");
+    }
+
+    /// Where the 3D camera starts: in front of the followed body and a little above,
+    /// far enough back to frame the whole model (a 10 m pole and a 5 cm one alike).
+    fn eye(&self) -> [f32; 3] {
+        [0.0, -2.2 * self.extent, 0.6 * self.extent]
     }
 
     /// The family view of `methods` (name, per-point normalized scores) at features
@@ -307,7 +317,18 @@ impl Recording {
         self.geoms.clear();
         self.planes.clear();
         self.followed = model.nbody().min(2).saturating_sub(1);
-        let _ = rec.log_static(FOLLOW, &rr::Points3D::new([[0.0f32, 0.0, 0.0]]).with_radii([0.01]));
+        // The moving bodies' size, not the whole model's (a cart-pole's 5 m rail would
+        // make its 5 cm pole a speck): twice the largest bounding sphere of a geom not
+        // on the world body.
+        let moving = model.geom_bodyid().iter().zip(model.geom_rbound()).filter(|(b, _)| **b > 0).map(|(_, r)| *r);
+        self.extent = (2.0 * moving.fold(0.0, f64::max) as f32).clamp(0.1, 50.0);
+        // The viewer frames a tracked entity by its bounding box: an invisible box of the
+        // model's extent makes the camera stand back enough for a 10 m pole and come
+        // close enough for a 5 cm one.
+        let e = self.extent;
+        let frame =
+            rr::Boxes3D::from_half_sizes([[e, e, e]]).with_colors([rr::Color::from_unmultiplied_rgba(0, 0, 0, 0)]).with_radii([0.0]);
+        let _ = rec.log_static(FOLLOW, &frame);
         for g in 0..model.ngeom() {
             let name = model.name(Obj::Geom, g);
             let path = format!("world/geoms/{g}_{}", if name.is_empty() { "geom" } else { &name });

@@ -4,12 +4,13 @@
 //!
 //! Every bar below is set from the distribution of the test's own configuration over
 //! seeds 0–9, measured with the default reproducible numerics (which give the same
-//! numbers on every x86-64 machine: docs/src/reproducibility.md), so that a correct
-//! method fails it with probability about 10⁻³ under a normal fit: for the median of
-//! n seeds that is the per-seed quantile p with P(Binomial(n, p) ≥ ⌈n/2⌉) = 10⁻³
-//! (n = 1: p = 0.001, z = −3.09; n = 5: p = 0.048, z = −1.67; n = 9: p = 0.10,
-//! z = −1.27). A bar measured on a single machine's native kernels did not carry
-//! to another CPU (TRPO's half_cheetah median was 1 620 on one, 1 054 on the next).
+//! numbers on every x86-64-v3 machine: docs/src/reproducibility.md) and, where cheap
+//! enough, with native numerics too (pooled), so that a correct method fails it with
+//! probability about 10⁻³ under a normal fit: for the median of n seeds that is the
+//! per-seed quantile p with P(Binomial(n, p) ≥ ⌈n/2⌉) = 10⁻³ (n = 1: p = 0.001,
+//! z = −3.09; n = 5: p = 0.048, z = −1.67; n = 9: p = 0.10, z = −1.27). A bar measured
+//! on one machine's native kernels did not carry to another CPU (TRPO's half_cheetah
+//! median of 3 was 1 620 on one, 1 054 on the next, against a bar of 1 200).
 //!
 //! Pendulum (nominal: m = 1 kg, l = 1 m, g = 10): the reward is −(θ² + 0.1 θ̇² + 0.001 u²)
 //! per step over 200 steps from a uniformly random angle. A policy that does not swing
@@ -19,18 +20,22 @@
 //! −178, −162, −109 (mean −165, sd 35), swing-up steps 26–45 (mean 34.5, sd 6.1):
 //! bars −270 and 55 steps. SAC: −197, −134, −117, −179, −117, −195, −165, −175, −161,
 //! −108 (mean −155, sd 33), swing-up steps 25–39 (mean 31.8, sd 4.9): bars −260, 50.
+//! (Pinned only: 4 minutes per seed on this machine.)
 //!
 //! Cart-pole (the classic discrete task, `tests/fixtures/cartpole_classic.toml`): +1 per
 //! step until the pole falls, 500 steps at most; a random policy lasts about 22 steps.
 //! Median over 5 seeds of the mean of 10 evaluation returns. PPO, TRPO and ARS reach
-//! 500 on all ten seeds 0–9 (bar 400); DQN after 200k steps: 324, 498, 492, 500, 500,
-//! 500, 488, 463, 500, 500 (mean 477, sd 55: bar 385).
+//! 500 on all ten seeds 0–9 in both modes (bar 400); DQN after 200k steps, pinned: 324,
+//! 498, 492, 500, 500, 500, 488, 463, 500, 500; native: 379, 500, 500, 500, 500, 500,
+//! 488, 463, 376, 500 (pooled mean 474, sd 51: bar 385).
 //!
 //! Half-cheetah (nominal, 6 action dimensions; the uniform random policy returns −286):
-//! median over 9 seeds after 100 000 steps, 5 evaluation episodes. TRPO over seeds 0–9:
-//! 1 751, 1 037, 624, 234, 871, 1 179, 1 188, 1 859, 942, 2 109 (mean 1 180, sd 580:
-//! bar 440); PPO: 1 656, 841, 860, 1 160, 774, 442, 411, 363, 1 518, 1 555 (mean 958,
-//! sd 492: bar 330). The seed-to-seed spread is wide, so these only say "runs
+//! median over 9 seeds after 100 000 steps, 5 evaluation episodes. TRPO over seeds 0–9,
+//! pinned: 1 751, 1 037, 624, 234, 871, 1 179, 1 188, 1 859, 942, 2 109; native: 2 394,
+//! 827, 1 055, −102, 1 799, 1 771, 868, 1 499, 486, 679 (pooled mean 1 154, sd 646: bar
+//! 330). PPO, pinned: 1 656, 841, 860, 1 160, 774, 442, 411, 363, 1 518, 1 555; native:
+//! 835, 1 349, 827, −77, 1 012, 1 604, 1 737, 994, 669, 711 (pooled mean 962, sd 492:
+//! bar 330). The seed-to-seed spread is wide, so these only say "runs
 //! forward"; the trust region, the natural step and the conjugate gradient are pinned by
 //! TRPO's unit tests (a 6× too small trust region, the KL summed over the 6 dimensions,
 //! once gave 5, 637, 218 here).
@@ -116,7 +121,7 @@ fn ppo_runs_forward_on_the_six_dimensional_half_cheetah() {
 
 #[test]
 fn trpo_runs_forward_on_the_six_dimensional_half_cheetah() {
-    half_cheetah_forward("trpo", 440.0);
+    half_cheetah_forward("trpo", 330.0);
 }
 
 fn train(family: &str, method: &str, steps: u64, extra: &[&str]) -> serde_json::Value {

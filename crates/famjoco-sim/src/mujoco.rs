@@ -253,6 +253,8 @@ impl Model {
         body_inertia, body_inertia, f64, nbody * 3);
     slice_field!(/// Geom sizes, 3 per geom (capsule: radius, half-length).
         geom_size, geom_size, f64, ngeom * 3);
+    slice_field!(/// Radius of each geom's bounding sphere (0 for planes).
+        geom_rbound, geom_rbound, f64, ngeom * 1);
     slice_field!(/// Geom friction, 3 per geom (sliding, torsional, rolling).
         geom_friction, geom_friction, f64, ngeom * 3);
     slice_field!(/// Body each geom belongs to.
