@@ -166,7 +166,10 @@ pub fn log(rec: &rr::RecordingStream, family: &Family, methods: &BTreeMap<String
     let py = |v: f64| -(ay.at(v) * H);
     let higher = family.score.direction == Direction::Higher;
     let mut views = Vec::new();
-    let columns = panels(family, x, y, &all).len() as u32;
+    // As many columns as the shown points fill (a run over three points of one panel
+    // gets one column, not the whole family's four).
+    let shown: Vec<usize> = methods.values().flatten().map(|p| p.0).collect();
+    let columns = panels(family, x, y, &shown).len().min(panels(family, x, y, &all).len()) as u32;
     for (method, scores) in methods {
         let ids: Vec<usize> = scores.iter().map(|s| s.0).collect();
         for (k, (title, members)) in panels(family, x, y, &ids).into_iter().enumerate() {
@@ -264,7 +267,8 @@ fn log_axes(rec: &rr::RecordingStream, base: &str, x: &Axis<'_>, y: &Axis<'_>) {
     }
     at.push([W / 2.0, 0.17]);
     labels.push(format!("{} →", x.title()));
-    at.push([0.15, -H - 0.17]);
+    // Above the top row, not over its points.
+    at.push([0.15, -H - 0.3]);
     labels.push(format!("↑ {}", y.title()));
     let _ = rec.log_static(format!("{base}/axes"), &rr::LineStrips2D::new(strips).with_colors([grey]).with_radii([0.003]));
     let _ = rec.log_static(
