@@ -265,6 +265,13 @@ fn layout_has_a_tab_per_timeline_and_no_empty_plot(rrd: &Rrd) {
     ] {
         assert!(views.contains(v), "view `{v}` missing from the blueprint's {views:?}");
     }
+    layout_has_a_tab_per_timeline_and_no_empty_plot_or_missing_one(rrd);
+}
+
+/// Tabs per timeline; every plot's entity has data on the timeline its title names.
+fn layout_has_a_tab_per_timeline_and_no_empty_plot_or_missing_one(rrd: &Rrd) {
+    let tabs = rrd.containers();
+    assert!(tabs.contains("training (timeline env_step)") && tabs.contains("final evaluation (timeline eval_frame)"), "{tabs:?}");
     let mut plots = 0;
     for (name, origin) in rrd.view_origins() {
         let Some(tl) = ["env_step", "eval_frame"].into_iter().find(|t| name.ends_with(&format!("({t})"))) else { continue };
@@ -506,4 +513,23 @@ fn discrete_jobs_replay_to_their_recorded_score() {
         let rrd = Rrd::read(&file);
         assert!(!rrd.translations("world/geoms/2_pole", "eval_frame").is_empty(), "{m}: the pole is recorded: {:?}", rrd.entities());
     }
+}
+
+#[test]
+fn a_job_without_updates_says_so_instead_of_showing_empty_plots() {
+    // DQN stopped before `learning_starts`: no loss and no statistic was logged.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("res");
+    let cartpole = fixture("cartpole_classic.toml");
+    famjoco()
+        .args(["run", "--family-file", cartpole.to_str().unwrap(), "--points", "nominal", "--methods", "dqn", "--steps", "600"])
+        .args(["--set", "dqn.learning_starts=1000", "--eval-episodes", "1", "--out", out.to_str().unwrap()])
+        .assert()
+        .success();
+    let rrd = Rrd::read(&out.join("jobs/p0000-dqn-s0/recording.rrd"));
+    assert!(rrd.text("info/updates").contains("learning_starts"), "{}", rrd.text("info/updates"));
+    let views = rrd.views();
+    assert!(views.contains("updates"), "{views:?}");
+    assert!(!views.iter().any(|v| v.starts_with("loss/")), "no empty loss plot: {views:?}");
+    layout_has_a_tab_per_timeline_and_no_empty_plot_or_missing_one(&rrd);
 }
