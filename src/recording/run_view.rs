@@ -113,37 +113,9 @@ impl RunView {
         let mut points = shown.clone();
         points.sort_unstable();
         points.dedup();
-        let mut leaves: BTreeMap<(&str, String), std::collections::BTreeSet<String>> = BTreeMap::new();
-        let mut returns = Vec::new();
         let end_of_curves =
             self.jobs.values().filter_map(|j| j.curves.iter().flat_map(|c| c.1.last()).max().copied()).max().unwrap_or(1) as u64;
-        for j in self.jobs.values() {
-            let colour = super::family_view::method_color(points.binary_search(&j.point).unwrap_or(0));
-            let label = format!("p{} s{}", j.point, j.seed);
-            for (entity, t, v) in &j.curves {
-                let Some((group, leaf)) = group_of(entity) else { continue };
-                let path = match group {
-                    "returns" => format!("returns/{}/p{:04}/s{}/{leaf}", j.method, j.point, j.seed),
-                    _ => format!("{group}/{}/{leaf}/p{:04}/s{}", j.method, j.point, j.seed),
-                };
-                leaves.entry((group, j.method.clone())).or_default().insert(leaf.to_string());
-                let _ = if leaf == "eval" {
-                    // One value at the end of training: a marker, not a line.
-                    let m = rr::SeriesPoints::new().with_names([format!("{label} final")]).with_marker_sizes([6.0]).with_colors([colour]);
-                    rec.log_static(path.as_str(), &m)
-                } else {
-                    rec.log_static(path.as_str(), &rr::SeriesLines::new().with_names([label.clone()]).with_colors([colour]))
-                };
-                let (t, v) = binned(t, v, end_of_curves.div_ceil(BINS as u64).max(1) as i64);
-                if group == "returns" {
-                    // The range of what is drawn (bin means), not of the raw episodes:
-                    // a failing point's many short episodes would outnumber the rest.
-                    returns.extend(v.iter().copied());
-                }
-                let time = rr::log::TimeColumn::new_sequence("env_step", t);
-                let _ = rec.send_columns(path.as_str(), [time], rr::Scalars::new(v).columns_of_unit_batches().into_iter().flatten());
-            }
-        }
+        let (leaves, mut returns) = self.log_curves(rec, &points, end_of_curves);
         let _ = rec.log_static("info/summary", &rr::TextDocument::from_markdown(self.summary(&scores)));
         let (x, y) = crate::family::plotting::varying_pair(&self.family, &shown);
         let family = super::family_view::log(rec, &self.family, &scores, x, y);
@@ -184,6 +156,41 @@ impl RunView {
             grid_of(per("statistics")).named("statistics (env_step)"),
         ]);
         let _ = super::layout::send(rec, root, "env_step");
+    }
+
+    /// Every job's curves, binned, a colour per point: per (group, method) the series
+    /// logged, and the drawn returns (for the y range).
+    fn log_curves(&self, rec: &rr::RecordingStream, points: &[usize], end_of_curves: u64) -> (Leaves, Vec<f64>) {
+        let mut leaves = Leaves::new();
+        let mut returns = Vec::new();
+        for j in self.jobs.values() {
+            let colour = super::family_view::method_color(points.binary_search(&j.point).unwrap_or(0));
+            let label = format!("p{} s{}", j.point, j.seed);
+            for (entity, t, v) in &j.curves {
+                let Some((group, leaf)) = group_of(entity) else { continue };
+                let path = match group {
+                    "returns" => format!("returns/{}/p{:04}/s{}/{leaf}", j.method, j.point, j.seed),
+                    _ => format!("{group}/{}/{leaf}/p{:04}/s{}", j.method, j.point, j.seed),
+                };
+                leaves.entry((group, j.method.clone())).or_default().insert(leaf.to_string());
+                let _ = if leaf == "eval" {
+                    // One value at the end of training: a marker, not a line.
+                    let m = rr::SeriesPoints::new().with_names([format!("{label} final")]).with_marker_sizes([6.0]).with_colors([colour]);
+                    rec.log_static(path.as_str(), &m)
+                } else {
+                    rec.log_static(path.as_str(), &rr::SeriesLines::new().with_names([label.clone()]).with_colors([colour]))
+                };
+                let (t, v) = binned(t, v, end_of_curves.div_ceil(BINS as u64).max(1) as i64);
+                if group == "returns" {
+                    // The range of what is drawn (bin means), not of the raw episodes:
+                    // a failing point's many short episodes would outnumber the rest.
+                    returns.extend(v.iter().copied());
+                }
+                let time = rr::log::TimeColumn::new_sequence("env_step", t);
+                let _ = rec.send_columns(path.as_str(), [time], rr::Scalars::new(v).columns_of_unit_batches().into_iter().flatten());
+            }
+        }
+        (leaves, returns)
     }
 
     /// The run's points, their colour in the overlays and their context in the features
@@ -241,6 +248,9 @@ impl RunView {
         md
     }
 }
+
+/// Per (tab, method), the series logged.
+type Leaves = BTreeMap<(&'static str, String), std::collections::BTreeSet<String>>;
 
 /// Curves are drawn as means over this many bins of the run's budget.
 const BINS: usize = 50;
