@@ -118,6 +118,12 @@ pub fn text(name: &str, origin: &str) -> View {
     View::new("TextDocument", name, origin)
 }
 
+/// Plots in a grid of at most three columns.
+pub fn grid_of(views: Vec<Node>) -> Node {
+    let cols = views.len().clamp(1, 3) as u32;
+    grid(views, cols)
+}
+
 fn container(kind: ContainerKind, children: Vec<Node>) -> Node {
     Node::Container { kind, name: None, children, shares: None, grid_columns: None }
 }

@@ -7,7 +7,7 @@
 //! family view at the two features that vary most among its points. It is rewritten, atomically, as jobs
 //! finish (at most every [`REWRITE_EVERY`], and once when the run ends).
 
-use super::layout::{series_upto, Node};
+use super::layout::{grid_of, series_upto, Node};
 use super::rr;
 use super::{Mode, Recording, RecordingError};
 use crate::family::Family;
@@ -290,12 +290,6 @@ fn robust_range(v: &mut [f64]) -> (f64, f64) {
     let lo = finite[((finite.len() - 1) as f64 * 0.02).round() as usize].max(lowest);
     let pad = ((hi - lo) * 0.1).max(1e-6 * hi.abs().max(1.0));
     (lo - pad, hi + pad)
-}
-
-/// Plots in a grid of at most three columns.
-fn grid_of(views: Vec<Node>) -> Node {
-    let cols = views.len().clamp(1, 3) as u32;
-    super::layout::grid(views, cols)
 }
 
 /// The `env_step` scalar series of a job recording (training curves, evaluation return

@@ -222,7 +222,7 @@ impl Recording {
     /// plots span [0, 1.03 · steps] so the final marker is not cut at the edge. A
     /// file gets its layout once, at the end (`done`); a live viewer at the start too.
     pub fn job_layout(&self, steps: u64, done: bool) {
-        use super::layout::{horizontal, series_upto, tabs, text, vertical};
+        use super::layout::{grid_of, horizontal, series_upto, tabs, text, vertical};
         let Some(rec) = &self.rec else { return };
         if !done && self.live.is_none() {
             return;
@@ -420,12 +420,6 @@ impl Recording {
             }
         }
     }
-}
-
-/// Plots in a grid of at most three columns.
-fn grid_of(views: Vec<super::layout::Node>) -> super::layout::Node {
-    let cols = views.len().clamp(1, 3) as u32;
-    super::layout::grid(views, cols)
 }
 
 /// A MuJoCo rotation matrix (row-major `xmat`) as a quaternion [x, y, z, w].
