@@ -220,17 +220,21 @@ pub fn log_by_point(rec: &rr::RecordingStream, family: &Family, methods: &BTreeM
     let ax = Axis { name: "point id", unit: "1", lo, hi, log: false };
     let ay = Axis { name: "normalized score", unit: "1", lo: 0.0, hi: 1.0, log: false };
     let mut legend = Vec::new();
+    // Methods side by side around each id (spread over at most half the spacing
+    // between ids): two methods with the same score would otherwise hide one another.
+    let spacing = W / (hi - lo) as f32;
+    let dodge = |k: usize| (k as f32 - (methods.len() as f32 - 1.0) / 2.0) * spacing / (2.0 * methods.len() as f32);
     for (k, (method, scores)) in methods.iter().enumerate() {
         let (mut pos, mut lab) = (Vec::new(), Vec::new());
         for &(id, s) in scores.iter().filter(|p| p.1.is_finite()) {
             let c = &family.points[id].context;
             let ctx: Vec<String> = family.features.iter().zip(c).map(|(f, v)| format!("{} {v}", f.name)).collect();
-            pos.push([ax.at(id as f64) * W, -(ay.at(s.clamp(0.0, 1.0)) * H)]);
+            pos.push([ax.at(id as f64) * W + dodge(k), -(ay.at(s.clamp(0.0, 1.0)) * H)]);
             lab.push(format!("{method} p{id}: {s:.3} ({})", ctx.join(", ")));
         }
         let points = rr::Points2D::new(pos).with_colors([method_color(k)]).with_labels(lab).with_show_labels(false).with_radii([-6.0]);
         let _ = rec.log_static(format!("by_point/{method}"), &points);
-        legend.push(([W + 0.1, -H + 0.1 * k as f32], method.clone(), method_color(k)));
+        legend.push(([W + 0.2, -H + 0.1 * k as f32], method.clone(), method_color(k)));
     }
     let (at, names, colors): (Vec<_>, Vec<_>, Vec<_>) = legend.into_iter().fold((vec![], vec![], vec![]), |mut acc, (a, n, c)| {
         acc.0.push(a);

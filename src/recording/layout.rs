@@ -8,7 +8,9 @@
 //! their place in the tree, so the same layout gives the same file.
 
 use super::rr;
-use rr::blueprint::components::{ContainerKind, Corner2D, IncludedContent, PlayState, QueryExpression, RootContainer, ViewClass};
+use rr::blueprint::components::{
+    ContainerKind, Corner2D, IncludedContent, PanelState, PlayState, QueryExpression, RootContainer, ViewClass,
+};
 use rr::external::re_log_types::BlueprintActivationCommand;
 use rr::external::re_sdk_types::blueprint::archetypes as bp;
 use rr::external::re_sdk_types::blueprint::components::TimeRange;
@@ -210,8 +212,10 @@ fn uuid_text(id: &Uuid) -> String {
 /// Send `root` as `rec`'s blueprint, active and the default for famjoco's application
 /// id (so a layout changed by hand on one recording does not carry over to the next),
 /// with the time panel on `timeline` following its end (the viewer opens on the
-/// finished data instead of replaying it from the start).
-pub fn send(rec: &rr::RecordingStream, root: Node, timeline: &str) -> rr::RecordingStreamResult<()> {
+/// finished data instead of replaying it from the start). A recording of static data
+/// only (`None`: the family view) hides the time panel: it has no timeline to show, and
+/// an open panel would say "the recording has no timeline …".
+pub fn send(rec: &rr::RecordingStream, root: Node, timeline: Option<&str>) -> rr::RecordingStreamResult<()> {
     let app = rec.store_info().map(|i| i.application_id().clone()).unwrap_or_else(|| "famjoco".into());
     let (bp_rec, storage) = rr::RecordingStreamBuilder::new(app).blueprint().memory()?;
     // The viewer identifies blueprint data by this timeline.
@@ -223,7 +227,11 @@ pub fn send(rec: &rr::RecordingStream, root: Node, timeline: &str) -> rr::Record
     };
     let (_, root_id) = root.log(&bp_rec, &mut 0)?;
     bp_rec.log("viewport", &bp::ViewportBlueprint::new().with_root_container(RootContainer(root_id)).with_auto_views(false))?;
-    bp_rec.log("time_panel", &bp::TimePanelBlueprint::new().with_timeline(timeline).with_play_state(PlayState::Following))?;
+    let panel = match timeline {
+        Some(t) => bp::TimePanelBlueprint::new().with_timeline(t).with_play_state(PlayState::Following),
+        None => bp::TimePanelBlueprint::new().with_state(PanelState::Hidden),
+    };
+    bp_rec.log("time_panel", &panel)?;
     // A memory sink holds what was logged once the batcher flushed it.
     let _ = bp_rec.flush_blocking();
     let msgs = storage.take();

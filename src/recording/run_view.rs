@@ -133,6 +133,8 @@ impl RunView {
                     end,
                 )
                 .y_range(lo, hi)
+                // The points table beside the plots is the legend (colour per point).
+                .no_legend()
                 .node()
             })
             .collect();
@@ -147,7 +149,7 @@ impl RunView {
         };
         let _ = rec.log_static("info/points", &rr::TextDocument::from_markdown(self.points_table(&points)));
         let returns = horizontal(vec![grid_of(returns), text("points (colour: p0 blue, p1 orange, … in id order)", "/info/points").node()])
-            .shares(&[4.0, 1.0]);
+            .shares(&[3.0, 1.0]);
         let root = tabs(vec![
             returns.named("returns (env_step)"),
             by_point.named("scores by point"),
@@ -155,7 +157,7 @@ impl RunView {
             grid_of(per("losses")).named("losses (env_step)"),
             grid_of(per("statistics")).named("statistics (env_step)"),
         ]);
-        let _ = super::layout::send(rec, root, "env_step");
+        let _ = super::layout::send(rec, root, Some("env_step"));
     }
 
     /// Every job's curves, binned, a colour per point: per (group, method) the series

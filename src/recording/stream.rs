@@ -265,7 +265,7 @@ impl Recording {
         ])
         .shares(&[2.0, 1.0])
         .named("final evaluation (timeline eval_frame)");
-        let _ = super::layout::send(rec, tabs(vec![training, evaluation]), "env_step");
+        let _ = super::layout::send(rec, tabs(vec![training, evaluation]), Some("env_step"));
     }
 
     /// Where the 3D camera starts: in front of the followed body and a little above,
@@ -279,7 +279,7 @@ impl Recording {
     pub fn family_views(&self, family: &Family, methods: &BTreeMap<String, Vec<(usize, f64)>>, x: usize, y: usize) {
         let Some(rec) = &self.rec else { return };
         let node = super::family_view::log(rec, family, methods, x, y);
-        let _ = super::layout::send(rec, node, "env_step");
+        let _ = super::layout::send(rec, node, None);
     }
 
     /// The stream, for the views built in sibling modules.
@@ -298,11 +298,13 @@ impl Recording {
                 text("context", "/info/summary").node(),
                 text("outcome", "/info/result").node(),
                 series("reward per frame", "/eval/reward").node(),
-            ]),
+            ])
+            // The context gets the room for its whole table (cart-pole's five features).
+            .shares(&[2.0, 1.0, 1.5]),
             space3d("episode", "/world", Some(&format!("/{FOLLOW}"))).node(),
         ])
         .shares(&[1.0, 2.0]);
-        let _ = super::layout::send(rec, root, "eval_frame");
+        let _ = super::layout::send(rec, root, Some("eval_frame"));
     }
 
     /// Every geom of the model, with its type, size and colour (static), and the marker

@@ -78,6 +78,33 @@ impl Rrd {
         }
         out
     }
+    /// The time panel's timeline (if set) and state (rerun's `PanelState`: 1 hidden,
+    /// 2 collapsed, 3 expanded; if set).
+    fn time_panel(&self) -> (Option<String>, Option<u8>) {
+        let (mut timeline, mut state) = (None, None);
+        for c in self.1.iter().filter(|c| c.entity_path().to_string().trim_start_matches('/') == "time_panel") {
+            for d in c.component_descriptors() {
+                if d.component.as_str().ends_with(":timeline") {
+                    timeline = c.iter_slices::<String>(d.component).flat_map(|s| s.first().map(|x| x.to_string())).last();
+                } else if d.component.as_str().ends_with(":state") {
+                    state = c.iter_slices::<u8>(d.component).flat_map(|s| s.first().copied()).last();
+                }
+            }
+        }
+        (timeline, state)
+    }
+    /// Whether the view named `name` shows its legend (`None`: the viewer decides).
+    fn legend_visible(&self, name: &str) -> Option<bool> {
+        let named = |c: &&Chunk| {
+            c.component_descriptors()
+                .filter(|d| d.component.as_str().ends_with("display_name"))
+                .any(|d| c.iter_slices::<String>(d.component).any(|s| s.iter().any(|x| x.to_string() == name)))
+        };
+        let view = self.1.iter().find(named)?.entity_path().to_string();
+        let legend = self.1.iter().find(|c| c.entity_path().to_string() == format!("{view}/PlotLegend"))?;
+        let d = legend.component_descriptors().find(|d| d.component.as_str().ends_with(":visible"))?;
+        legend.iter_slices::<bool>(d.component).flat_map(|b| b.iter().next()).last()
+    }
     /// The labels of a static `Points2D` (or any entity's `labels` strings).
     fn labels(&self, entity: &str) -> Vec<String> {
         let mut out = Vec::new();
@@ -309,6 +336,10 @@ fn run_view_overlays_the_job(out: &Path, rrd: &Rrd, r: &serde_json::Value) {
             && views.iter().any(|v| v.starts_with("final normalized score per point, all methods on one scale")),
         "{views:?}"
     );
+    // Overlays have no legend (the points table is the legend); a job's plots keep theirs.
+    assert_eq!(run.legend_visible("ppo: returns, binned training episodes and final evaluation (env_step)"), Some(false));
+    assert_eq!(run.legend_visible("ppo: approx_kl (env_step)"), Some(false));
+    assert_eq!(rrd.legend_visible("approx_kl (env_step)"), None);
 }
 
 /// Frame k of the recorded (last) evaluation episode is where mjData puts the pole when
@@ -377,9 +408,12 @@ fn replay_and_family_view_record_without_retraining() {
     let rrd = Rrd::read(&view);
     assert!(rrd.entities().contains("family/ppo/panel0/points"), "{:?}", rrd.entities());
     assert!(rrd.views().contains("ppo"), "one panel per method: {:?}", rrd.views());
+    // Static data only: no time panel (it would say the recording has no timeline).
+    assert_eq!(rrd.time_panel(), (None, Some(1)));
     // The replay opens on its own layout: the episode in 3D, tracked.
     let replay = Rrd::read(&file);
     assert!(replay.views().contains("episode"), "{:?}", replay.views());
+    assert_eq!(replay.time_panel(), (Some("eval_frame".to_string()), None));
     assert_eq!(replay.view_property("EyeControls3D", "tracking_entity"), vec![vec!["/world/follow".to_string()]]);
 
     // A fixed policy's episode, recorded the same way: the oracle swings the pole up.
