@@ -119,7 +119,32 @@ pub fn measure(r: &Request) -> Result<Anchor, Error> {
         famjoco: crate::version_string(),
         date: crate::results::record::today(),
         numerics,
+        training: if r.which == Which::High { crate::methods::training_version(r.method.as_str()) } else { None },
     })
+}
+
+/// One warning per trained anchor whose method's training differs from this binary's
+/// (or was not recorded): such an anchor no longer says what "1" means today, and
+/// every normalized score on it drifts silently. The random policy trains nothing.
+pub fn stale_anchors(f: &Family) -> Vec<String> {
+    let Some(a) = &f.score.anchors else { return Vec::new() };
+    let named = [("low", &a.low), ("high", &a.high)];
+    let trained = named.into_iter().filter_map(|(n, x)| x.as_ref().filter(|x| x.policy != "random").map(|x| (n, x)));
+    trained
+        .filter_map(|(name, x)| {
+            let now = crate::methods::training_version(&x.policy);
+            if x.training.is_some() && x.training == now {
+                return None;
+            }
+            let then = x.training.clone().unwrap_or_else(|| "not recorded (measured before famjoco recorded it)".into());
+            let now = now.unwrap_or_else(|| "unknown".into());
+            Some(format!(
+                "{}: the {name} anchor ({} {}) was measured with {} training {then}; this famjoco's {} is {now}: \
+                 normalized scores may have drifted; re-measure with `{}`",
+                f.source, x.policy, x.value, x.policy, x.policy, x.command
+            ))
+        })
+        .collect()
 }
 
 /// How an anchor's jobs computed: `reproducible`, or the mode with the machine.
@@ -196,6 +221,9 @@ pub fn rewrite(f: &Family, text: &str, which: Which, anchor: &Anchor, dir: Optio
     t.insert("date", anchor.date.as_str().into());
     if let Some(n) = &anchor.numerics {
         t.insert("numerics", n.as_str().into());
+    }
+    if let Some(v) = &anchor.training {
+        t.insert("training", v.as_str().into());
     }
     anchors.insert(if which == Which::Low { "low" } else { "high" }, toml_edit::value(t));
     let out = doc.to_string();

@@ -45,3 +45,18 @@ pub fn for_task(task: crate::family::TaskKind) -> Vec<&'static str> {
 pub fn rank(m: &Method) -> usize {
     ALGORITHMS.iter().position(|e| e.name == m.as_str()).unwrap_or(ALGORITHMS.len())
 }
+
+/// The golden numerics test's fixture: each built-in method's short job, pinned to the
+/// last bit of its return and its policy digest.
+const GOLDEN: &str = include_str!("../tests/fixtures/golden_numerics.json");
+
+/// A built-in method's training version, as an anchor records it: the policy digest the
+/// golden numerics test pins for it (`tests/fixtures/golden_numerics.json`). Any change
+/// to the method's training, its defaults or the task it is pinned on changes that
+/// digest, and the golden test fails until the fixture is regenerated, so the digest
+/// built into this binary is this binary's training. `None` for a name the fixture
+/// does not pin (the random policy, an external method).
+pub fn training_version(method: &str) -> Option<String> {
+    let golden: serde_json::Value = serde_json::from_str(GOLDEN).ok()?;
+    golden["jobs"][method]["policy_digest"].as_str().map(|d| format!("golden {d}"))
+}

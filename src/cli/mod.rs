@@ -280,7 +280,7 @@ pub struct RunCmd {
     family: FamilyArg,
     #[arg(long, value_delimiter = ',', default_value = DEFAULT_METHOD, help = methods_help())]
     methods: Vec<String>,
-    /// `all`, or point ids and special names (nominal, generic, simplified), comma-separated.
+    /// `all`, or point ids and special names (nominal, generic, simplified, random: the thesis's random MDP, drawn once per family), comma-separated.
     #[arg(long, default_value = "all", conflicts_with = "selection")]
     points: Points,
     /// Run the points of a selection written by `famjoco select` (its weights are used

@@ -19,7 +19,7 @@ pub fn show(f: &Family, methods: &[&str]) -> Value {
         .collect();
     json!({
         "name": f.name, "description": f.description, "source": f.source, "model": f.model,
-        "task": f.task, "episode_steps": f.episode_steps, "frame_skip": f.frame_skip,
+        "task": f.task, "reward": f.task.reward(), "episode_steps": f.episode_steps, "frame_skip": f.frame_skip,
         "points": f.points.len(), "features": f.features, "special": special, "score": f.score,
         "importance_sum": f.points.iter().map(|p| p.importance).sum::<f64>(),
         "methods": methods,

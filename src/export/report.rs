@@ -1,7 +1,7 @@
 //! `famjoco report`: a directory with `report.md`, the charts (SVG and PNG), the
-//! headline as JSON and CSV, and the sensitivity table. Every file is written atomically.
+//! headline as JSON and CSV, each point's contribution to E_R, and the sensitivity table. Every file is written atomically.
 
-use crate::aggregate::{charts, profile, report, sensitivity, ScoreTable};
+use crate::aggregate::{charts, contribution, profile, report, sensitivity, ScoreTable};
 use crate::atomic::write as write_atomic;
 use crate::Error;
 use std::path::Path;
@@ -38,11 +38,17 @@ pub fn write(dir: &Path, t: &ScoreTable, spec: &ReportSpec) -> Result<std::path:
         }
         None => None,
     };
+    let contributions = contribution::of_table(t)?;
     let mut md = super::markdown::report(t, &h, sens.as_deref(), spec.sensitivity_reps.unwrap_or(0));
+    md += &format!(
+        "\n## Where E_R comes from\n\nEach point's contribution cᵢ = pᵢ · sᵢ (importance × its mean score over seeds); a method's contributions sum to its E_R. Every point's is in `contributions.csv`.\n\n{}",
+        contribution::markdown(&contributions, 5, s.direction == crate::family::Direction::Higher)
+    );
     md += &super::markdown::provenance(&spec.provenance);
     let files = [
         ("headline.json", serde_json::to_string_pretty(&h).expect("a headline serializes")),
         ("headline.csv", report::csv(&h)),
+        ("contributions.csv", contribution::csv(&contributions)),
         ("report.md", md),
     ];
     for (name, text) in files {

@@ -83,13 +83,15 @@ pub fn show(out: &mut impl Write, f: &Family, methods: &[&str]) -> Result<()> {
         f.frame_skip,
         f.points.len()
     )?;
+    writeln!(out, "reward per step: {}", f.task.reward())?;
     if !methods.is_empty() {
         writeln!(out, "methods for this task: {}", methods.join(", "))?;
     }
     show_features(out, f)?;
     writeln!(out, "special points:")?;
     for (k, s) in f.special.iter() {
-        writeln!(out, "  {k}: point {} ({}); declared {}", s.id, f.describe(&f.points[s.id].context), f.describe(&s.declared))?;
+        let declared = if k == "random" { String::new() } else { format!("; declared {}", f.describe(&s.declared)) };
+        writeln!(out, "  {k}: point {} ({}){declared}", s.id, f.describe(&f.points[s.id].context))?;
         writeln!(out, "    source: {}", s.source)?;
     }
     show_score(out, f)
@@ -153,6 +155,9 @@ fn show_score(out: &mut impl Write, f: &Family) -> Result<()> {
             writeln!(out, "    {name} = {}", anchor_line(x))?;
         }
     }
+    for w in crate::calibrate::stale_anchors(f) {
+        writeln!(out, "  warning: {w}")?;
+    }
     Ok(())
 }
 
@@ -160,6 +165,7 @@ fn show_score(out: &mut impl Write, f: &Family) -> Result<()> {
 pub fn anchor_line(a: &Anchor) -> String {
     let trained = a.steps.map(|s| format!(" trained {s} env-steps per seed,")).unwrap_or_default();
     let numerics = a.numerics.as_ref().map(|n| format!(", numerics {n}")).unwrap_or_default();
+    let numerics = numerics + &a.training.as_ref().map(|t| format!(", training {t}")).unwrap_or_default();
     format!(
         "{} ± {} (95 %): {} policy,{trained} point {}, {} seed(s) × {} episodes; famjoco {}, {}{numerics}; reproduce: `{}`",
         a.value,

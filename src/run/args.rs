@@ -35,7 +35,7 @@ pub enum Points {
 
 impl FromStr for Points {
     type Err = String;
-    /// `all`, or a comma list of ids and `nominal` / `generic` / `simplified`.
+    /// `all`, or a comma list of ids and `nominal` / `generic` / `simplified` / `random`.
     fn from_str(s: &str) -> Result<Points, String> {
         if s.trim() == "all" {
             return Ok(Points::All);
@@ -43,15 +43,16 @@ impl FromStr for Points {
         let mut refs = Vec::new();
         for tok in s.split(',').map(str::trim).filter(|t| !t.is_empty()) {
             let r = match tok {
-                "nominal" | "generic" | "simplified" => PointRef::Special(tok.to_string()),
+                "nominal" | "generic" | "simplified" | "random" => PointRef::Special(tok.to_string()),
                 _ => PointRef::Id(
-                    tok.parse().map_err(|_| format!("`{tok}` is not a point id (give `all`, ids, or nominal/generic/simplified)"))?,
+                    tok.parse()
+                        .map_err(|_| format!("`{tok}` is not a point id (give `all`, ids, or nominal/generic/simplified/random)"))?,
                 ),
             };
             refs.push(r);
         }
         if refs.is_empty() {
-            return Err("give `all`, point ids or nominal/generic/simplified".into());
+            return Err("give `all`, point ids or nominal/generic/simplified/random".into());
         }
         Ok(Points::Some(refs))
     }

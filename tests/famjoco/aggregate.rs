@@ -141,6 +141,17 @@ fn report_writes_markdown_and_valid_charts() {
         assert!(w >= 800 && h >= 500, "{chart}.png is {w}x{h}");
         assert!(png.len() > 20_000, "{chart}.png has content");
     }
+    // Each point's contribution c_i = p_i · s_i, summing per method to its E_R.
+    assert!(md.contains("## Where E_R comes from") && md.contains("| method | E_R = Σ cᵢ |"), "{md}");
+    let headline: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("headline.json")).unwrap()).unwrap();
+    let rows = std::fs::read_to_string(out.join("contributions.csv")).unwrap();
+    for m in headline["methods"].as_array().unwrap() {
+        let name = m["method"].as_str().unwrap();
+        let mine: Vec<f64> =
+            rows.lines().filter(|l| l.starts_with(&format!("{name},"))).map(|l| l.rsplit(',').next().unwrap().parse().unwrap()).collect();
+        assert_eq!(mine.len(), 5, "{rows}");
+        assert!((mine.iter().sum::<f64>() - m["overall"].as_f64().unwrap()).abs() < 1e-12, "{name}: {rows}");
+    }
     assert!(std::fs::read_dir(&out).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().starts_with('.')), "no temp files left");
 }
 
@@ -284,4 +295,27 @@ fn results_directory_records_are_read_and_checked() {
         &["aggregate", dir],
         "p0000-sac-s0.json: point 0 has context [9.0, 9.0] in the record but [1.0, 1.0] in the family: the family file changed",
     );
+}
+
+/// The thesis (§8.1) recommends random sampling over k-means on families of many
+/// dimensions: `select --method m3` says so when K clusters are fewer than the corners
+/// of the varying features, and stays quiet otherwise.
+#[test]
+fn m3_on_many_varying_features_warns_and_recommends_m1() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("sel.toml");
+    let select = |family: &str, budget: &str, method: &str| {
+        famjoco()
+            .args(["select", family, "--budget", budget, "--method", method, "--seed", "0", "--out", out.to_str().unwrap()])
+            .assert()
+            .success()
+    };
+    select("cartpole", "10", "m3").stderr(predicate::str::contains(
+        "famjoco select: warning: M3 with K = 10 on 5 varying features (pole_length, cart_mass, pole_mass, force_magnifier, gravity): \
+         fewer clusters than their 2^5 = 32 corners, where the thesis (§8.1) finds k-means inefficient and recommends random sampling \
+         with replacement (--method m1)",
+    ));
+    select("cartpole", "40", "m3").stderr("");
+    select("cartpole", "10", "m1").stderr("");
+    select("half_cheetah", "8", "m3").stderr("");
 }

@@ -58,6 +58,7 @@ fn calibrated_anchors_are_written_with_provenance_and_used_by_run_and_aggregate(
     let show = stdout(&["show", "--family-file", &fam]);
     assert!(show.contains("anchors (per family):") && show.contains("random policy, point 62, 2 seed(s) × 2 episodes"), "{show}");
     assert!(show.contains("ppo policy, trained 512 env-steps per seed,"), "{show}");
+    anchors_record_their_training_and_warn_when_it_changed(&fam, &after, &show);
     // A run with the calibrated file scores on the new anchors, and aggregate reads them
     // (one selected point, so the run is small and the estimate is that point's score).
     let sel = d.path().join("sel.toml");
@@ -99,6 +100,24 @@ fn calibrated_anchors_are_written_with_provenance_and_used_by_run_and_aggregate(
     let v: serde_json::Value = serde_json::from_str(&agg).unwrap();
     let est = v.pointer("/methods/0/overall").and_then(|x| x.as_f64()).unwrap_or_else(|| panic!("{agg}"));
     assert!((est - want).abs() < 1e-9, "aggregate estimate {est} vs (raw - low) / (high - low) = {want}");
+}
+/// The high anchor records the training it was measured with (the golden test's policy
+/// digest for PPO); while it is today's, nothing warns; once PPO's training is another,
+/// `show` and `check` say the anchor is stale. Leaves the family file as it found it.
+fn anchors_record_their_training_and_warn_when_it_changed(fam: &str, after: &str, show: &str) {
+    let golden: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(fixture("golden_numerics.json")).unwrap()).unwrap();
+    let training = format!("golden {}", golden["jobs"]["ppo"]["policy_digest"].as_str().unwrap());
+    assert!(after.contains(&format!("training = \"{training}\"")), "{after}");
+    assert!(!show.contains("warning"), "{show}");
+    famjoco().args(["check", "--family-file", fam]).assert().success().stderr("");
+    // … and once PPO's training is another, `show` and `check` say the anchor is stale.
+    std::fs::write(fam, after.replace(&training, "golden 0000000000000000")).unwrap();
+    let stale = "the high anchor (ppo ";
+    let said = "was measured with ppo training golden 0000000000000000; this famjoco's ppo is ";
+    let show = stdout(&["show", "--family-file", fam]);
+    assert!(show.contains(stale) && show.contains(said) && show.contains(&training), "{show}");
+    famjoco().args(["check", "--family-file", fam]).assert().success().stderr(predicate::str::contains(said));
+    std::fs::write(fam, after).unwrap();
 }
 
 #[test]

@@ -79,6 +79,15 @@ fn points_prints_the_derived_limits_and_the_oracle_score_of_every_point() {
 #[test]
 fn show_prints_derived_features_special_sources_and_anchor_provenance() {
     let out = stdout(&["show", "pendulum"]);
+    // The thesis's random MDP: drawn once per family from its importance, by name.
+    let p5 = stdout(&["show", "pendulum5"]);
+    assert!(
+        p5.contains("  random: point 1 (mass=1.5, length=4)\n    source: the thesis's random MDP (§3.1): drawn from the importance"),
+        "{p5}"
+    );
+    assert!(stdout(&["rollout", "pendulum5", "--point", "random", "--policy", "zero", "--episodes", "1"]).starts_with("pendulum5 point 1 "));
+    // The reward in units of the point's limits, said where the limits are.
+    assert!(out.contains("reward per step: -(theta^2 + 0.1 (8 theta_dot / max_speed)^2 + 0.001 (2 u / torque_limit)^2)"), "{out}");
     assert!(out.contains("  torque_limit [N m] = 2 * max(1, mass * length^2) — control range [-v, v] of actuator `torque`"), "{out}");
     assert!(out.contains("    source: the classic Pendulum (Gymnasium Pendulum-v1: m = 1, l = 1, g = 10)"), "{out}");
     assert!(out.contains("    source: the importance-weighted parametric mean of the family's points (methodology §1)"), "{out}");
@@ -89,7 +98,7 @@ fn show_prints_derived_features_special_sources_and_anchor_provenance() {
         "{hc}"
     );
     assert!(
-        hc.contains("    high = 2773.17 ± 3610 (95 %): ppo policy, trained 1000000 env-steps per seed, point 62, 3 seed(s) × 10 episodes"),
+        hc.contains("    high = 4235.9 ± 2420 (95 %): ppo policy, trained 1000000 env-steps per seed, point 62, 3 seed(s) × 10 episodes"),
         "{hc}"
     );
 }
@@ -99,7 +108,8 @@ fn user_family_file_works_like_a_shipped_one() {
     let f = fixture("tiny_pendulum.toml");
     let f = f.to_str().unwrap();
     let out = stdout(&["points", "--family-file", f, "--csv", "--no-oracle"]);
-    assert!(out.contains("0,0.5,0.25,nominal\n1,2,0.75,\n"), "{out}");
+    // Point 1 is also the family's random MDP (drawn from its importance by name).
+    assert!(out.contains("0,0.5,0.25,nominal\n1,2,0.75,random\n"), "{out}");
     let out = stdout(&["mjcf", "--family-file", f, "--point", "1"]);
     assert!(out.contains(r#"mass="2""#), "{out}");
     let out = stdout(&["rollout", "--family-file", f, "--point", "nominal", "--policy", "zero", "--episodes", "2", "--json"]);

@@ -13,6 +13,7 @@
 //! - [`report`]: the point-MDP-vs-family headline (methodology §6); [`charts`] draws it.
 
 pub mod charts;
+pub mod contribution;
 pub mod nightly;
 pub mod profile;
 pub mod report;

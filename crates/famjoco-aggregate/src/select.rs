@@ -319,6 +319,31 @@ pub fn cluster(z: &[Vec<f64>], k: usize, seed: u64, restarts: usize) -> Clusteri
     best.expect("at least one run").1
 }
 
+/// The thesis (§8.1) finds k-means "inefficient when the point MDP distribution has a
+/// higher number of dimensions" and recommends random sampling with replacement (M1)
+/// there. famjoco's reading of "higher": fewer clusters than the 2^d corners of the d
+/// features that vary among the points with importance, so K clusters cannot split the
+/// family along every feature at once. The warning, or `None`.
+pub fn m3_dimension_warning(f: &Family, k: usize) -> Option<String> {
+    let weighted: Vec<&famjoco_family::Point> = f.points.iter().filter(|p| p.importance > 0.0).collect();
+    let varying: Vec<&str> = f
+        .features
+        .iter()
+        .enumerate()
+        .filter(|(j, _)| weighted.iter().any(|p| p.context[*j] != weighted[0].context[*j]))
+        .map(|(_, x)| x.name.as_str())
+        .collect();
+    let corners = 1u64.checked_shl(varying.len() as u32).unwrap_or(u64::MAX);
+    ((k as u64) < corners).then(|| {
+        format!(
+            "M3 with K = {k} on {} varying features ({}): fewer clusters than their 2^{} = {corners} corners, where the thesis (§8.1) finds k-means inefficient and recommends random sampling with replacement (--method m1); `famjoco sensitivity` measures which selection is more accurate on a family's scores",
+            varying.len(),
+            varying.join(", "),
+            varying.len()
+        )
+    })
+}
+
 /// M3 for standardized rows `z` and importance `p`.
 pub fn m3(z: &[Vec<f64>], p: &[f64], k: usize, seed: u64, restarts: usize) -> Vec<Chosen> {
     if k >= p.len() {

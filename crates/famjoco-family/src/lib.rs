@@ -207,6 +207,7 @@ impl Family {
                 *slot = Some(resolve_special(key, spec, raw.special.source.get(key), &features, &points).map_err(bad)?);
             }
         }
+        special.random = special::draw_random(&raw.name, &points);
         for key in raw.special.source.keys() {
             let declared = match key.as_str() {
                 "nominal" => raw.special.nominal.is_some(),
@@ -250,7 +251,7 @@ impl Family {
         }
     }
 
-    /// A point by id text (a number, or `nominal` / `generic` / `simplified`).
+    /// A point by id text (a number, or `nominal` / `generic` / `simplified` / `random`).
     pub fn point(&self, id: &str) -> Result<&Point, FamilyError> {
         let unknown = || FamilyError::UnknownPoint {
             file: self.source.clone(),
@@ -262,6 +263,7 @@ impl Family {
             "nominal" => self.special.nominal.as_ref().map(|s| s.id).ok_or_else(unknown)?,
             "generic" => self.special.generic.as_ref().map(|s| s.id).ok_or_else(unknown)?,
             "simplified" => self.special.simplified.as_ref().map(|s| s.id).ok_or_else(unknown)?,
+            "random" => self.special.random.as_ref().map(|s| s.id).ok_or_else(unknown)?,
             _ => id.trim().parse::<usize>().map_err(|_| unknown())?,
         };
         self.points.get(n).ok_or_else(unknown)

@@ -69,6 +69,12 @@ pub struct Anchor {
     /// which runs no numeric library.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub numerics: Option<String>,
+    /// The training version of a trained policy's method (`golden <digest>`: the policy
+    /// digest famjoco's golden numerics test pinned for it when the anchor was
+    /// measured); absent for the random policy, and for anchors measured before
+    /// famjoco recorded it. `show` and `check` warn when today's differs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub training: Option<String>,
 }
 
 /// Relative tolerance for comparing normalized scores (failure threshold, ties in

@@ -36,6 +36,21 @@ impl TaskKind {
     pub fn has_discrete_actions(self) -> bool {
         matches!(self, TaskKind::Cartpole)
     }
+    /// The task's reward per control step, as `famjoco show` states it.
+    pub fn reward(self) -> &'static str {
+        match self {
+            TaskKind::Pendulum => {
+                "-(theta^2 + 0.1 (8 theta_dot / max_speed)^2 + 0.001 (2 u / torque_limit)^2): the classic Pendulum's \
+                 reward with the speed and the torque in units of the point's limits, so every point keeps the classic \
+                 balance (full torque costs 0.004, the top speed 6.4, the worst angle pi^2) and the classic point \
+                 (2 N m, 8 rad/s) is the classic reward exactly"
+            }
+            TaskKind::HalfCheetah => "forward velocity of the root (dx / control dt) - 0.1 |a|^2 (Gymnasium HalfCheetah)",
+            TaskKind::Swimmer => "forward velocity of the front segment (dx / control dt) - 1e-4 |a|^2 (Gymnasium Swimmer)",
+            TaskKind::Cartpole | TaskKind::CartpoleContinuous => "+1 per step until the pole falls or the cart leaves the track",
+            TaskKind::External => "scored elsewhere (an external family has no task)",
+        }
+    }
     pub fn name(self) -> &'static str {
         match self {
             TaskKind::Pendulum => "pendulum",

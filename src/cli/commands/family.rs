@@ -68,6 +68,9 @@ pub fn check(out: &mut Out, f: &Family) -> Result<(), Error> {
     }
     bar.finish_and_clear();
     writeln!(out, "{}: all {} points compile and carry their contexts", f.name, f.points.len())?;
+    for w in crate::calibrate::stale_anchors(f) {
+        eprintln!("famjoco check: warning: {w}");
+    }
     Ok(())
 }
 

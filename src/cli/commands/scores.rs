@@ -22,6 +22,11 @@ pub fn select(out: &mut Out, s: &SelectCmd) -> Result<(), Error> {
         )));
     }
     let p: Vec<f64> = f.points.iter().map(|x| x.importance).collect();
+    if s.method == crate::aggregate::select::SelMethod::M3 {
+        if let Some(w) = crate::aggregate::select::m3_dimension_warning(&f, k) {
+            eprintln!("famjoco select: warning: {w}");
+        }
+    }
     let chosen = choose(s.method, &f, &p, k, s.seed, s.restarts);
     let file = SelectionFile::new(&f, s.method, s.budget, s.seeds_per_point, s.seed, &chosen);
     crate::atomic::write(&s.out, file.to_text().as_bytes()).map_err(|e| Error::io(&s.out, e))?;

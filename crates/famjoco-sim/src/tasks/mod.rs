@@ -439,6 +439,36 @@ mod tests {
     }
 
     #[test]
+    fn pendulum_reward_keeps_the_classic_balance_at_every_point() {
+        // Nominal: Gymnasium's `-(angle_normalize(th)**2 + .1 * thdot**2 + .001 * u**2)`
+        // to the last bit, on every step of an episode.
+        let mut e = env("pendulum", "nominal", 3);
+        let mut obs = [0f32; 3];
+        e.reset(&mut obs);
+        for k in 0..200 {
+            let u = [1.7f32, -2.0, 0.3][k % 3];
+            let (th, thd, uf) = (pendulum::wrap(e.data.qpos()[0]), e.data.qvel()[0], f64::from(u));
+            let classic = -(th * th + 0.1 * (thd * thd) + 0.001 * (uf * uf));
+            assert_eq!(e.step(&[u], &mut obs).reward, classic, "step {k}");
+        }
+        // Every point: full torque costs the classic 0.004 (against the angle's π²) and
+        // the velocity clip the classic 6.4, whatever the point's limits in N·m, rad/s.
+        let f = Family::shipped("pendulum").unwrap();
+        let base = compile_base(&f).unwrap();
+        for p in &f.points {
+            let mut e = compile_point(&f, &base, p).unwrap().env(&f, 0).unwrap();
+            e.reset(&mut obs);
+            let m = e.data.model().clone();
+            let (u_max, speed) = (e.action_bounds().1[0], m.numeric(m.id(crate::mujoco::Obj::Numeric, "max_speed").unwrap())[0]);
+            e.data.qvel_mut()[0] = speed;
+            e.step(&[u_max as f32], &mut obs);
+            let [_, velocity, control] = e.step_terms[..] else { panic!("three terms") };
+            assert!((control + 0.004).abs() < 1e-9, "point {}: full torque {u_max} N·m costs {}", p.id, -control);
+            assert!((velocity + 6.4).abs() < 1e-9, "point {}: the clip {speed} rad/s costs {}", p.id, -velocity);
+        }
+    }
+
+    #[test]
     fn pendulum_reward_terms_and_swing_up_metric() {
         let mut e = env("pendulum", "nominal", 0);
         let mut obs = [0f32; 3];

@@ -6,8 +6,15 @@
 //!   (the model's custom numeric `max_speed`; 8 rad/s classic) and θ re-integrated from
 //!   the clipped velocity, so one control step of 0.05 s is exactly the classic update
 //!   θ̇' = clip(θ̇ + θ̈·dt), θ' = θ + θ̇'·dt.
-//! - Reward: −(θ² + 0.1·θ̇² + 0.001·u²) on the state at the start of the step, θ
-//!   wrapped to [−π, π]; terms `angle`, `velocity`, `control`.
+//! - Reward: −(θ² + 0.1·(8·θ̇/max_speed)² + 0.001·(2·u/u_max)²) on the state at the
+//!   start of the step, θ wrapped to [−π, π]; terms `angle`, `velocity`, `control`.
+//!   The classic reward −(θ² + 0.1·θ̇² + 0.001·u²) with the action and the speed
+//!   measured in units of the point's limits, so every point keeps the classic balance
+//!   between its terms (full torque costs 0.004, the top speed 6.4, the worst angle
+//!   π²) and the nominal point (u_max = 2, max_speed = 8: both factors exactly 1) is
+//!   the classic Pendulum bit for bit. In N·m, a derived limit of 600 N·m would make
+//!   one full-torque step cost 360 against the angle's 9.9, and the reward would ask
+//!   for sitting still, not for the swing-up.
 //! - Start: θ ~ U(−π, π), θ̇ ~ U(−1, 1). No termination; truncation at the family's
 //!   episode length (200 control steps of 0.05 s).
 //! - Metric `swing_up_steps`: the first control step from which the pole stays up
@@ -25,11 +32,17 @@ use std::f64::consts::PI;
 pub const UPRIGHT: f64 = 0.2;
 /// The pole must stay up for at least this many control steps (1 s).
 pub const HOLD_STEPS: usize = 20;
+/// The classic torque limit (N·m) and velocity clip (rad/s): the reward's units.
+pub const CLASSIC_TORQUE: f64 = 2.0;
+pub const CLASSIC_SPEED: f64 = 8.0;
 
 pub struct Pendulum {
     q: usize,
     v: usize,
     max_speed: f64,
+    /// CLASSIC_TORQUE / u_max and CLASSIC_SPEED / max_speed: 1 at the classic point.
+    torque_unit: f64,
+    speed_unit: f64,
     dt: f64,
     /// θ before the physics step under way (the clip re-integrates from it).
     q_before: f64,
@@ -54,7 +67,23 @@ impl Pendulum {
         if !(max_speed > 0.0 && max_speed.is_finite()) {
             return Err(TaskError { task: "pendulum", msg: format!("numeric `max_speed` = {max_speed}: must be > 0") });
         }
-        Ok(Pendulum { q, v, max_speed, dt: model.timestep(), q_before: 0.0, theta: 0.0, theta_dot: 0.0, last_down: 0 })
+        let range = model.actuator_ctrlrange();
+        let u_max = range[0].abs().max(range[1].abs());
+        if !(u_max > 0.0 && u_max.is_finite()) {
+            return Err(TaskError { task: "pendulum", msg: format!("actuator `torque` limit {u_max}: must be > 0") });
+        }
+        Ok(Pendulum {
+            q,
+            v,
+            max_speed,
+            torque_unit: CLASSIC_TORQUE / u_max,
+            speed_unit: CLASSIC_SPEED / max_speed,
+            dt: model.timestep(),
+            q_before: 0.0,
+            theta: 0.0,
+            theta_dot: 0.0,
+            last_down: 0,
+        })
     }
 }
 
@@ -92,9 +121,12 @@ impl TaskLogic for Pendulum {
         self.theta_dot = d.qvel()[self.v];
     }
     fn reward(&mut self, d: &Data, action: &[f64], step: usize, terms: &mut [f64]) -> bool {
-        terms[0] = -self.theta * self.theta;
-        terms[1] = -0.1 * self.theta_dot * self.theta_dot;
-        terms[2] = -0.001 * action[0] * action[0];
+        // Gymnasium's order of operations (`th**2 + .1 * thdot**2 + .001 * u**2`), so the
+        // nominal point's reward is the classic one to the last bit.
+        let (w, u) = (self.speed_unit * self.theta_dot, self.torque_unit * action[0]);
+        terms[0] = -(self.theta * self.theta);
+        terms[1] = -(0.1 * (w * w));
+        terms[2] = -(0.001 * (u * u));
         if wrap(d.qpos()[self.q]).abs() > UPRIGHT {
             self.last_down = step + 1;
         }
