@@ -24,11 +24,12 @@ pub fn triage(plan: &Plan, dir: &ResultsDir, retry_failed: bool) -> Result<(Vec<
     for spec in specs {
         let key = spec.key();
         if let Some(r) = scan.records.iter().find(|r| r.key() == key) {
-            if r.settings != spec.settings {
+            let recorded = as_today(&r.settings, spec.method.as_str());
+            if recorded != spec.settings {
                 return Err(Error::Usage(format!(
                     "{}: this job finished with other settings than this run asks for ({}): resume with the same flags, or choose another --out",
                     spec.record.display(),
-                    settings_diff(&r.settings, &spec.settings)
+                    settings_diff(&recorded, &spec.settings)
                 )));
             }
             if !(retry_failed && r.status != JobStatus::Ok) {
@@ -69,6 +70,18 @@ pub fn refuse_jobs_queued_on_slurm(dir: &ResultsDir, todo: &[JobSpec]) -> Result
         if clash.len() > 5 { ", …" } else { "" },
         ids.join(", "),
     )))
+}
+
+/// A record's settings with its hyper-parameters read through the method's typed
+/// configuration, as today's famjoco writes them: a hyper-parameter added since the
+/// record was written, with the old behaviour as its default, is filled in, so adding
+/// one does not turn every earlier record into "other settings". Hyper-parameters
+/// today's method cannot read (a removed one) are kept as recorded, and then differ.
+fn as_today(s: &Settings, method: &str) -> Settings {
+    match crate::agents::Hyper::from_json(method, &s.hyper, "the record") {
+        Ok(h) => Settings { hyper: h.to_json(), ..s.clone() },
+        Err(_) => s.clone(),
+    }
 }
 
 /// What differs between a recorded job's settings and the asked ones, key by key:

@@ -726,6 +726,25 @@ fn a_refused_resume_names_the_settings_that_differ() {
     ));
 }
 
+/// A record written before a hyper-parameter existed (here: without
+/// `normalize_advantage`, as if it had been added since with the old behaviour as its
+/// default) is the same job: the run resumes past it instead of refusing.
+#[test]
+fn a_record_from_before_a_hyper_parameter_existed_still_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("res");
+    let args = tiny_run(&out, "0");
+    famjoco().args(&args).assert().success();
+    let rec = out.join("records/p0000-ppo-s0.json");
+    let mut r = json(&rec);
+    assert_eq!(r["settings"]["hyper"]["normalize_advantage"], true, "{r}");
+    r["settings"]["hyper"].as_object_mut().unwrap().remove("normalize_advantage");
+    std::fs::write(&rec, serde_json::to_string_pretty(&r).unwrap()).unwrap();
+    famjoco().args(&args).assert().success();
+    // Not re-run: the record is the one written before.
+    assert_eq!(json(&rec), r);
+}
+
 #[test]
 fn replay_refuses_a_policy_swapped_in_from_another_job() {
     let dir = tempfile::tempdir().unwrap();
