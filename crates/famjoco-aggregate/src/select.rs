@@ -325,12 +325,12 @@ pub fn cluster(z: &[Vec<f64>], k: usize, seed: u64, restarts: usize) -> Clusteri
 /// features that vary among the points with importance, so K clusters cannot split the
 /// family along every feature at once. The warning, or `None`.
 pub fn m3_dimension_warning(f: &Family, k: usize) -> Option<String> {
-    let weighted: Vec<&famjoco_family::Point> = f.points.iter().filter(|p| p.importance > 0.0).collect();
+    let weighted: Vec<usize> = f.points.iter().filter(|p| p.importance > 0.0).map(|p| p.id).collect();
     let varying: Vec<&str> = f
         .features
         .iter()
         .enumerate()
-        .filter(|(j, _)| weighted.iter().any(|p| p.context[*j] != weighted[0].context[*j]))
+        .filter(|(j, _)| famjoco_family::plotting::distinct_values(f, &weighted, *j) > 1)
         .map(|(_, x)| x.name.as_str())
         .collect();
     let corners = 1u64.checked_shl(varying.len() as u32).unwrap_or(u64::MAX);

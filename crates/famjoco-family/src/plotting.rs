@@ -1,4 +1,4 @@
-//! Which context features to draw a set of points over.
+//! Which context features vary, and which to draw, over a set of points.
 
 use crate::Family;
 
@@ -7,17 +7,21 @@ use crate::Family;
 /// gravity is not drawn as one dot at the first two features' constant values. With
 /// one feature, it twice.
 pub fn varying_pair(family: &Family, ids: &[usize]) -> (usize, usize) {
-    let distinct = |f: usize| {
-        let mut v: Vec<f64> = ids.iter().map(|&id| family.points[id].context[f]).collect();
-        v.sort_by(f64::total_cmp);
-        v.dedup();
-        v.len()
-    };
+    let distinct = |f: usize| distinct_values(family, ids, f);
     let mut order: Vec<usize> = (0..family.features.len()).collect();
     order.sort_by_key(|&f| (std::cmp::Reverse(distinct(f)), f));
     let x = order.first().copied().unwrap_or(0);
     let y = order.get(1).copied().unwrap_or(x);
     (x.min(y), x.max(y))
+}
+
+/// How many distinct values feature `f` takes among the points `ids` (1: it does not
+/// vary there).
+pub fn distinct_values(family: &Family, ids: &[usize], f: usize) -> usize {
+    let mut v: Vec<f64> = ids.iter().map(|&id| family.points[id].context[f]).collect();
+    v.sort_by(f64::total_cmp);
+    v.dedup();
+    v.len()
 }
 
 #[cfg(test)]
