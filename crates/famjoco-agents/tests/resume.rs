@@ -78,9 +78,26 @@ fn bits(t: &Trained) -> Vec<(String, Vec<u32>)> {
     v
 }
 
+/// The job process's numerics, here: one torch thread (a job's default, `--threads 1`)
+/// and MKL on its reproducible AVX2 branch (what `famjoco` pins before training). With
+/// two threads and MKL free to dispatch, a bit-for-bit comparison of two trainings in
+/// one loaded test process failed on a CI machine (PPO's `log_std`), though a job never
+/// trains that way. The thread count is per calling thread (OpenMP, MKL), so every test
+/// sets it; the variables are set once, before any test touches libtorch.
+fn pin_numerics() {
+    static PIN: std::sync::Once = std::sync::Once::new();
+    PIN.call_once(|| {
+        for (k, v) in [("MKL_CBWR", "AVX2"), ("ATEN_CPU_CAPABILITY", "avx2"), ("DNNL_MAX_CPU_ISA", "AVX2")] {
+            std::env::set_var(k, v);
+        }
+    });
+    tch::set_num_threads(1);
+}
+
 /// Train in one go, then with periodic saves and stops; compare.
 fn check(method: &str, sets: &[(&str, &str)], family: &str, episode_steps: usize, steps: u64, save_at: &[u64], stop_at: &[u64]) {
     let sets: Vec<(String, toml::Value, String)> = sets.iter().map(|(k, v)| (k.to_string(), set_value(v), v.to_string())).collect();
+    pin_numerics();
     let hyper = Hyper::resolve(method, None, &sets).unwrap();
     let spec = TrainSpec { steps, seed: 3, device: tch::Device::Cpu };
 
@@ -182,6 +199,7 @@ fn ars_resumed_equals_uninterrupted() {
 
 #[test]
 fn a_checkpoint_of_another_method_is_refused() {
+    pin_numerics();
     let mut e = env("pendulum", 50, 0);
     let ck = Checkpoint::new("td3", 10);
     let spec = TrainSpec { steps: 100, seed: 0, device: tch::Device::Cpu };
