@@ -68,6 +68,8 @@ struct EntryFile {
     min_effect: f64,
     #[serde(default)]
     set: Vec<String>,
+    /// The hyper-parameter preset (`famjoco run --preset`).
+    preset: Option<String>,
     baseline_nights: Option<usize>,
     throughput_threshold: Option<f64>,
 }
@@ -83,6 +85,7 @@ pub struct Entry {
     pub eval_episodes: usize,
     /// The entry's `set` overrides, parsed.
     pub overrides: Vec<crate::run::Override>,
+    pub preset: String,
     pub rule: Rule,
     /// Of everything that defines the entry's jobs.
     pub settings_hash: String,
@@ -144,8 +147,17 @@ pub fn load_suite(path: &Path) -> Result<Suite, Error> {
         let selection_text = std::fs::read_to_string(&selection).map_err(|x| Error::io(&selection, x))?;
         let family_json = serde_json::to_string(&family).unwrap_or_default();
         let settings_hash = crate::results::record::fnv_hex(
-            format!("{family_json}\n{selection_text}\n{:?}\n{}\n{}\n{}\n{:?}", e.methods, e.seeds, e.steps, e.eval_episodes, e.set)
-                .as_bytes(),
+            format!(
+                "{family_json}\n{selection_text}\n{:?}\n{}\n{}\n{}\n{:?}{}",
+                e.methods,
+                e.seeds,
+                e.steps,
+                e.eval_episodes,
+                e.set,
+                // Only a named preset enters the hash: earlier suites keep theirs.
+                e.preset.as_deref().map(|p| format!("\npreset {p}")).unwrap_or_default()
+            )
+            .as_bytes(),
         );
         let entry = Entry {
             name: e.name.clone(),
@@ -156,6 +168,7 @@ pub fn load_suite(path: &Path) -> Result<Suite, Error> {
             steps: e.steps,
             eval_episodes: e.eval_episodes,
             overrides: e.set.iter().map(|s| s.parse().map_err(|m: String| at(format!("set: {m}")))).collect::<Result<_, _>>()?,
+            preset: e.preset.clone().unwrap_or_else(|| crate::agents::preset::DEFAULT.to_string()),
             rule,
             settings_hash,
         };
@@ -177,6 +190,7 @@ impl Entry {
             steps: self.steps,
             eval_episodes: self.eval_episodes,
             overrides: self.overrides.clone(),
+            preset: self.preset.clone(),
             rerun,
             numerics,
             ..RunArgs::new(self.family.clone(), out.to_path_buf())

@@ -308,6 +308,11 @@ pub struct RunCmd {
     /// cpu, cuda or cuda:N.
     #[arg(long, default_value = "cpu")]
     device: Device,
+    /// Hyper-parameter preset under --hyper and --set: famjoco (each method's own
+    /// defaults), sb3 (the libraries' bare defaults), zoo (RL Baselines3 Zoo's tuned
+    /// settings for the family's classic task). Entries and sources: docs/src/presets.md.
+    #[arg(long, value_name = "NAME", default_value = crate::agents::preset::DEFAULT)]
+    preset: String,
     #[arg(long, value_name = "FILE", help = hyper_help())]
     hyper: Option<PathBuf>,
     /// Override one hyper-parameter: METHOD.KEY=VALUE (TOML value), repeatable.

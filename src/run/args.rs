@@ -110,6 +110,9 @@ pub struct RunArgs {
     pub threads: usize,
     pub out: PathBuf,
     pub device: Device,
+    /// The hyper-parameter preset under the file and the overrides
+    /// (`famjoco_agents::preset`).
+    pub preset: String,
     pub hyper_file: Option<PathBuf>,
     pub overrides: Vec<Override>,
     pub retry_failed: bool,
@@ -135,6 +138,7 @@ impl RunArgs {
             threads: 1,
             out,
             device: Device::Cpu,
+            preset: crate::agents::preset::DEFAULT.to_string(),
             hyper_file: None,
             overrides: Vec::new(),
             retry_failed: false,

@@ -1,5 +1,6 @@
-//! Hyper-parameters per method: defaults < `--hyper FILE` tables < `--set m.key=value`,
-//! resolved through the method registry (`famjoco_agents::Hyper::resolve`).
+//! Hyper-parameters per method: defaults < `--preset` < `--hyper FILE` tables <
+//! `--set m.key=value`, resolved through the method registry
+//! (`famjoco_agents::Hyper::resolve_layers`).
 
 use super::args::Override;
 use crate::agents::Hyper;
@@ -37,8 +38,14 @@ fn overrides<'a>(methods: &[Method], sets: &'a [Override]) -> Result<BTreeMap<Me
     Ok(per)
 }
 
-/// The hyper-parameters of every method of the run.
-pub fn resolve(methods: &[Method], file: Option<&Path>, sets: &[Override]) -> Result<BTreeMap<Method, Hyper>, Error> {
+/// The hyper-parameters of every method of the run, under preset `preset.0` for the
+/// family's task `preset.1`.
+pub fn resolve(
+    methods: &[Method],
+    preset: (&str, crate::family::TaskKind),
+    file: Option<&Path>,
+    sets: &[Override],
+) -> Result<BTreeMap<Method, Hyper>, Error> {
     let file = file.map(read_file).transpose()?;
     let per = overrides(methods, sets)?;
     let mut out = BTreeMap::new();
@@ -53,7 +60,19 @@ pub fn resolve(methods: &[Method], file: Option<&Path>, sets: &[Override]) -> Re
         };
         let sets: Vec<(String, toml::Value, String)> =
             per.get(m).into_iter().flatten().map(|o| (o.key.clone(), o.value.clone(), o.text.clone())).collect();
-        out.insert(m.clone(), Hyper::resolve(m.as_str(), sub, &sets)?);
+        let layer = crate::agents::preset::layer(preset.0, m.as_str(), preset.1)?;
+        let names = (
+            format!("--preset {} ({})", preset.0, layer.as_ref().map_or("", |l| l.source.as_str())),
+            sub.map(|(f, _)| format!("{f} [{m}]")),
+        );
+        let mut tables: Vec<(&str, &toml::Table)> = Vec::new();
+        if let Some(l) = &layer {
+            tables.push((names.0.as_str(), &l.set));
+        }
+        if let (Some((_, t)), Some(n)) = (sub, &names.1) {
+            tables.push((n.as_str(), t));
+        }
+        out.insert(m.clone(), Hyper::resolve_layers(m.as_str(), &tables, &sets)?);
     }
     Ok(out)
 }

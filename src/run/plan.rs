@@ -67,7 +67,7 @@ impl Plan {
             return Err(Error::Usage(format!("--methods: name at least one of {}", crate::methods::known())));
         }
         crate::agents::device::tch(a.device)?;
-        let hyper = hyper::resolve(&methods, a.hyper_file.as_deref(), &a.overrides)?;
+        let hyper = hyper::resolve(&methods, (&a.preset, f.task), a.hyper_file.as_deref(), &a.overrides)?;
         let (points, selection) = resolve_points(f, &a.points)?;
         check_points(f, &points, &methods)?;
         check_counts(a, points.len() as u64 * methods.len() as u64)?;

@@ -178,3 +178,18 @@ fn the_command_line_lists_methods_from_the_registry() {
         ALGORITHMS.iter().filter(|e| e.actions != famjoco::agents::registry::Actions::Continuous).map(|e| e.name).collect();
     assert!(stdout(&["show", "cartpole"]).contains(&format!("methods for this task: {}", discrete.join(", "))));
 }
+
+/// The presets page shows `presets.toml` as it is: its tables are generated from it.
+#[test]
+fn presets_the_page_lists_every_preset_entry_as_the_file_holds_it() {
+    let path = repo("docs/src/presets.md");
+    let page = std::fs::read_to_string(&path).unwrap();
+    let marker = "<!-- presets: generated -->\n";
+    let at = page.find(marker).expect("docs/src/presets.md has the generated part's marker") + marker.len();
+    let want = famjoco::agents::preset::markdown();
+    if std::env::var("FAMJOCO_DOCS").as_deref() == Ok("write") {
+        std::fs::write(&path, format!("{}{want}", &page[..at])).unwrap();
+        return;
+    }
+    assert!(page[at..] == want, "docs/src/presets.md is out of step with presets.toml: regenerate it with FAMJOCO_DOCS=write");
+}

@@ -146,6 +146,14 @@ fn a_bad_suite_is_refused_before_anything_runs() {
         "entry `cp`: --set ppo.n_stepz=512: ppo hyper-parameters: unknown field `n_stepz`",
     );
     refuse("", &|t| t.replace("family = \"cartpole\"", "family = \"pendulum5\""), "selection is for family `cartpole`, not `pendulum5`");
+    // An entry's preset is checked like `--preset` (the Zoo has no Pendulum DQN, and
+    // its cart-pole PPO overridden by the entry's `set` still resolves).
+    refuse("preset = \"sb4\"\n", &same, "entry `cp`: --preset sb4: unknown preset (known: famjoco, sb3, zoo)");
+    refuse(
+        "preset = \"zoo\"\n",
+        &|t| t.replace("ppo.n_steps=512", "ppo.n_envs=0"),
+        "entry `cp`: --set ppo.n_envs=0: ppo hyper-parameters: n_envs = 0: must lie in [1, 256]",
+    );
 }
 
 /// The shipped suites pass `--check`; every scheduling example in `contrib/` runs the

@@ -300,3 +300,50 @@ fn the_thesis_cartpole_methods_run_on_the_discrete_cartpole_and_mismatches_are_r
     );
     assert!(!o2.exists(), "a refused run writes nothing");
 }
+
+#[test]
+fn a_preset_sets_what_its_reference_sets_under_the_file_and_the_overrides_and_refuses_what_it_cannot() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("res");
+    let o = out.to_str().unwrap();
+    let cartpole = fixture("cartpole_classic.toml").display().to_string();
+    // The Zoo's CartPole-v1 PPO (8 environments × 32 steps, SB3's linear schedules, no
+    // normalization) and DQN (128 gradient steps every 256, Huber loss), with one
+    // `--set` over the preset.
+    famjoco()
+        .args(["run", "--family-file", &cartpole, "--points", "nominal", "--methods", "ppo,dqn", "--preset", "zoo"])
+        .args(["--steps", "1100", "--eval-episodes", "1", "--rerun", "off", "--set", "dqn.learning_starts=500", "--out", o])
+        .assert()
+        .success();
+    let recs = records(&out);
+    let hyper = |m: &str| -> serde_json::Value {
+        let (_, bytes) = recs.iter().find(|(k, _)| k.contains(&format!("-{m}-"))).unwrap_or_else(|| panic!("{m}: {:?}", recs.keys()));
+        serde_json::from_slice::<serde_json::Value>(bytes).unwrap()["settings"]["hyper"].clone()
+    };
+    let ppo = hyper("ppo");
+    assert_eq!((ppo["n_envs"].as_u64(), ppo["n_steps"].as_u64(), ppo["batch_size"].as_u64()), (Some(8), Some(32), Some(256)), "{ppo}");
+    assert_eq!(
+        (ppo["linear_lr"].as_bool(), ppo["linear_clip_range"].as_bool(), ppo["norm_obs"].as_bool()),
+        (Some(true), Some(true), Some(false))
+    );
+    let dqn = hyper("dqn");
+    assert_eq!(
+        (dqn["gradient_steps"].as_u64(), dqn["train_frequency"].as_u64(), dqn["loss"].as_str()),
+        (Some(128), Some(256), Some("huber")),
+        "{dqn}"
+    );
+    assert_eq!(dqn["learning_starts"], 500, "--set wins over the preset");
+    // Refused: what the reference sets and famjoco lacks, a task without entries, a
+    // preset that does not exist. Nothing is written.
+    let d2 = dir.path().join("refused");
+    let r = d2.to_str().unwrap();
+    fails_with(
+        &["run", "pendulum5", "--methods", "ppo", "--preset", "zoo", "--out", r],
+        "--preset zoo: ppo on task pendulum: hyperparams/ppo.yml Pendulum-v1 uses gSDE (use_sde: True, sde_sample_freq: 4), which famjoco's PPO does not implement",
+    );
+    fails_with(
+        &["run", "pendulum5", "--methods", "sac", "--preset", "sb4", "--out", r],
+        "--preset sb4: unknown preset (known: famjoco, sb3, zoo)",
+    );
+    assert!(!d2.exists());
+}

@@ -162,7 +162,7 @@ pub fn advantages(ac: &ActorCritic, r: &Rollout, obs: &Tensor, gamma: f64, lambd
     let (values, boot) = tch::no_grad(|| (ac.vf.forward(obs), ac.vf.forward(&r.boot_tensor(dev))));
     let values = nets::to_vec(&values);
     let next = r.next_values(&values, &nets::to_vec(&boot));
-    let (adv, ret) = gae(&r.rew, &values, &next, &r.end, gamma as f32, lambda as f32);
+    let (adv, ret) = gae(&r.rew, &values, &next, &r.cuts(), gamma as f32, lambda as f32);
     (nets::rows(&adv, 1, dev), nets::rows(&ret, 1, dev))
 }
 

@@ -5,7 +5,8 @@
 //! frozen within an iteration, merged after it), `n_directions` Gaussian directions
 //! δ per iteration each evaluated at M ± ν·δ for one episode, the `deltas_used` best
 //! directions by max(r₊, r₋) kept, and M ← M + α / (b·σ_R) · Σ (r₊ − r₋)·δ with σ_R
-//! the standard deviation of the kept rewards. No gradients, no torch.
+//! the standard deviation of the kept rewards. No gradients, no torch. With
+//! `normalize_states = false` it is V1-t: the same on the raw observation.
 //!
 //! A discrete task's policy scores each action (M has one row per action) and takes
 //! the best; a continuous task's action is M·x̃, clipped to the control range by the
@@ -43,11 +44,21 @@ pub struct Config {
     /// Subtracted from every reward during training rollouts (the authors use 0 for
     /// HalfCheetah and Swimmer, 1 for Hopper and Walker).
     pub shift: f64,
+    /// The policy acts on states normalized by the running filter (V2, the authors'
+    /// default); `false` is V1, a plain linear policy M·x on the raw observation —
+    /// SB3-contrib's `LinearPolicy` (no bias, no squashing) without `VecNormalize`.
+    #[serde(skip_serializing_if = "is_true")]
+    pub normalize_states: bool,
+}
+
+/// Serialized only when off, so records from before the switch keep their settings.
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 impl Default for Config {
     fn default() -> Self {
-        Config { n_directions: 8, deltas_used: 8, step_size: 0.02, delta_std: 0.03, shift: 0.0 }
+        Config { n_directions: 8, deltas_used: 8, step_size: 0.02, delta_std: 0.03, shift: 0.0, normalize_states: true }
     }
 }
 
@@ -56,7 +67,7 @@ pub struct Ars;
 
 impl Algorithm for Ars {
     const NAME: &'static str = "ars";
-    const ABOUT: &'static str = "Augmented Random Search V2-t, a linear policy (the authors' ars.py defaults)";
+    const ABOUT: &'static str = "Augmented Random Search V2-t (V1-t with normalize_states = false), a linear policy (the authors' ars.py defaults)";
     const ACTIONS: Actions = Actions::Both;
     type Config = Config;
     fn train(c: &Config, env: &mut Env, driver: &mut Driver<'_>) -> Result<Trained, AgentError> {
@@ -97,10 +108,14 @@ impl Linear {
     }
 }
 
-/// The filter's normalization (x − μ) / (σ + 1e-8), as the authors' `MeanStdFilter`.
-fn normalize(stats: &RunningMeanStd, x: &[f32], out: &mut [f64]) {
+/// The filter's normalization (x − μ) / (σ + 1e-8), as the authors' `MeanStdFilter`;
+/// without a filter (V1), the observation itself.
+fn normalize(stats: Option<&RunningMeanStd>, x: &[f32], out: &mut [f64]) {
     for (k, o) in out.iter_mut().enumerate() {
-        *o = (x[k] as f64 - stats.mean[k]) / (stats.var[k].sqrt() + 1e-8);
+        *o = match stats {
+            Some(s) => (x[k] as f64 - s.mean[k]) / (s.var[k].sqrt() + 1e-8),
+            None => x[k] as f64,
+        };
     }
 }
 
@@ -110,7 +125,7 @@ fn normalize(stats: &RunningMeanStd, x: &[f32], out: &mut [f64]) {
 struct Perturbed<'a> {
     pol: &'a Linear,
     m: &'a [f64],
-    stats: &'a RunningMeanStd,
+    stats: Option<&'a RunningMeanStd>,
     space: ActionSpace,
     seen: &'a mut Vec<Vec<f32>>,
     shift: f64,
@@ -127,7 +142,9 @@ impl Actor for Perturbed<'_> {
         if *self.budget == 0 || self.bad_obs.is_some() {
             return false;
         }
-        self.seen.push(obs.to_vec());
+        if self.stats.is_some() {
+            self.seen.push(obs.to_vec());
+        }
         normalize(self.stats, obs, &mut self.x);
         self.pol.out(self.m, &self.x, &mut self.y);
         match self.space {
@@ -224,7 +241,8 @@ fn iteration(
         for (j, sign) in [1.0, -1.0].into_iter().enumerate() {
             let w: Vec<f64> = s.m.iter().zip(&delta).map(|(m, dk)| m + sign * c.delta_std * dk).collect();
             let (x, y) = (vec![0f64; env.obs_dim()], vec![0f64; pol.rows]);
-            let mut a = Perturbed { pol, m: &w, stats: &s.stats, space: env.action_space(), seen: &mut seen, shift: c.shift, budget, total, ret: 0.0, x, y, bad_obs: None };
+            let stats = c.normalize_states.then_some(&s.stats);
+            let mut a = Perturbed { pol, m: &w, stats, space: env.action_space(), seen: &mut seen, shift: c.shift, budget, total, ret: 0.0, x, y, bad_obs: None };
             let ep = episode(env, &mut a);
             if let Some(step) = a.bad_obs {
                 return Err(AgentError::Diverged(format!("the environment returned a non-finite observation at step {step}")));
@@ -268,12 +286,12 @@ fn train(c: &Config, env: &mut Env, d: &mut Driver<'_>) -> Result<Trained, Agent
             return Err(AgentError::Diverged(format!("ARS weights became non-finite at step {}", steps - budget)));
         }
     }
-    Ok(finish(env, &s, rows, steps))
+    Ok(finish(env, &s, c.normalize_states, rows, steps))
 }
 
-/// The policy: one linear layer on the frozen filter. The saved normalization is
-/// (x − μ)/√(σ² + 1e-8), within 1e-8 of the filter's (x − μ)/(σ + 1e-8).
-fn finish(env: &Env, s: &State, rows: usize, steps: u64) -> Trained {
+/// The policy: one linear layer on the frozen filter (none for V1). The saved
+/// normalization is (x − μ)/√(σ² + 1e-8), within 1e-8 of the filter's (x − μ)/(σ + 1e-8).
+fn finish(env: &Env, s: &State, normalized: bool, rows: usize, steps: u64) -> Trained {
     let od = env.obs_dim();
     let w = DMatrix::from_row_slice(rows, od, &s.m.iter().map(|&v| v as f32).collect::<Vec<_>>());
     let (low, high, output) = match env.action_space() {
@@ -293,7 +311,7 @@ fn finish(env: &Env, s: &State, rows: usize, steps: u64) -> Trained {
         output,
         low: f32s(&low),
         high: f32s(&high),
-        obs_norm: Some((f32s(&s.stats.mean), f32s(&s.stats.var), f32::MAX)),
+        obs_norm: normalized.then(|| (f32s(&s.stats.mean), f32s(&s.stats.var), f32::MAX)),
     };
     let state = vec![
         ("ars/weights".to_string(), Tensor::from_slice(&s.m).view([rows as i64, od as i64])),
@@ -323,5 +341,33 @@ mod tests {
         // b = N keeps all.
         let g = ars_step(&rewards, &deltas, 3, 1.0);
         assert!(g.iter().all(|x| x.is_finite()));
+    }
+
+    /// The classic cart-pole's base model.
+    fn cartpole() -> Env {
+        let f = famjoco_family::Family::shipped("cartpole").unwrap();
+        let m = famjoco_sim::point_model::compile_base(&f).unwrap();
+        Env::new(f.task, std::sync::Arc::new(m), f.frame_skip, 200, 5).unwrap()
+    }
+
+    fn train_ars(c: Config) -> Trained {
+        let spec = crate::TrainSpec { steps: 3000, seed: 1, device: tch::Device::Cpu };
+        crate::Hyper::from(c).train(&mut cartpole(), spec, None, &mut crate::Quiet).unwrap()
+    }
+
+    #[test]
+    fn without_state_normalization_the_policy_acts_on_the_raw_observation() {
+        let v1 = train_ars(Config { normalize_states: false, ..Config::default() });
+        assert!(v1.policy.obs_norm.is_none(), "V1 saves no normalization");
+        // The filter never moved: its count is the prior's.
+        let count: f64 = v1.state.iter().find(|(k, _)| k == "ars/obs_count").unwrap().1.double_value(&[0]);
+        assert!(count < 1.0, "the filter saw {count} states");
+        let v2 = train_ars(Config::default());
+        assert!(v2.policy.obs_norm.is_some());
+        assert!(v1.policy.layers[0].w != v2.policy.layers[0].w, "the switch changes what is learned");
+        // Off is written into settings; on (the default) is not, as before the switch.
+        let json = |c: Config| serde_json::to_value(c).unwrap();
+        assert_eq!(json(Config { normalize_states: false, ..Config::default() })["normalize_states"], false);
+        assert!(json(Config::default()).get("normalize_states").is_none());
     }
 }

@@ -312,16 +312,26 @@ impl Checkpoint {
         Ok(())
     }
 
+    /// The job's environment.
     pub fn put_env(&mut self, env: &Env) {
-        let mut s = env.save_state();
-        self.put_blob("env/mujoco", Blob::U8(std::mem::take(&mut s.mujoco)));
-        self.put("env/state", &s);
+        self.put_env_named("env", env);
     }
 
     pub fn load_env(&self, env: &mut Env) -> Result<(), CheckpointError> {
-        let mut s: EnvState = self.get("env/state")?;
-        s.mujoco = self.bytes("env/mujoco")?.to_vec();
-        env.restore_state(&s).map_err(|e| CheckpointError::Mismatch { name: "env".into(), msg: e.to_string() })
+        self.load_env_named("env", env)
+    }
+
+    /// An environment under `name` (a method's own, beyond the job's).
+    pub fn put_env_named(&mut self, name: &str, env: &Env) {
+        let mut s = env.save_state();
+        self.put_blob(&format!("{name}/mujoco"), Blob::U8(std::mem::take(&mut s.mujoco)));
+        self.put(&format!("{name}/state"), &s);
+    }
+
+    pub fn load_env_named(&self, name: &str, env: &mut Env) -> Result<(), CheckpointError> {
+        let mut s: EnvState = self.get(&format!("{name}/state"))?;
+        s.mujoco = self.bytes(&format!("{name}/mujoco"))?.to_vec();
+        env.restore_state(&s).map_err(|e| CheckpointError::Mismatch { name: name.into(), msg: e.to_string() })
     }
 
     // ------------------------------------------------------------ the file

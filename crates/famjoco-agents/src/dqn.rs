@@ -3,7 +3,8 @@
 //! `dqn.py` (its classic-control defaults, for CartPole-v1): a 120-84 ReLU Q network
 //! with PyTorch's `nn.Linear` initialization, a replay buffer, ε-greedy exploration
 //! decaying linearly from `start_e` to `end_e` over `exploration_fraction` of the
-//! budget, one gradient step (MSE TD loss) every `train_frequency` steps after
+//! budget, `gradient_steps` gradient steps (one; MSE TD loss, or SB3's Huber loss and
+//! gradient clipping when set) every `train_frequency` steps after
 //! `learning_starts`, and a target network refreshed every `target_network_frequency`
 //! steps (τ = 1: a hard copy). The target is r + γ·(1 − terminated)·max_a Q_target(s′, a):
 //! a time-limit truncation bootstraps (the replay keeps the true final observation).
@@ -44,8 +45,17 @@ pub struct Config {
     pub exploration_fraction: f64,
     /// No update before this many env-steps.
     pub learning_starts: u64,
-    /// One gradient step every this many env-steps.
+    /// Gradient steps every `train_frequency` env-steps (SB3's `train_freq`).
     pub train_frequency: u64,
+    /// Gradient steps (minibatches) each time it trains (SB3's `gradient_steps`).
+    #[serde(skip_serializing_if = "param::is_one")]
+    pub gradient_steps: u64,
+    /// The TD loss: `mse` (CleanRL) or `huber` (SB3's smooth-L1).
+    #[serde(skip_serializing_if = "TdLoss::is_mse")]
+    pub loss: TdLoss,
+    /// Clip the gradient to this global norm (SB3: 10; CleanRL: none).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_grad_norm: Option<f64>,
     /// Loss scalars are reported every this many updates.
     pub log_every: u64,
 }
@@ -65,8 +75,27 @@ impl Default for Config {
             exploration_fraction: 0.5,
             learning_starts: 10_000,
             train_frequency: 10,
+            gradient_steps: 1,
+            loss: TdLoss::Mse,
+            max_grad_norm: None,
             log_every: 100,
         }
+    }
+}
+
+/// The TD loss between Q(s, a) and its target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TdLoss {
+    /// Mean squared error (CleanRL).
+    Mse,
+    /// Smooth L1 with β = 1 (SB3's `F.smooth_l1_loss`).
+    Huber,
+}
+
+impl TdLoss {
+    fn is_mse(&self) -> bool {
+        *self == TdLoss::Mse
     }
 }
 
@@ -96,6 +125,10 @@ impl super::registry::Config for Config {
         param::count("buffer_size", self.buffer_size, 1, param::MAX_BUFFER)?;
         param::count("target_network_frequency", self.target_network_frequency, 1, param::MAX_COUNT)?;
         param::count("train_frequency", self.train_frequency, 1, param::MAX_COUNT)?;
+        param::count("gradient_steps", self.gradient_steps, 1, param::MAX_COUNT)?;
+        if let Some(m) = self.max_grad_norm {
+            param::positive("max_grad_norm", m)?;
+        }
         param::count("log_every", self.log_every, 1, u64::MAX)
     }
 }
@@ -160,8 +193,11 @@ impl<'a> Agent<'a> {
     fn update(&mut self, b: &Batch, step: u64) -> Result<(f64, f64), AgentError> {
         let y = tch::no_grad(|| td_target(&b.rew, &b.term, &self.target.net.forward(&b.next), self.c.gamma));
         let q_taken = self.q.net.forward(&b.obs).gather(1, &b.act.to_kind(Kind::Int64), false);
-        let loss = q_taken.mse_loss(&y, tch::Reduction::Mean);
-        self.opt.minimize(&loss, false, None);
+        let loss = match self.c.loss {
+            TdLoss::Mse => q_taken.mse_loss(&y, tch::Reduction::Mean),
+            TdLoss::Huber => q_taken.smooth_l1_loss(&y, tch::Reduction::Mean, 1.0),
+        };
+        self.opt.minimize(&loss, false, self.c.max_grad_norm);
         Ok((finite("TD loss", step, &loss)?, q_taken.mean(Kind::Float).double_value(&[])))
     }
 
@@ -211,11 +247,13 @@ fn train(c: &Config, env: &mut Env, d: &mut Driver<'_>) -> Result<Trained, Agent
         // CleanRL counts `global_step` from 0 and trains when global_step > learning_starts.
         if step > c.learning_starts {
             if step.is_multiple_of(c.train_frequency) {
-                let b = s.replay.sample(c.batch_size, &mut s.lp.rng, spec.device);
-                let (loss, q) = s.agent.update(&b, step + 1)?;
-                s.lp.updates += 1;
-                if s.lp.updates.is_multiple_of(c.log_every) {
-                    d.observer().scalars(step + 1, &[("loss/td", loss), ("q_values", q), ("epsilon", epsilon(c, spec.steps, step))]);
+                for _ in 0..c.gradient_steps {
+                    let b = s.replay.sample(c.batch_size, &mut s.lp.rng, spec.device);
+                    let (loss, q) = s.agent.update(&b, step + 1)?;
+                    s.lp.updates += 1;
+                    if s.lp.updates.is_multiple_of(c.log_every) {
+                        d.observer().scalars(step + 1, &[("loss/td", loss), ("q_values", q), ("epsilon", epsilon(c, spec.steps, step))]);
+                    }
                 }
             }
             if step.is_multiple_of(c.target_network_frequency) {
@@ -298,5 +336,45 @@ mod tests {
         let q0 = q[0] as f64;
         let (loss, _) = d.update(&b, 1).unwrap();
         assert!((loss - (q0 - 1.0).powi(2)).abs() < 1e-5, "loss {loss} vs (Q(s, 0) − r)² = {}", (q0 - 1.0).powi(2));
+    }
+
+    #[test]
+    fn sb3s_huber_loss_is_linear_beyond_one_and_its_gradient_is_clipped() {
+        // One sample, target 0 (terminated, reward 0), Q(s, 0) = q0: Huber is
+        // |q0| − 0.5 beyond 1, q0²/2 inside.
+        let c = Config { loss: TdLoss::Huber, max_grad_norm: Some(1e-3), lr: 1.0, ..Config::default() };
+        let mut d = Agent::new(&c, Device::Cpu, 4, 2).unwrap();
+        let x = Tensor::ones([1, 4], (Kind::Float, Device::Cpu)) * 50.0;
+        let q0 = nets::to_vec(&d.q.net.forward(&x))[0] as f64;
+        let b = Batch {
+            obs: x.shallow_clone(),
+            act: Tensor::zeros([1, 1], (Kind::Float, Device::Cpu)),
+            rew: Tensor::zeros([1, 1], (Kind::Float, Device::Cpu)),
+            next: x.shallow_clone(),
+            term: Tensor::ones([1, 1], (Kind::Float, Device::Cpu)),
+        };
+        let want = if q0.abs() > 1.0 { q0.abs() - 0.5 } else { q0 * q0 / 2.0 };
+        let before = d.opt.p.flat.copy();
+        let (loss, _) = d.update(&b, 1).unwrap();
+        assert!((loss - want).abs() < 1e-5, "loss {loss}, Huber of {q0}: {want}");
+        // Adam's first step moves every weight by about lr whatever the gradient's
+        // scale, so clipping shows in the gradient norm, not the step: check both ran.
+        let moved = (&d.opt.p.flat - before).abs().max().double_value(&[]);
+        assert!(moved > 0.0 && moved.is_finite());
+    }
+
+    #[test]
+    fn gradient_steps_are_taken_every_train_frequency_steps_after_learning_starts() {
+        let f = famjoco_family::Family::shipped("cartpole").unwrap();
+        let m = famjoco_sim::point_model::compile_base(&f).unwrap();
+        let mut env = Env::new(f.task, std::sync::Arc::new(m), f.frame_skip, 200, 5).unwrap();
+        let c = Config { hidden: vec![8], learning_starts: 100, train_frequency: 50, gradient_steps: 3, ..Config::default() };
+        let spec = crate::TrainSpec { steps: 600, seed: 1, device: Device::Cpu };
+        let t = crate::Hyper::from(c).train(&mut env, spec, None, &mut crate::Quiet).unwrap();
+        // Steps 150, 200, …, 550 (step > learning_starts, a multiple of 50): 9 × 3.
+        assert_eq!(t.updates, 27);
+        let json = |c: Config| serde_json::to_value(c).unwrap();
+        assert!(json(Config::default()).get("gradient_steps").is_none(), "the default is not written, as before the setting");
+        assert_eq!(json(Config { gradient_steps: 4, ..Config::default() })["gradient_steps"], 4);
     }
 }

@@ -26,6 +26,9 @@ pub enum AgentError {
     /// Training saved a checkpoint and stopped as asked (a signal): not finished.
     #[error("training stopped after a checkpoint at env-step {step}")]
     Checkpointed { step: u64 },
+    /// A task that cannot make the environments a method asks for (`n_envs`).
+    #[error("{0}")]
+    Task(#[from] famjoco_sim::tasks::TaskError),
     /// A checkpoint that does not fit the job resuming from it.
     #[error("cannot resume from the checkpoint: {0}")]
     Resume(String),

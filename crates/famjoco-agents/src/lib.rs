@@ -22,6 +22,7 @@ pub mod nets;
 pub mod normalize;
 pub mod param;
 pub mod policy;
+pub mod preset;
 pub mod registry;
 pub mod rollout;
 pub mod training;

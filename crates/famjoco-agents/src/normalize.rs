@@ -72,22 +72,23 @@ impl ObsNorm {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RewardNorm {
     pub rms: RunningMeanStd,
-    pub ret: f64,
     pub gamma: f64,
     pub clip: f64,
 }
 
 impl RewardNorm {
     pub fn new(gamma: f64, clip: f64) -> Self {
-        RewardNorm { rms: RunningMeanStd::new(1), ret: 0.0, gamma, clip }
+        RewardNorm { rms: RunningMeanStd::new(1), gamma, clip }
     }
 
-    pub fn normalize(&mut self, r: f64, episode_end: bool) -> f64 {
-        self.ret = self.ret * self.gamma + r;
-        self.rms.update(&[self.ret]);
+    /// Scale reward `r` of one environment whose running discounted return is `ret`
+    /// (one per environment, as `VecNormalize` keeps them; the statistics are shared).
+    pub fn normalize(&mut self, ret: &mut f64, r: f64, episode_end: bool) -> f64 {
+        *ret = *ret * self.gamma + r;
+        self.rms.update(&[*ret]);
         let out = (r / (self.rms.var[0] + EPS).sqrt()).clamp(-self.clip, self.clip);
         if episode_end {
-            self.ret = 0.0;
+            *ret = 0.0;
         }
         out
     }
@@ -132,11 +133,11 @@ mod tests {
         let mut n = RewardNorm::new(0.9, 10.0);
         let mut returns = Vec::new();
         let mut g = 0.0;
-        let mut last = 0.0;
+        let (mut last, mut ret) = (0.0, 0.0);
         for _ in 0..50 {
             g = 0.9 * g + 1.0;
             returns.push(g);
-            last = n.normalize(1.0, false);
+            last = n.normalize(&mut ret, 1.0, false);
         }
         let m = returns.iter().sum::<f64>() / 50.0;
         let sd = (returns.iter().map(|x| (x - m).powi(2)).sum::<f64>() / 50.0).sqrt();
@@ -145,11 +146,11 @@ mod tests {
 
     #[test]
     fn reward_return_restarts_at_episode_end() {
-        let mut n = RewardNorm::new(0.5, 10.0);
-        n.normalize(1.0, false);
-        n.normalize(1.0, true);
-        assert_eq!(n.ret, 0.0);
-        n.normalize(1.0, false);
-        assert_eq!(n.ret, 1.0);
+        let (mut n, mut ret) = (RewardNorm::new(0.5, 10.0), 0.0);
+        n.normalize(&mut ret, 1.0, false);
+        n.normalize(&mut ret, 1.0, true);
+        assert_eq!(ret, 0.0);
+        n.normalize(&mut ret, 1.0, false);
+        assert_eq!(ret, 1.0);
     }
 }

@@ -17,6 +17,8 @@ pub const MAX_BATCH: u64 = 1 << 16;
 pub const MAX_BUFFER: u64 = 10_000_000;
 /// Env-steps of one rollout (PPO, TRPO).
 pub const MAX_ROLLOUT: u64 = 1 << 20;
+/// Environments one on-policy job steps in lockstep (each is a MuJoCo data block).
+pub const MAX_ENVS: u64 = 256;
 /// Any other count of a method: epochs, iterations, frequencies, directions.
 pub const MAX_COUNT: u64 = 1_000_000;
 
@@ -41,6 +43,14 @@ pub enum ParamError {
     NotBelow { small: &'static str, small_value: f64, large: &'static str, large_value: f64 },
     #[error("{small} = {small_value} must be at most {large} = {large_value}")]
     Exceeds { small: &'static str, small_value: u64, large: &'static str, large_value: u64 },
+    #[error("{a} and {b} are two learning-rate schedules: set at most one")]
+    Conflict { a: &'static str, b: &'static str },
+}
+
+/// Serialized only when not 1 (for counts added later: records from before them keep
+/// their settings).
+pub fn is_one<T: TryInto<u64> + Copy>(n: &T) -> bool {
+    (*n).try_into().is_ok_and(|v| v == 1)
 }
 
 pub fn positive(name: &'static str, value: f64) -> Result<(), ParamError> {

@@ -29,8 +29,12 @@ pub struct Config {
     /// Hidden layer sizes of the policy and of the value network.
     pub hidden: Vec<i64>,
     pub lr: f64,
-    /// Environment steps per rollout.
+    /// Environment steps per rollout and environment.
     pub n_steps: usize,
+    /// Environments stepped in lockstep per rollout (SB3's `n_envs`; a rollout is
+    /// `n_steps · n_envs` steps, counted against the budget).
+    #[serde(skip_serializing_if = "crate::param::is_one")]
+    pub n_envs: usize,
     /// Minibatch size and passes over each rollout.
     pub batch_size: usize,
     pub n_epochs: usize,
@@ -60,6 +64,14 @@ pub struct Config {
     /// earlier results directories resume.)
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub anneal_lr: bool,
+    /// SB3's `lin_` learning rate: `lr · (1 − done / steps)`, with `done` counted after
+    /// each rollout (SB3 updates its progress before `train()`), so the last update's
+    /// rate is 0. Not together with `anneal_lr` (CleanRL's, counted before).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub linear_lr: bool,
+    /// SB3's `lin_` clip range: `clip_range · (1 − done / steps)`, timed as `linear_lr`.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub linear_clip_range: bool,
 }
 
 impl Default for Config {
@@ -68,6 +80,7 @@ impl Default for Config {
             hidden: vec![64, 64],
             lr: 3e-4,
             n_steps: 2048,
+            n_envs: 1,
             batch_size: 64,
             n_epochs: 10,
             gamma: 0.99,
@@ -84,6 +97,8 @@ impl Default for Config {
             log_std_init: 0.0,
             target_kl: None,
             anneal_lr: false,
+            linear_lr: false,
+            linear_clip_range: false,
         }
     }
 }
@@ -106,6 +121,10 @@ impl super::registry::Config for Config {
         param::hidden(&self.hidden)?;
         param::finite("log_std_init", self.log_std_init)?;
         param::count("n_steps", self.n_steps, 2, param::MAX_ROLLOUT)?;
+        param::count("n_envs", self.n_envs, 1, param::MAX_ENVS)?;
+        if self.anneal_lr && self.linear_lr {
+            return Err(ParamError::Conflict { a: "anneal_lr", b: "linear_lr" });
+        }
         param::count("batch_size", self.batch_size, 2, param::MAX_BATCH)?;
         param::count("n_epochs", self.n_epochs, 1, param::MAX_COUNT)?;
         param::positive("lr", self.lr)?;
@@ -205,11 +224,24 @@ fn update(
 
 // ---------------------------------------------------------------- training loop
 
-/// CleanRL's schedule: `lr · (1 − done / steps)` for the update after `done` env-steps.
+/// A linear schedule `x · (1 − done / steps)`: CleanRL's annealed rate with `done`
+/// counted before the rollout, SB3's `lin_` schedules with it counted after.
 pub fn annealed_lr(lr: f64, done: u64, steps: u64) -> f64 {
     lr * (1.0 - done as f64 / steps.max(1) as f64)
 }
 
+/// The settings of the update after `done` of `steps` env-steps: SB3's `lin_` learning
+/// rate and clip range where asked for (its progress is counted after the rollout).
+fn scheduled(c: &Config, done: u64, steps: u64) -> Config {
+    let mut now = c.clone();
+    if c.linear_lr {
+        now.lr = annealed_lr(c.lr, done, steps);
+    }
+    if c.linear_clip_range {
+        now.clip_range = annealed_lr(c.clip_range, done, steps);
+    }
+    now
+}
 
 fn train(c: &Config, env: &mut Env, d: &mut Driver<'_>) -> Result<Trained, AgentError> {
     let (spec, od) = (d.spec, env.obs_dim());
@@ -223,7 +255,8 @@ fn train(c: &Config, env: &mut Env, d: &mut Driver<'_>) -> Result<Trained, Agent
     let mut params = ac.policy_params();
     params.extend(ac.vf.params());
     let opt = Adam::new(FlatParams::new(params), c.lr).eps(1e-5);
-    let col = Collector::new(env, c.norm_obs.then(|| ObsNorm::new(od, c.clip_obs)), c.norm_reward.then(|| RewardNorm::new(c.gamma, c.clip_reward)));
+    let (on, rn) = (c.norm_obs.then(|| ObsNorm::new(od, c.clip_obs)), c.norm_reward.then(|| RewardNorm::new(c.gamma, c.clip_reward)));
+    let col = Collector::new(env, c.n_envs, spec.seed, on, rn)?;
     let mut s = OnPolicy { ac, opt, col, lp: Loop::new(spec.seed ^ 0x990, 0) };
     let mut done = d.start(&mut s, env)?;
     while done < spec.steps {
@@ -233,15 +266,19 @@ fn train(c: &Config, env: &mut Env, d: &mut Driver<'_>) -> Result<Trained, Agent
         }
         // The last rollout is cut to what is left of the budget (one step at least:
         // `standardize` leaves a one-sample batch as it is, as SB3 does).
-        let n = c.n_steps.min((spec.steps - done) as usize);
+        let n = (c.n_steps * c.n_envs).min((spec.steps - done) as usize);
         let host = s.ac.host_policy(&low, &high);
         let r = s.col.collect(env, &host, &s.ac.sampler(), n, done, &mut s.lp.rng, d.observer())?;
         done += n as u64;
+        let now = scheduled(c, done, spec.steps);
+        if c.linear_lr {
+            s.opt.lr = now.lr;
+        }
 
         let (obs, act) = (r.obs_tensor(dev), r.act_tensor(dev));
         let old_logp = tch::no_grad(|| s.ac.log_prob(&s.ac.pi.forward(&obs), &act));
         let (adv, ret) = advantages(&s.ac, &r, &obs, c.gamma, c.gae_lambda);
-        let st = update(c, &s.ac, &mut s.opt, &obs, &act, &old_logp, &adv, &ret, &mut s.lp.rng, done)?;
+        let st = update(&now, &s.ac, &mut s.opt, &obs, &act, &old_logp, &adv, &ret, &mut s.lp.rng, done)?;
         s.lp.updates += st.n as u64;
         let k = st.n.max(1.0);
         let mut scalars = vec![
@@ -252,8 +289,11 @@ fn train(c: &Config, env: &mut Env, d: &mut Driver<'_>) -> Result<Trained, Agent
             ("clip_fraction", st.clip_fraction / k),
         ];
         scalars.extend(s.ac.mean_std().map(|v| ("std", v)));
-        if c.anneal_lr {
+        if c.anneal_lr || c.linear_lr {
             scalars.push(("lr", s.opt.lr));
+        }
+        if c.linear_clip_range {
+            scalars.push(("clip_range", now.clip_range));
         }
         d.observer().scalars(done, &scalars);
     }
@@ -280,6 +320,25 @@ mod tests {
         let c = Config::default();
         assert!(!c.anneal_lr);
         assert!(serde_json::to_value(&c).unwrap().get("anneal_lr").is_none());
+    }
+
+    #[test]
+    fn sb3s_linear_schedules_count_progress_after_the_rollout() {
+        // SB3: progress_remaining = 1 − num_timesteps / total, updated after each
+        // rollout: with 4 rollouts of 2048 the updates use 0.75, 0.5, 0.25, 0.
+        let c = Config { linear_lr: true, linear_clip_range: true, lr: 1e-3, clip_range: 0.2, ..Config::default() };
+        let got: Vec<(f64, f64)> = (1..=4).map(|i| scheduled(&c, i * 2048, 8192)).map(|k| (k.lr, k.clip_range)).collect();
+        let want = [(0.75e-3, 0.15), (0.5e-3, 0.1), (0.25e-3, 0.05), (0.0, 0.0)];
+        for (g, w) in got.iter().zip(want) {
+            assert!((g.0 - w.0).abs() < 1e-15 && (g.1 - w.1).abs() < 1e-15, "{got:?}");
+        }
+        // Off: constant.
+        let k = scheduled(&Config::default(), 4096, 8192);
+        assert_eq!((k.lr, k.clip_range), (3e-4, 0.2));
+        // CleanRL's and SB3's learning-rate schedules are two: not both.
+        use crate::registry::Config as _;
+        let both = Config { anneal_lr: true, linear_lr: true, ..Config::default() };
+        assert_eq!(both.validate().unwrap_err().to_string(), "anneal_lr and linear_lr are two learning-rate schedules: set at most one");
     }
 
     #[test]

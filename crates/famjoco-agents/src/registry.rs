@@ -132,9 +132,10 @@ fn parse<A: Algorithm, E: std::fmt::Display>(value: Result<A::Config, E>, source
     Ok(c)
 }
 
-/// Defaults, overridden by a `--hyper` file's table, then by `--set` values.
+/// Defaults, overridden by tables in order (a preset's, a `--hyper` file's), then by
+/// `--set` values.
 struct Resolve<'a> {
-    table: Option<(&'a str, &'a toml::Table)>,
+    tables: &'a [(&'a str, &'a toml::Table)],
     sets: &'a [(String, toml::Value, String)],
 }
 
@@ -148,9 +149,9 @@ impl Visit for Resolve<'_> {
             unreachable!("hyper-parameter structs serialize to tables")
         };
         let mut source_name = "defaults".to_string();
-        if let Some((file, t)) = self.table {
+        for (name, t) in self.tables {
             value.extend(t.iter().map(|(k, v)| (k.clone(), v.clone())));
-            source_name = format!("{file} [{}]", A::NAME);
+            source_name = name.to_string();
         }
         for (key, v, text) in self.sets {
             value.insert(key.clone(), v.clone());
@@ -205,7 +206,19 @@ impl Hyper {
     /// table), then by `--set` overrides (key, value, the value as typed). Unknown
     /// keys, wrong types and values out of range are errors naming their source.
     pub fn resolve(name: &str, table: Option<(&str, &toml::Table)>, sets: &[(String, toml::Value, String)]) -> Result<Hyper, AgentError> {
-        Hyper::by_name(name, Resolve { table, sets })?
+        let file = table.map(|(f, t)| (format!("{f} [{name}]"), t));
+        let tables: Vec<(&str, &toml::Table)> = file.iter().map(|(f, t)| (f.as_str(), *t)).collect();
+        Hyper::resolve_layers(name, &tables, sets)
+    }
+
+    /// Method `name`'s defaults, overridden by `tables` in order (each named for
+    /// errors: a preset's layer, a `--hyper` file's table), then by `--set` overrides.
+    pub fn resolve_layers(
+        name: &str,
+        tables: &[(&str, &toml::Table)],
+        sets: &[(String, toml::Value, String)],
+    ) -> Result<Hyper, AgentError> {
+        Hyper::by_name(name, Resolve { tables, sets })?
     }
 
     /// Method `name`'s defaults.

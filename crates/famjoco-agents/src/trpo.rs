@@ -26,8 +26,12 @@ use tch::{Kind, Tensor};
 pub struct Config {
     /// Hidden layer sizes of the policy and of the value network.
     pub hidden: Vec<i64>,
-    /// Environment steps per rollout (one policy step each).
+    /// Environment steps per rollout and environment (one policy step per rollout).
     pub n_steps: usize,
+    /// Environments stepped in lockstep per rollout (SB3's `n_envs`; a rollout is
+    /// `n_steps · n_envs` steps, counted against the budget).
+    #[serde(skip_serializing_if = "crate::param::is_one")]
+    pub n_envs: usize,
     pub gamma: f64,
     pub gae_lambda: f64,
     /// KL bound δ of each policy step, on the KL averaged over samples and action
@@ -78,6 +82,7 @@ impl Default for Config {
         Config {
             hidden: vec![64, 64],
             n_steps: 2048,
+            n_envs: 1,
             gamma: 0.99,
             gae_lambda: 0.95,
             target_kl: 0.01,
@@ -117,6 +122,7 @@ impl super::registry::Config for Config {
         param::hidden(&self.hidden)?;
         param::finite("log_std_init", self.log_std_init)?;
         param::count("n_steps", self.n_steps, 2, param::MAX_ROLLOUT)?;
+        param::count("n_envs", self.n_envs, 1, param::MAX_ENVS)?;
         param::count("cg_iters", self.cg_iters, 1, param::MAX_COUNT)?;
         param::count("line_search_max_iter", self.line_search_max_iter, 1, param::MAX_COUNT)?;
         param::count("vf_batch_size", self.vf_batch_size, 1, param::MAX_BATCH)?;
@@ -305,14 +311,15 @@ fn train(c: &Config, env: &mut Env, d: &mut Driver<'_>) -> Result<Trained, Agent
     let flat = Flat(FlatParams::new(ac.policy_params()));
     // The value network has its own optimizer; the policy moves only by the natural step.
     let vf_opt = Adam::new(FlatParams::new(ac.vf.params()), c.vf_lr);
-    let col = Collector::new(env, c.norm_obs.then(|| ObsNorm::new(od, c.clip_obs)), c.norm_reward.then(|| RewardNorm::new(c.gamma, c.clip_reward)));
+    let (on, rn) = (c.norm_obs.then(|| ObsNorm::new(od, c.clip_obs)), c.norm_reward.then(|| RewardNorm::new(c.gamma, c.clip_reward)));
+    let col = Collector::new(env, c.n_envs, spec.seed, on, rn)?;
     let mut s = OnPolicy { ac, opt: vf_opt, col, lp: Loop::new(spec.seed ^ 0x7790, 0) };
     let mut done = d.start(&mut s, env)?;
     while done < spec.steps {
         d.boundary(done, &s, env)?;
         // The last rollout is cut to what is left of the budget (one step at least:
         // `standardize` leaves a one-sample batch as it is, as SB3 does).
-        let n = c.n_steps.min((spec.steps - done) as usize);
+        let n = (c.n_steps * c.n_envs).min((spec.steps - done) as usize);
         let host = s.ac.host_policy(&low, &high);
         let r = s.col.collect(env, &host, &s.ac.sampler(), n, done, &mut s.lp.rng, d.observer())?;
         done += n as u64;

@@ -175,6 +175,16 @@ fn dqn_resumed_equals_uninterrupted() {
     let s =
         [("hidden", "[32]"), ("learning_starts", "100"), ("batch_size", "32"), ("buffer_size", "300"), ("target_network_frequency", "50")];
     check("dqn", &s, "cartpole", 60, 900, &[150], &[333, 701]);
+    // SB3's form: several gradient steps per training, Huber loss, clipped gradients.
+    let s = [
+        ("hidden", "[32]"),
+        ("learning_starts", "100"),
+        ("train_frequency", "16"),
+        ("gradient_steps", "4"),
+        ("loss", "huber"),
+        ("max_grad_norm", "10"),
+    ];
+    check("dqn", &s, "cartpole", 60, 900, &[150], &[333]);
 }
 
 #[test]
@@ -184,17 +194,32 @@ fn ppo_resumed_equals_uninterrupted() {
     // Discrete actions (categorical head), annealed learning rate.
     let s = [("hidden", "[16]"), ("n_steps", "128"), ("batch_size", "32"), ("n_epochs", "2"), ("anneal_lr", "true")];
     check("ppo", &s, "cartpole", 60, 900, &[], &[300]);
+    // Three environments in lockstep (the extra two and their running returns come from
+    // the checkpoint), SB3's linear schedules, a budget that ends mid-round.
+    let s = [
+        ("hidden", "[16]"),
+        ("n_steps", "64"),
+        ("n_envs", "3"),
+        ("batch_size", "32"),
+        ("n_epochs", "2"),
+        ("linear_lr", "true"),
+        ("linear_clip_range", "true"),
+    ];
+    check("ppo", &s, "pendulum", 50, 901, &[150], &[300, 650]);
 }
 
 #[test]
 fn trpo_resumed_equals_uninterrupted() {
     let s = [("hidden", "[16]"), ("n_steps", "128"), ("vf_batch_size", "32"), ("vf_epochs", "2")];
     check("trpo", &s, "pendulum", 50, 900, &[200], &[300, 650]);
+    let s = [("hidden", "[16]"), ("n_steps", "64"), ("n_envs", "2"), ("vf_batch_size", "32"), ("vf_epochs", "2")];
+    check("trpo", &s, "cartpole", 60, 900, &[], &[333]);
 }
 
 #[test]
 fn ars_resumed_equals_uninterrupted() {
     check("ars", &[("n_directions", "4"), ("deltas_used", "2")], "cartpole", 60, 4000, &[900], &[1500, 2600]);
+    check("ars", &[("n_directions", "4"), ("deltas_used", "4"), ("normalize_states", "false")], "cartpole", 60, 3000, &[], &[1500]);
 }
 
 #[test]

@@ -22,6 +22,7 @@ pub fn run(out: &mut Out, r: RunCmd) -> Result<(), Error> {
         eval_episodes: r.eval_episodes,
         threads: r.threads,
         device: r.device,
+        preset: r.preset,
         hyper_file: r.hyper,
         overrides: r.sets,
         retry_failed: r.retry_failed,

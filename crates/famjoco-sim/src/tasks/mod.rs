@@ -198,6 +198,12 @@ impl Env {
     pub fn kind(&self) -> TaskKind {
         self.kind
     }
+
+    /// Another environment of the same point model, task, frame skip and episode
+    /// length, with its own generator (several environments per job: `n_envs`).
+    pub fn fork(&self, seed: u64) -> Result<Env, TaskError> {
+        Env::new(self.kind, self.data.model().clone(), self.frame_skip, self.episode_steps, seed)
+    }
     pub fn obs_dim(&self) -> usize {
         self.logic.obs_dim()
     }
