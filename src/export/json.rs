@@ -20,6 +20,8 @@ pub fn show(f: &Family, methods: &[&str]) -> Value {
     json!({
         "name": f.name, "description": f.description, "source": f.source, "model": f.model,
         "task": f.task, "reward": f.task.reward(), "episode_steps": f.episode_steps, "frame_skip": f.frame_skip,
+        // The cart-pole's own integrator (the other tasks are stepped by MuJoCo only).
+        "kinematics_integrator": matches!(f.task, crate::family::TaskKind::Cartpole | crate::family::TaskKind::CartpoleContinuous).then(|| f.kinematics_integrator.name()),
         "points": f.points.len(), "features": f.features, "special": special, "score": f.score,
         "importance_sum": f.points.iter().map(|p| p.importance).sum::<f64>(),
         "methods": methods,

@@ -84,6 +84,13 @@ pub fn show(out: &mut impl Write, f: &Family, methods: &[&str]) -> Result<()> {
         f.points.len()
     )?;
     writeln!(out, "reward per step: {}", f.task.reward())?;
+    if matches!(f.task, crate::family::TaskKind::Cartpole | crate::family::TaskKind::CartpoleContinuous) {
+        let how = match f.kinematics_integrator {
+            crate::family::KinematicsIntegrator::Euler => "explicit: positions move with the velocities from before the step (Gym's default)",
+            crate::family::KinematicsIntegrator::SemiImplicitEuler => "velocities first, positions from the new ones (as Gymnasium's CartPole with kinematics_integrator = \"semi-implicit euler\")",
+        };
+        writeln!(out, "kinematics integrator: {} ({how})", f.kinematics_integrator.name())?;
+    }
     if !methods.is_empty() {
         writeln!(out, "methods for this task: {}", methods.join(", "))?;
     }

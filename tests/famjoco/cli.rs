@@ -279,3 +279,27 @@ fn unknown_family_and_point() {
     );
     fails_with(&["show", "--family-file", "/nonexistent/f.toml"], "/nonexistent/f.toml: cannot read the family file");
 }
+
+#[test]
+fn the_cartpole_integrator_is_a_family_option_shown_by_show_and_refused_elsewhere() {
+    let d = tempfile::tempdir().unwrap();
+    let euler = edited(&d, "cartpole", "frame_skip = 1\n", "frame_skip = 1\nkinematics_integrator = \"euler\"\n");
+    let out = stdout(&["show", "--family-file", &euler]);
+    assert!(
+        out.contains("kinematics integrator: euler (explicit: positions move with the velocities from before the step (Gym's default))"),
+        "{out}"
+    );
+    let json: serde_json::Value = serde_json::from_str(&stdout(&["show", "--family-file", &euler, "--json"])).unwrap();
+    assert_eq!(json["kinematics_integrator"], "euler");
+    let shipped = stdout(&["show", "cartpole"]);
+    assert!(shipped.contains("kinematics integrator: semi-implicit euler"), "{shipped}");
+    let d2 = tempfile::tempdir().unwrap();
+    let pendulum = edited(&d2, "pendulum5", "frame_skip = 1\n", "frame_skip = 1\nkinematics_integrator = \"euler\"\n");
+    fails_with(
+        &["show", "--family-file", &pendulum],
+        "field `kinematics_integrator` = \"euler\": only the cart-pole tasks integrate their own equations (task `pendulum` is stepped by MuJoCo)",
+    );
+    let d3 = tempfile::tempdir().unwrap();
+    let typo = edited(&d3, "cartpole", "frame_skip = 1\n", "frame_skip = 1\nkinematics_integrator = \"rk4\"\n");
+    fails_with(&["show", "--family-file", &typo], "unknown variant `rk4`, expected `semi-implicit euler` or `euler`");
+}

@@ -32,7 +32,7 @@ pub use shipped::{SHIPPED_FAMILIES, SHIPPED_MODELS};
 pub use special::{Special, SpecialPoint};
 pub use standardize::{standardize, Standardizer};
 pub use target::{Mode, Target};
-pub use task::TaskKind;
+pub use task::{KinematicsIntegrator, TaskKind};
 
 use points::{grid, importance};
 use schema::{FamilyFile, PointsSpec};
@@ -119,6 +119,9 @@ pub struct Family {
     pub task: TaskKind,
     pub episode_steps: usize,
     pub frame_skip: usize,
+    /// The cart-pole's integrator (only the cart-pole tasks have a choice).
+    #[serde(skip_serializing_if = "KinematicsIntegrator::is_default")]
+    pub kinematics_integrator: KinematicsIntegrator,
     pub features: Vec<Feature>,
     /// Model values computed from each point's context (after the features' edits).
     pub derived: Vec<Derived>,
@@ -231,6 +234,7 @@ impl Family {
             task: raw.task,
             episode_steps: raw.episode_steps,
             frame_skip: raw.frame_skip,
+            kinematics_integrator: raw.kinematics_integrator,
             features,
             derived,
             points,

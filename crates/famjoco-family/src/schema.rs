@@ -1,6 +1,6 @@
 //! The family file's TOML schema, as read (before validation: see `validate`).
 
-use crate::{Mode, Score, Target, TaskKind};
+use crate::{KinematicsIntegrator, Mode, Score, Target, TaskKind};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 
@@ -17,6 +17,9 @@ pub(crate) struct FamilyFile {
     pub(crate) task: TaskKind,
     pub(crate) episode_steps: usize,
     pub(crate) frame_skip: usize,
+    /// The cart-pole tasks' integrator (Gym's `kinematics_integrator`).
+    #[serde(default)]
+    pub(crate) kinematics_integrator: KinematicsIntegrator,
     pub(crate) features: Vec<FeatureSpec>,
     #[serde(default)]
     pub(crate) derived: Vec<DerivedSpec>,

@@ -20,6 +20,32 @@ pub enum TaskKind {
     External,
 }
 
+/// How the cart-pole integrates its equations per control step (Gym's
+/// `kinematics_integrator`): `semi-implicit euler` (velocities first, positions from the
+/// new velocities: Gymnasium's `CartPole-v1` as famjoco steps it, MuJoCo's Euler) or
+/// `euler` (explicit: positions from the old velocities, Gym's default, the thesis-era
+/// CartPole).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum KinematicsIntegrator {
+    #[default]
+    #[serde(rename = "semi-implicit euler")]
+    SemiImplicitEuler,
+    #[serde(rename = "euler")]
+    Euler,
+}
+
+impl KinematicsIntegrator {
+    pub fn name(self) -> &'static str {
+        match self {
+            KinematicsIntegrator::SemiImplicitEuler => "semi-implicit euler",
+            KinematicsIntegrator::Euler => "euler",
+        }
+    }
+    pub fn is_default(&self) -> bool {
+        *self == KinematicsIntegrator::SemiImplicitEuler
+    }
+}
+
 impl TaskKind {
     /// Metrics an episode of this task reports (each usable as a family's score).
     pub fn metrics(self) -> &'static [&'static str] {

@@ -18,6 +18,13 @@ pub(crate) fn check_top_level(raw: &FamilyFile) -> Result<(), String> {
             return Err(format!("field `{field}` = {v}: must lie in [1, {max}]"));
         }
     }
+    if !raw.kinematics_integrator.is_default() && !matches!(raw.task, TaskKind::Cartpole | TaskKind::CartpoleContinuous) {
+        return Err(format!(
+            "field `kinematics_integrator` = \"{}\": only the cart-pole tasks integrate their own equations (task `{}` is stepped by MuJoCo)",
+            raw.kinematics_integrator.name(),
+            raw.task.name()
+        ));
+    }
     if raw.task != TaskKind::External && !raw.task.metrics().contains(&raw.score.metric.as_str()) {
         return Err(format!(
             "field `score.metric` = \"{}\": task `{}` reports {}",

@@ -34,7 +34,8 @@ pub struct PointModel {
 impl PointModel {
     /// An environment of `family`'s task on this point MDP, seeded with `seed`.
     pub fn env(&self, family: &Family, seed: u64) -> Result<crate::tasks::Env, crate::tasks::TaskError> {
-        crate::tasks::Env::new(family.task, self.model.clone(), family.frame_skip, family.episode_steps, seed)
+        let f = family;
+        crate::tasks::Env::with_integrator(f.task, self.model.clone(), f.frame_skip, f.episode_steps, f.kinematics_integrator, seed)
     }
 }
 

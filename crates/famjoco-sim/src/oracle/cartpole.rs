@@ -18,10 +18,14 @@ pub struct CartpoleParams {
     pub force: f64,
     /// Control step (s).
     pub dt: f64,
+    /// Explicit Euler (Gym's default `kinematics_integrator = "euler"`): positions move
+    /// with the velocities from before the step.
+    pub explicit: bool,
 }
 
 impl CartpoleParams {
-    /// One semi-implicit Euler step of the classic equations under force `f`.
+    /// One step of the classic equations under force `f`, semi-implicit or explicit
+    /// Euler as the task integrates.
     pub fn step(&self, s: [f64; 4], f: f64) -> [f64; 4] {
         let [x, xd, th, thd] = s;
         let mt = self.cart + self.pole;
@@ -30,9 +34,11 @@ impl CartpoleParams {
         let temp = (f + pml * thd * thd * sin) / mt;
         let tha = (self.g * sin - cos * temp) / (self.half_length * (4.0 / 3.0 - self.pole * cos * cos / mt));
         let xa = temp - pml * tha * cos / mt;
-        let xd = xd + self.dt * xa;
-        let thd = thd + self.dt * tha;
-        [x + self.dt * xd, xd, th + self.dt * thd, thd]
+        let (xd1, thd1) = (xd + self.dt * xa, thd + self.dt * tha);
+        if self.explicit {
+            return [x + self.dt * xd, xd1, th + self.dt * thd, thd1];
+        }
+        [x + self.dt * xd1, xd1, th + self.dt * thd1, thd1]
     }
 }
 
@@ -108,13 +114,14 @@ pub(super) fn lqr_gain(p: &CartpoleParams, q: [f64; 4], r: f64) -> [f64; 4] {
     let b_t = -1.0 / (l * c * mt);
     let b_x = 1.0 / mt - (p.pole * l / mt) * b_t;
     let dt = p.dt;
-    // Semi-implicit Euler: v' = v + dt·acc, pos' = pos + dt·v'.
+    // Semi-implicit Euler: v' = v + dt·acc, pos' = pos + dt·v'; explicit: pos' = pos + dt·v.
+    let e = if p.explicit { 0.0 } else { 1.0 };
     let mut a = [[0.0; 4]; 4];
-    a[0] = [1.0, dt, dt * dt * a_xt, 0.0];
+    a[0] = [1.0, dt, e * dt * dt * a_xt, 0.0];
     a[1] = [0.0, 1.0, dt * a_xt, 0.0];
-    a[2] = [0.0, 0.0, 1.0 + dt * dt * a_tt, dt];
+    a[2] = [0.0, 0.0, 1.0 + e * dt * dt * a_tt, dt];
     a[3] = [0.0, 0.0, dt * a_tt, 1.0];
-    let b = [dt * dt * b_x, dt * b_x, dt * dt * b_t, dt * b_t];
+    let b = [e * dt * dt * b_x, dt * b_x, e * dt * dt * b_t, dt * b_t];
     let r = r / (p.force * p.force);
     let mut pm = [[0.0; 4]; 4];
     for (i, qi) in q.iter().enumerate() {
@@ -150,13 +157,19 @@ pub(super) fn lqr_gain(p: &CartpoleParams, q: [f64; 4], r: f64) -> [f64; 4] {
 /// short pole). Two sufficient conditions, each from the classic equations with every
 /// term bounded over a set of states:
 ///
-/// 1. *It falls at the first step.* From any start state (|θ|, |θ̇| ≤ 0.05) one push
-///    changes θ̇ by at least k₀ = dt·min|θ̈| over that set, so |θ₁| ≥ dt·(k₀ − 0.05) − 0.05;
-///    when this exceeds 12°, every episode ends after one step.
+/// 1. *It falls at the first step* (semi-implicit) *or the second* (explicit Euler).
+///    From any start state (|θ|, |θ̇| ≤ 0.05) one push changes θ̇ by at least
+///    k₀ = dt·min|θ̈| over that set. Semi-implicit, θ₁ = θ₀ + dt·θ̇₁, so
+///    |θ₁| ≥ dt·(k₀ − 0.05) − 0.05. Explicit, θ₁ = θ₀ + dt·θ̇₀ stays within
+///    0.05·(1 + dt) (inside the band) and θ₂ = θ₀ + 2dt·θ̇₀ + dt²·θ̈₀, so
+///    |θ₂| ≥ dt·k₀ − 0.05·(1 + 2dt). When the bound exceeds 12°, every episode ends
+///    there.
 /// 2. *It cannot stay for three steps.* If θ stays in the band |θ| ≤ b for three
-///    consecutive states, the two velocities between them satisfy |θ̇| ≤ w = 2b/dt, so
-///    one step changes θ̇ by at most 2w; but a push changes it by at least
-///    k = dt·min|θ̈| over |θ| ≤ b, |θ̇| ≤ w. When k > 2w the pole leaves within three steps.
+///    consecutive states, the two velocities that moved it between them (the new ones
+///    semi-implicit, the old ones explicit) satisfy |θ̇| ≤ w = 2b/dt, so one step
+///    changes θ̇ by at most 2w; but a push changes it by at least k = dt·min|θ̈| over
+///    |θ| ≤ b, |θ̇| ≤ w. When k > 2w the pole leaves within three steps — under either
+///    integrator.
 ///
 /// with min|θ̈| ≥ (F cos θ_max / m_t − g sin θ_max − m l θ̇_max² sin θ_max / m_t) / (4l/3).
 /// Returns the first step's bound |θ₁| (rad) or the kick k (rad/s) that proves it.
@@ -166,7 +179,8 @@ pub fn cartpole_unsolvable(p: &CartpoleParams) -> Option<f64> {
     let min_acc = |th: f64, thd: f64| (p.force * th.cos() / mt - p.g * th.sin() - p.pole * l * thd * thd * th.sin() / mt) / (4.0 * l / 3.0);
     let b = crate::tasks::cartpole::THETA_LIMIT;
     let start = 0.05;
-    let first = p.dt * (p.dt * min_acc(start, start) - start) - start;
+    let k0 = p.dt * min_acc(start, start);
+    let first = if p.explicit { p.dt * k0 - start * (1.0 + 2.0 * p.dt) } else { p.dt * (k0 - start) - start };
     if first > b {
         return Some(first);
     }

@@ -61,6 +61,7 @@ impl Oracle {
                     g,
                     force,
                     dt: m.timestep() * env.frame_skip() as f64,
+                    explicit: env.integrator() == famjoco_family::KinematicsIntegrator::Euler,
                 };
                 Ok(Oracle::Cartpole(Cartpole::new(p, env.action_space())))
             }
@@ -197,46 +198,57 @@ mod tests {
 
     #[test]
     fn the_oracle_balances_the_nominal_cartpole_and_never_a_provably_unsolvable_one() {
-        let f = Family::shipped("cartpole").unwrap();
-        let nominal = f.special.nominal.as_ref().unwrap().id;
-        let s = scores("cartpole", [nominal].into_iter());
-        assert_eq!(s[0].1.solved, ORACLE_EPISODES, "{:?}", s[0]);
-        assert!(s[0].1.unsolvable.is_none());
-        // Every point the bounds call unsolvable fails under the oracle too (these
-        // episodes end within a few steps, so all of them are cheap to check).
-        let base = compile_base(&f).unwrap();
-        let mut flagged = 0;
-        for p in &f.points {
-            let pm = compile_point(&f, &base, p).unwrap();
-            let env = pm.env(&f, 0).unwrap();
-            let Oracle::Cartpole(c) = Oracle::new(&env).unwrap() else { panic!("cartpole oracle") };
-            if cartpole_unsolvable(&c.p).is_some() {
-                flagged += 1;
-                let o = score_point(&f, &pm, ORACLE_EPISODES, 0).unwrap();
-                assert_eq!(o.solved, 0, "point {} flagged unsolvable but balanced: {o:?}", p.id);
-                assert!(o.score < 0.05, "point {}: {o:?}", p.id);
+        // Under either integrator (Gym's explicit Euler: the oracle's model and the
+        // first bound change with it).
+        for (integrator, documented) in [(KinematicsIntegrator::SemiImplicitEuler, 51), (KinematicsIntegrator::Euler, EULER_FLAGGED)] {
+            let mut f = Family::shipped("cartpole").unwrap();
+            f.kinematics_integrator = integrator;
+            let base = compile_base(&f).unwrap();
+            let nominal = &f.points[f.special.nominal.as_ref().unwrap().id];
+            let o = score_point(&f, &compile_point(&f, &base, nominal).unwrap(), ORACLE_EPISODES, 0).unwrap();
+            assert_eq!(o.solved, ORACLE_EPISODES, "{}: {o:?}", integrator.name());
+            assert!(o.unsolvable.is_none());
+            // Every point the bounds call unsolvable fails under the oracle too (these
+            // episodes end within a few steps, so all of them are cheap to check).
+            let mut flagged = 0;
+            for p in &f.points {
+                let pm = compile_point(&f, &base, p).unwrap();
+                let env = pm.env(&f, 0).unwrap();
+                let Oracle::Cartpole(c) = Oracle::new(&env).unwrap() else { panic!("cartpole oracle") };
+                assert_eq!(c.p.explicit, integrator == KinematicsIntegrator::Euler);
+                if cartpole_unsolvable(&c.p).is_some() {
+                    flagged += 1;
+                    let o = score_point(&f, &pm, ORACLE_EPISODES, 0).unwrap();
+                    assert_eq!(o.solved, 0, "{}: point {} flagged unsolvable but balanced: {o:?}", integrator.name(), p.id);
+                    assert!(o.score < 0.05, "point {}: {o:?}", p.id);
+                }
             }
+            assert_eq!(flagged, documented, "{}: the documented count (docs/src/families.md, families/cartpole.toml)", integrator.name());
         }
-        assert_eq!(flagged, 51, "the documented count (README, families/cartpole.toml)");
     }
+
+    /// Points `cartpole_unsolvable` flags under explicit Euler.
+    const EULER_FLAGGED: usize = 51;
 
     #[test]
     fn unsolvability_bounds_by_hand() {
         // A 0.1 m pole on a 0.1 kg cart pushed with 50 N: one push turns the pole by
         // more than 12° whatever the start.
-        let light = CartpoleParams { cart: 0.1, pole: 0.01, half_length: 0.05, g: 9.8, force: 50.0, dt: 0.02 };
+        let light = CartpoleParams { cart: 0.1, pole: 0.01, half_length: 0.05, g: 9.8, force: 50.0, dt: 0.02, explicit: false };
         assert!(cartpole_unsolvable(&light).unwrap() > THETA_BAND);
         // The classic cart-pole is not flagged.
-        let classic = CartpoleParams { cart: 1.0, pole: 0.1, half_length: 0.5, g: 9.8, force: 10.0, dt: 0.02 };
+        let classic = CartpoleParams { cart: 1.0, pole: 0.1, half_length: 0.5, g: 9.8, force: 10.0, dt: 0.02, explicit: false };
         assert!(cartpole_unsolvable(&classic).is_none());
     }
+
+    use famjoco_family::KinematicsIntegrator;
 
     const THETA_BAND: f64 = crate::tasks::cartpole::THETA_LIMIT;
 
     #[test]
     fn lqr_gain_stabilizes_the_linearized_cartpole() {
         // Closed loop under the continuous LQR force: the state decays.
-        let p = CartpoleParams { cart: 1.0, pole: 0.1, half_length: 0.5, g: 9.8, force: 10.0, dt: 0.02 };
+        let p = CartpoleParams { cart: 1.0, pole: 0.1, half_length: 0.5, g: 9.8, force: 10.0, dt: 0.02, explicit: false };
         let k = lqr_gain(&p, [1.0, 0.1, 10.0, 0.1], 0.1);
         let mut s = [0.1, 0.0, 0.05, 0.0];
         for _ in 0..1000 {

@@ -6,8 +6,10 @@
 //!   the full force magnifier (the actuator's gear; the control is ∓1). `cartpole_continuous`:
 //!   a ∈ [−1, 1], force = magnifier · a.
 //! - Dynamics: one semi-implicit Euler step of 0.02 s per control step (the classic's
-//!   `kinematics_integrator = "semi-implicit euler"`; its default explicit Euler
-//!   updates positions with the old velocities), a uniform pole (the classic's 4/3).
+//!   `kinematics_integrator = "semi-implicit euler"`), or with the family's
+//!   `kinematics_integrator = "euler"` Gym's default explicit Euler (positions advanced
+//!   with the velocities from before the step: MuJoCo steps, then the positions are
+//!   set to q + dt·q̇ of the state it started from); a uniform pole (the classic's 4/3).
 //! - Reward: +1 per control step (term `alive`), the terminating step included.
 //! - Start: x, ẋ, θ, θ̇ ~ U(−0.05, 0.05).
 //! - Termination: |θ| > 12° or |x| > 2.4 m (the pole fell / the cart left the track).
@@ -28,13 +30,32 @@ pub struct Cartpole {
     th: (usize, usize),
     discrete: bool,
     balanced: usize,
+    /// Explicit Euler: the state before the physics step, and the step's length.
+    explicit: Option<Explicit>,
+}
+
+struct Explicit {
+    qpos: Vec<f64>,
+    qvel: Vec<f64>,
+    dt: f64,
 }
 
 impl Cartpole {
     pub fn new(model: &Model, discrete: bool) -> Result<Self, TaskError> {
         let task = if discrete { "cartpole" } else { "cartpole_continuous" };
         expect_actuators(model, task, 1)?;
-        Ok(Cartpole { x: joint(model, task, "slider")?, th: joint(model, task, "hinge")?, discrete, balanced: 0 })
+        Ok(Cartpole { x: joint(model, task, "slider")?, th: joint(model, task, "hinge")?, discrete, balanced: 0, explicit: None })
+    }
+
+    /// Integrate explicitly (Gym's `kinematics_integrator = "euler"`). Needs positions
+    /// and velocities of one size (slide and hinge joints only).
+    pub fn explicit_euler(mut self, model: &Model) -> Result<Self, TaskError> {
+        if model.nq() != model.nv() {
+            let msg = format!("explicit Euler needs as many positions as velocities (the model has {} and {})", model.nq(), model.nv());
+            return Err(TaskError { task: "cartpole", msg });
+        }
+        self.explicit = Some(Explicit { qpos: vec![0.0; model.nq()], qvel: vec![0.0; model.nv()], dt: model.timestep() });
+        Ok(self)
     }
 }
 
@@ -64,6 +85,22 @@ impl TaskLogic for Cartpole {
         obs[3] = qv[self.th.1] as f32;
     }
     fn before_step(&mut self, _d: &Data) {}
+    fn before_physics(&mut self, d: &Data) {
+        if let Some(e) = &mut self.explicit {
+            e.qpos.copy_from_slice(d.qpos());
+            e.qvel.copy_from_slice(d.qvel());
+        }
+    }
+    fn after_physics(&mut self, d: &mut Data) {
+        // MuJoCo's Euler set q̇' = q̇ + dt·q̈ and q' = q + dt·q̇'; explicit Euler keeps
+        // q̇' and moves q with the old q̇ (the accelerations are the same: they depend
+        // on the state the step started from only).
+        if let Some(e) = &self.explicit {
+            for ((q, q0), v0) in d.qpos_mut().iter_mut().zip(&e.qpos).zip(&e.qvel) {
+                *q = q0 + e.dt * v0;
+            }
+        }
+    }
     fn reward(&mut self, d: &Data, _action: &[f64], _step: usize, terms: &mut [f64]) -> bool {
         terms[0] = 1.0;
         let (x, th) = (d.qpos()[self.x.0], d.qpos()[self.th.0]);

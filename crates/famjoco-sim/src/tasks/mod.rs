@@ -13,7 +13,7 @@ pub mod swimmer;
 use crate::mujoco::{Data, Model, NWARNING, WARNING_NAMES};
 use crate::rng::RngState;
 use crate::rng::SeededRng;
-use famjoco_family::TaskKind;
+use famjoco_family::{KinematicsIntegrator, TaskKind};
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -136,6 +136,7 @@ pub struct Env {
     kind: TaskKind,
     frame_skip: usize,
     episode_steps: usize,
+    integrator: KinematicsIntegrator,
     rng: SeededRng,
     low: Vec<f64>,
     high: Vec<f64>,
@@ -154,12 +155,33 @@ pub struct Env {
 
 impl Env {
     pub fn new(kind: TaskKind, model: Arc<Model>, frame_skip: usize, episode_steps: usize, seed: u64) -> Result<Env, TaskError> {
+        Env::with_integrator(kind, model, frame_skip, episode_steps, KinematicsIntegrator::default(), seed)
+    }
+
+    /// [`Env::new`] with the cart-pole's integrator (the family's
+    /// `kinematics_integrator`; the other tasks have MuJoCo's only).
+    pub fn with_integrator(
+        kind: TaskKind,
+        model: Arc<Model>,
+        frame_skip: usize,
+        episode_steps: usize,
+        integrator: KinematicsIntegrator,
+        seed: u64,
+    ) -> Result<Env, TaskError> {
+        let explicit = integrator == KinematicsIntegrator::Euler;
+        let cartpole = |discrete: bool| -> Result<Box<dyn TaskLogic>, TaskError> {
+            let c = cartpole::Cartpole::new(&model, discrete)?;
+            Ok(Box::new(if explicit { c.explicit_euler(&model)? } else { c }))
+        };
+        if explicit && !matches!(kind, TaskKind::Cartpole | TaskKind::CartpoleContinuous) {
+            return Err(TaskError { task: kind.name(), msg: "only the cart-pole tasks have an explicit-Euler integrator".into() });
+        }
         let logic: Box<dyn TaskLogic> = match kind {
             TaskKind::Pendulum => Box::new(pendulum::Pendulum::new(&model)?),
             TaskKind::HalfCheetah => Box::new(half_cheetah::HalfCheetah::new(&model, frame_skip)?),
             TaskKind::Swimmer => Box::new(swimmer::Swimmer::new(&model, frame_skip)?),
-            TaskKind::Cartpole => Box::new(cartpole::Cartpole::new(&model, true)?),
-            TaskKind::CartpoleContinuous => Box::new(cartpole::Cartpole::new(&model, false)?),
+            TaskKind::Cartpole => cartpole(true)?,
+            TaskKind::CartpoleContinuous => cartpole(false)?,
             TaskKind::External => return Err(TaskError { task: "external", msg: "an external family has no task to run".into() }),
         };
         let nu = model.nu();
@@ -177,6 +199,7 @@ impl Env {
             kind,
             frame_skip,
             episode_steps,
+            integrator,
             rng: SeededRng::seed_from_u64(seed),
             low,
             high,
@@ -202,7 +225,7 @@ impl Env {
     /// Another environment of the same point model, task, frame skip and episode
     /// length, with its own generator (several environments per job: `n_envs`).
     pub fn fork(&self, seed: u64) -> Result<Env, TaskError> {
-        Env::new(self.kind, self.data.model().clone(), self.frame_skip, self.episode_steps, seed)
+        Env::with_integrator(self.kind, self.data.model().clone(), self.frame_skip, self.episode_steps, self.integrator, seed)
     }
     pub fn obs_dim(&self) -> usize {
         self.logic.obs_dim()
@@ -226,6 +249,9 @@ impl Env {
     }
     pub fn frame_skip(&self) -> usize {
         self.frame_skip
+    }
+    pub fn integrator(&self) -> KinematicsIntegrator {
+        self.integrator
     }
     pub fn data(&self) -> &Data {
         &self.data
@@ -518,26 +544,52 @@ mod tests {
         assert_eq!(ep.metric("balanced_fraction"), Some((n - 1) as f64 / 500.0));
     }
 
-    #[test]
-    fn nominal_cartpole_is_the_classic_discrete_task_step_for_step() {
-        // Gymnasium's CartPole equations (semi-implicit Euler variant), from the same
-        // state each step: MuJoCo agrees to 1e-4 in every state component (the thin
-        // cylinder pole's inertia differs from the classic rod's by 7.5e-5).
-        // The base model is the classic (the family's nominal member has 50 N: the
-        // classic 10 N is not among the thesis's force values).
-        let p = crate::oracle::CartpoleParams { cart: 1.0, pole: 0.1, half_length: 0.5, g: 9.8, force: 10.0, dt: 0.02 };
+    /// Gym's `CartPole.step` (its code, transcribed): the classic equations, then
+    /// `kinematics_integrator = "euler"` (explicit) or the semi-implicit variant.
+    fn gym_cartpole_step(s: [f64; 4], force: f64, euler: bool) -> [f64; 4] {
+        let (gravity, masscart, masspole, length, tau) = (9.8, 1.0, 0.1, 0.5, 0.02);
+        let (total_mass, polemass_length) = (masspole + masscart, masspole * length);
+        let [mut x, mut x_dot, mut theta, mut theta_dot] = s;
+        let (sintheta, costheta) = theta.sin_cos();
+        let temp = (force + polemass_length * theta_dot * theta_dot * sintheta) / total_mass;
+        let thetaacc = (gravity * sintheta - costheta * temp) / (length * (4.0 / 3.0 - masspole * costheta * costheta / total_mass));
+        let xacc = temp - polemass_length * thetaacc * costheta / total_mass;
+        if euler {
+            x += tau * x_dot;
+            x_dot += tau * xacc;
+            theta += tau * theta_dot;
+            theta_dot += tau * thetaacc;
+        } else {
+            x_dot += tau * xacc;
+            x += tau * x_dot;
+            theta_dot += tau * thetaacc;
+            theta += tau * theta_dot;
+        }
+        [x, x_dot, theta, theta_dot]
+    }
+
+    /// The classic cart-pole under `integrator`, against Gym's step from the same state
+    /// each step and against the oracle's model of it; returns the largest error.
+    fn classic_step_for_step(integrator: KinematicsIntegrator) -> f64 {
+        let euler = integrator == KinematicsIntegrator::Euler;
+        let p = crate::oracle::CartpoleParams { cart: 1.0, pole: 0.1, half_length: 0.5, g: 9.8, force: 10.0, dt: 0.02, explicit: euler };
         let f = Family::shipped("cartpole").unwrap();
-        let mut e = Env::new(TaskKind::Cartpole, Arc::new(compile_base(&f).unwrap()), f.frame_skip, f.episode_steps, 7).unwrap();
+        let m = Arc::new(compile_base(&f).unwrap());
+        let mut e = Env::with_integrator(TaskKind::Cartpole, m, f.frame_skip, f.episode_steps, integrator, 7).unwrap();
         assert_eq!(e.action_space(), ActionSpace::Discrete { n: 2 });
         let mut obs = [0f32; 4];
         e.reset(&mut obs);
-        let mut max_err: f64 = 0.0;
-        let mut n = 0;
+        let (mut max_err, mut n): (f64, usize) = (0.0, 0);
         for k in 0..500 {
             let d = e.data();
             let s = [d.qpos()[0], d.qvel()[0], d.qpos()[1], d.qvel()[1]];
-            let a = ((k * 7) % 3 != 0) as u8 as f32 * if s[2] > 0.0 { 1.0 } else { 0.0 };
-            let want = p.step(s, if a == 1.0 { 10.0 } else { -10.0 });
+            // Push towards the fall, wrongly every seventh step: long episodes that visit
+            // varied states.
+            let a = ((s[2] + 0.5 * s[3] > 0.0) != (k % 7 == 0)) as u8 as f32;
+            let force = if a == 1.0 { 10.0 } else { -10.0 };
+            let want = gym_cartpole_step(s, force, euler);
+            let oracle = p.step(s, force);
+            assert!(want.iter().zip(&oracle).all(|(w, o)| (w - o).abs() < 1e-12), "the oracle's model is Gym's: {want:?} vs {oracle:?}");
             let out = e.step(&[a], &mut obs);
             let d = e.data();
             let got = [d.qpos()[0], d.qvel()[0], d.qpos()[1], d.qvel()[1]];
@@ -549,7 +601,38 @@ mod tests {
             }
         }
         assert!(n > 20, "{n} steps");
-        assert!(max_err < 1e-4, "MuJoCo vs the classic equations: max one-step error {max_err:e} over {n} steps");
+        max_err
+    }
+
+    #[test]
+    fn nominal_cartpole_is_the_classic_discrete_task_step_for_step() {
+        // Gym's CartPole equations from the same state each step: MuJoCo agrees to 1e-4
+        // in every state component (the thin cylinder pole's inertia differs from the
+        // classic rod's by 7.5e-5), under either integrator. The base model is the
+        // classic (the family's nominal member has 50 N: the classic 10 N is not among
+        // the thesis's force values).
+        for integrator in [KinematicsIntegrator::SemiImplicitEuler, KinematicsIntegrator::Euler] {
+            let err = classic_step_for_step(integrator);
+            assert!(err < 1e-4, "{}: MuJoCo vs Gym's equations: max one-step error {err:e}", integrator.name());
+        }
+        // The two integrators are two tasks: from the same start and actions they part.
+        let run = |i: KinematicsIntegrator| {
+            let f = Family::shipped("cartpole").unwrap();
+            let mut e = Env::with_integrator(TaskKind::Cartpole, Arc::new(compile_base(&f).unwrap()), 1, 500, i, 7).unwrap();
+            let mut obs = [0f32; 4];
+            e.reset(&mut obs);
+            (0..10).for_each(|k| {
+                e.step(&[(k % 2) as f32], &mut obs);
+            });
+            obs
+        };
+        assert_ne!(run(KinematicsIntegrator::Euler), run(KinematicsIntegrator::SemiImplicitEuler));
+        // Only the cart-pole tasks have the choice.
+        let f = Family::shipped("pendulum").unwrap();
+        let err = Env::with_integrator(TaskKind::Pendulum, Arc::new(compile_base(&f).unwrap()), 1, 200, KinematicsIntegrator::Euler, 0)
+            .err()
+            .unwrap();
+        assert_eq!(err.to_string(), "task `pendulum` cannot run on this model: only the cart-pole tasks have an explicit-Euler integrator");
     }
 
     #[test]
