@@ -20,6 +20,7 @@ check famjoco-results 'tch|torch-sys|famjoco-sim|famjoco-agents|famjoco-aggregat
 check famjoco-aggregate 'famjoco-sim|famjoco-agents|torch-sys|tch|clap|rerun|bindgen'
 check famjoco-sim 'tch|torch-sys|famjoco-agents|famjoco-aggregate|famjoco-results|clap|rerun'
 check famjoco-agents 'famjoco-aggregate|clap|rerun'
+check famjoco-py 'tch|torch-sys|famjoco-agents|famjoco-results|clap|rerun'
 # Its own build script's dependencies (not its dependencies' build scripts).
 own_build() { # crate, forbidden package regex
   local hits
@@ -32,5 +33,5 @@ own_build famjoco-agents 'bindgen'
 own_build famjoco 'bindgen'
 check famjoco-atomic '.+' # std only
 check famjoco-build '.+' # std only
-[ "$fail" = 0 ] && echo "boundaries: ok (family, results, aggregate: no torch/MuJoCo/CLI; sim: no torch; bindgen only for sim)"
+[ "$fail" = 0 ] && echo "boundaries: ok (family, results, aggregate: no torch/MuJoCo/CLI; sim and the Python package: no torch; bindgen only for sim)"
 exit "$fail"

@@ -7,9 +7,11 @@ set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/setup.sh"
 cd "$ROOT"
 cargo build --release
+famjoco_python_package
 BIN="$CARGO_TARGET_DIR/release/famjoco"
 "$BIN" families
 "$BIN" check pendulum5
 "$BIN" run pendulum5 --methods sac --steps 10000 --set sac.learning_starts=1000 --eval-episodes 10 --out results/pendulum5
 echo "famjoco binary: $BIN"
 echo "recordings: results/pendulum5/jobs/*/recording.rrd (open with the rerun 0.36.3 viewer: rerun FILE.rrd)"
+echo "Python: .venv/bin/python -c 'import famjoco' (gymnasium.make(\"famjoco/pendulum5-v0\", point=2), famjoco.evaluate(...))"

@@ -31,6 +31,12 @@ if ! "$VENV/bin/python" -c "import torch" >/dev/null 2>&1; then
   echo "setup: installing PyPI torch==2.13.0 into $VENV (libtorch for tch; large download)"
   "$VENV/bin/pip" install -q --disable-pip-version-check "torch==2.13.0"
 fi
+# The Python package's build and test tools (famjoco's own package is built from
+# crates/famjoco-py by `famjoco_python_package`, after the Rust build).
+if ! "$VENV/bin/python" -c "import maturin, gymnasium, pytest" >/dev/null 2>&1 || [ ! -x "$VENV/bin/maturin" ]; then
+  echo "setup: installing maturin, gymnasium and pytest into $VENV"
+  "$VENV/bin/pip" install -q --disable-pip-version-check "maturin==1.15.0" "gymnasium==1.3.0" "pytest==9.2.0"
+fi
 export FAMJOCO_PYTHON="$VENV/bin/python"
 # tch's build finds libtorch through the active Python's torch package
 # (LIBTORCH_USE_PYTORCH). torch-sys only checks that the variable is set, and it reruns
@@ -40,3 +46,11 @@ export FAMJOCO_PYTHON="$VENV/bin/python"
 export VIRTUAL_ENV="$VENV"
 export PATH="$VENV/bin:$PATH"
 export LIBTORCH_USE_PYTORCH="$VENV"
+# pyo3's build finds the interpreter it builds for here.
+export PYO3_PYTHON="$VENV/bin/python"
+
+# Build famjoco's Python package (crates/famjoco-py, a PyO3 extension: no libtorch) and
+# install it into the venv, editable: `import famjoco` in .venv/bin/python.
+famjoco_python_package() {
+  (cd "$ROOT" && "$VENV/bin/maturin" develop --release --quiet -m crates/famjoco-py/Cargo.toml)
+}

@@ -29,6 +29,8 @@ export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 cargo test --workspace --release --all-targets --no-run
 unset RUSTC_WORKSPACE_WRAPPER CLIPPY_ARGS
 cargo clippy --release -p famjoco --no-default-features --lib --bins -- -D warnings
+step "python package"
+famjoco_python_package
 export RUSTC_WORKSPACE_WRAPPER="$(rustc --print sysroot)/bin/clippy-driver"
 export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 step "slurm test cluster"
@@ -54,6 +56,11 @@ trap cleanup EXIT
 status=0
 # The same wrapper and flags as the build above: nothing is compiled again.
 cargo test --workspace --release --no-fail-fast "$@" 2>&1 | tee "$log" || status=$?
+step "python tests"
+# The package's tests (pytest) compare with the CLI built above.
+FAMJOCO_BIN="$CARGO_TARGET_DIR/release/famjoco" "$VENV/bin/python" -m pytest -q -p no:cacheprovider crates/famjoco-py/tests 2>&1 | tee -a "$log" || status=$?
+# cargo's `test result: ok. N passed; M failed; …` lines and pytest's `N passed, M failed … in Ts`.
 awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
+     /^[0-9]+ (passed|failed).* in [0-9.]+s/ { for (i = 1; i < NF; i++) { w = $(i+1); gsub(/,/, "", w); if (w == "passed") p += $i; if (w == "failed") f += $i } }
      END { printf "tests: %d passed, %d failed\n", p, f }' "$log"
 exit "$status"

@@ -1,0 +1,104 @@
+"""famjoco's point MDPs as Gymnasium environments, and the CLI's evaluation protocol."""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+
+from . import _famjoco
+from .family import Family
+
+
+class FamjocoEnv(gym.Env):
+    """One point MDP of a famjoco family, stepped by famjoco's task in Rust.
+
+    ``terminated`` and ``truncated`` are the task's own (a fall or a crash against the
+    episode's time limit). ``info`` always holds the point's id and context; at an
+    episode's end also its metrics, its raw and normalized score (the family's score
+    specification) and MuJoCo's warnings.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        family: str | Family = "pendulum5",
+        point: int | str = "nominal",
+        family_file: str | os.PathLike[str] | None = None,
+        render_mode: str | None = None,
+    ):
+        if render_mode is not None:
+            raise ValueError(
+                f"render_mode={render_mode!r}: this build of famjoco has no offscreen renderer (Debian's MuJoCo 2.2 "
+                "without an OpenGL context); inspect episodes with `famjoco rollout --record` or `famjoco replay` in rerun"
+            )
+        self.family = family if isinstance(family, Family) else Family(None if family_file else family, family_file)
+        self._env = _famjoco.Env(self.family._rust, str(point), 0)
+        self.point = self.family.points[self._env.point]
+        low, high = self._env.action_bounds
+        n = self._env.discrete
+        self.action_space = gym.spaces.Discrete(n) if n is not None else gym.spaces.Box(
+            np.asarray(low, np.float32), np.asarray(high, np.float32), dtype=np.float32
+        )
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self._env.obs_dim,), dtype=np.float32)
+        self.spec_max_episode_steps = self._env.episode_steps
+        self._seeded = False
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if seed is None and not self._seeded:
+            # Unseeded: a seed from Gymnasium's own generator (itself random).
+            seed = int(self.np_random.integers(2**63))
+        if seed is not None:
+            self._seeded = True
+        obs = self._env.reset(None if seed is None else int(seed) % 2**64)
+        return obs, {"point": self.point.id, "context": dict(self.point.context)}
+
+    def step(self, action):
+        if self._env.discrete is not None:
+            a = np.asarray([action], dtype=np.float32).reshape(-1)
+        else:
+            a = np.ascontiguousarray(action, dtype=np.float32).reshape(-1)
+        obs, reward, terminated, truncated = self._env.step(a)
+        info: dict[str, Any] = {"point": self.point.id, "context": dict(self.point.context)}
+        if terminated or truncated:
+            ep = json.loads(self._env.episode_json())
+            info["episode_metrics"] = dict(ep["episode"]["metrics"])
+            info["score_raw"] = ep["summary"]["score_raw"]
+            info["score"] = ep["summary"]["score"]
+            info["mujoco_warnings"] = dict(ep["episode"]["warnings"])
+        return obs, reward, bool(terminated), bool(truncated), info
+
+    def __repr__(self) -> str:
+        return f"FamjocoEnv({self.family.name!r}, point={self.point.id}, context={self.point.context})"
+
+
+def evaluate(
+    policy: Callable[[np.ndarray], Any] | str,
+    family: str | Family,
+    point: int | str = "nominal",
+    episodes: int = 10,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """Evaluate ``policy`` on one point with the CLI's protocol (``famjoco rollout``).
+
+    ``policy`` is a callable ``obs -> action`` (PyTorch, JAX, NumPy: anything returning
+    numbers) or one of the CLI's fixed policies, ``"zero"``, ``"random"``, ``"oracle"``.
+    Returns per-episode statistics and their summary: mean return, the family's raw and
+    normalized score, the failure flag, metrics, reward terms and MuJoCo's engine resets
+    (a score with resets is not valid), with the MuJoCo build that ran.
+    """
+    fam = family if isinstance(family, Family) else Family(family)
+    return json.loads(_famjoco.evaluate(fam._rust, str(point), policy, episodes, seed))
+
+
+def register_envs() -> None:
+    """Register ``famjoco/<family>-v0`` with Gymnasium for every shipped family."""
+    for name in _famjoco.shipped():
+        env_id = f"famjoco/{name}-v0"
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point="famjoco.envs:FamjocoEnv", kwargs={"family": name})

@@ -1,0 +1,111 @@
+//! One point MDP's environment: famjoco's own task on the point's compiled-and-verified
+//! model, stepped in Rust. The Python class `famjoco.FamjocoEnv` is the Gymnasium face
+//! of this one.
+
+use crate::family::Family;
+use crate::{PolicyError, SimulationError};
+use famjoco_sim::evaluate::summarize;
+use famjoco_sim::tasks::{ActionSpace, Env as TaskEnv};
+use numpy::{PyArray1, PyReadonlyArray1};
+use pyo3::prelude::*;
+use std::sync::Arc;
+
+/// MuJoCo's data is not shared between threads: the object stays on the thread that
+/// made it (as a Gymnasium environment is used).
+#[pyclass(module = "famjoco._famjoco", unsendable)]
+pub struct Env {
+    family: Arc<famjoco_family::Family>,
+    point: usize,
+    env: TaskEnv,
+    obs: Vec<f32>,
+}
+
+/// An action of `env`'s space, checked: its length, and every value finite.
+pub(crate) fn check_action(env: &TaskEnv, action: &[f32]) -> PyResult<()> {
+    if action.len() != env.act_dim() {
+        let want = match env.action_space() {
+            ActionSpace::Discrete { n } => format!("one index in 0..{n}"),
+            ActionSpace::Continuous { dim } => format!("{dim} values"),
+        };
+        return Err(PolicyError::new_err(format!("an action of {} values; task `{}` takes {want}", action.len(), env.kind().name())));
+    }
+    if let Some(x) = action.iter().find(|x| !x.is_finite()) {
+        return Err(PolicyError::new_err(format!("a non-finite action value ({x})")));
+    }
+    Ok(())
+}
+
+#[pymethods]
+impl Env {
+    /// Point `point` of `family`, its generator seeded with `seed`.
+    #[new]
+    fn new(family: &Family, point: &str, seed: u64) -> PyResult<Env> {
+        let (id, pm) = family.compile(point)?;
+        let env = pm.env(&family.f, seed).map_err(|e| SimulationError::new_err(e.to_string()))?;
+        let obs = vec![0.0; env.obs_dim()];
+        Ok(Env { family: family.f.clone(), point: id, env, obs })
+    }
+
+    /// Start an episode (re-seeding the generator first when `seed` is given) and
+    /// return its first observation.
+    #[pyo3(signature = (seed=None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        if let Some(s) = seed {
+            self.env = self.env.fork(s).map_err(|e| SimulationError::new_err(e.to_string()))?;
+        }
+        self.env.reset(&mut self.obs);
+        Ok(PyArray1::from_slice(py, &self.obs))
+    }
+
+    /// One control step: (observation, reward, terminated, truncated).
+    fn step<'py>(&mut self, py: Python<'py>, action: PyReadonlyArray1<'py, f32>) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, bool)> {
+        let a = action.as_slice()?;
+        check_action(&self.env, a)?;
+        let s = self.env.step(a, &mut self.obs);
+        Ok((PyArray1::from_slice(py, &self.obs), s.reward, s.terminated, s.truncated))
+    }
+
+    /// The current (or just finished) episode: its return, length, metrics and reward
+    /// terms, and its score as the family computes it, as JSON.
+    fn episode_json(&self) -> String {
+        let ep = self.env.episode();
+        let ev = summarize(&self.family, std::slice::from_ref(&ep));
+        serde_json::json!({ "episode": ep, "summary": ev }).to_string()
+    }
+
+    #[getter]
+    fn point(&self) -> usize {
+        self.point
+    }
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.env.obs_dim()
+    }
+    #[getter]
+    fn act_dim(&self) -> usize {
+        self.env.act_dim()
+    }
+    /// The number of choices of a discrete task, `None` for a continuous one.
+    #[getter]
+    fn discrete(&self) -> Option<usize> {
+        match self.env.action_space() {
+            ActionSpace::Discrete { n } => Some(n),
+            ActionSpace::Continuous { .. } => None,
+        }
+    }
+    /// The control range of each action dimension.
+    #[getter]
+    fn action_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        let (l, h) = self.env.action_bounds();
+        (l.to_vec(), h.to_vec())
+    }
+    #[getter]
+    fn episode_steps(&self) -> usize {
+        self.env.episode_steps()
+    }
+    /// Control steps per second of simulated time (MuJoCo's timestep × frame skip).
+    #[getter]
+    fn control_dt(&self) -> f64 {
+        self.env.data().model().timestep() * self.env.frame_skip() as f64
+    }
+}
