@@ -28,4 +28,7 @@ fn main() {
         .expect("bindgen failed on mujoco.h");
     let out = PathBuf::from(env::var("OUT_DIR").unwrap()).join("mujoco_bindings.rs");
     bindings.write_to_file(out).expect("write bindings");
+    // The engine-error guard (src/guard.c): setjmp/longjmp must stay in C.
+    println!("cargo:rerun-if-changed=src/guard.c");
+    cc::Build::new().file("src/guard.c").include("/usr/include").warnings(true).compile("famjoco_guard");
 }

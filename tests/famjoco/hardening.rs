@@ -780,3 +780,19 @@ fn a_budget_smaller_than_a_rollout_is_trained_exactly() {
         std::fs::remove_dir_all(&out).unwrap();
     }
 }
+
+#[test]
+fn an_engine_error_in_a_job_process_ends_it_with_the_message_and_status_3() {
+    // The half-cheetah with a MuJoCo stack too small for its contacts: it compiles and
+    // resets, then overflows once the feet touch the ground (the Python package raises
+    // there instead: crates/famjoco-py/tests).
+    let d = tempfile::tempdir().unwrap();
+    let xml = std::fs::read_to_string(repo("models/half_cheetah.xml")).unwrap().replace(r#"nstack="6000""#, r#"nstack="400""#);
+    std::fs::write(d.path().join("small_stack.xml"), xml).unwrap();
+    let fam = edited(d.path(), "half_cheetah", &[(r#"model = "half_cheetah.xml""#, r#"model = "small_stack.xml""#)]);
+    famjoco()
+        .args(["rollout", "--family-file", &fam, "--point", "nominal", "--policy", "random", "--episodes", "1"])
+        .assert()
+        .code(3)
+        .stderr(predicate::str::contains("error: MuJoCo engine error: Stack overflow"));
+}

@@ -53,7 +53,7 @@ impl Env {
         if let Some(s) = seed {
             self.env = self.env.fork(s).map_err(|e| SimulationError::new_err(e.to_string()))?;
         }
-        self.env.reset(&mut self.obs);
+        self.env.try_reset(&mut self.obs).map_err(|e| SimulationError::new_err(e.to_string()))?;
         Ok(PyArray1::from_slice(py, &self.obs))
     }
 
@@ -61,7 +61,7 @@ impl Env {
     fn step<'py>(&mut self, py: Python<'py>, action: PyReadonlyArray1<'py, f32>) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, bool)> {
         let a = action.as_slice()?;
         check_action(&self.env, a)?;
-        let s = self.env.step(a, &mut self.obs);
+        let s = self.env.try_step(a, &mut self.obs).map_err(|e| SimulationError::new_err(e.to_string()))?;
         Ok((PyArray1::from_slice(py, &self.obs), s.reward, s.terminated, s.truncated))
     }
 
@@ -71,6 +71,21 @@ impl Env {
         let ep = self.env.episode();
         let ev = summarize(&self.family, std::slice::from_ref(&ep));
         serde_json::json!({ "episode": ep, "summary": ev }).to_string()
+    }
+
+    /// Seconds for `n` steps with a fixed action, all in Rust (no Python per step): the
+    /// baseline the Python step's overhead is measured against.
+    fn time_rust_steps(&mut self, action: PyReadonlyArray1<'_, f32>, n: usize) -> PyResult<f64> {
+        let a = action.as_slice()?.to_vec();
+        check_action(&self.env, &a)?;
+        let t = std::time::Instant::now();
+        for _ in 0..n {
+            let s = self.env.step(&a, &mut self.obs);
+            if s.terminated || s.truncated {
+                self.env.reset(&mut self.obs);
+            }
+        }
+        Ok(t.elapsed().as_secs_f64())
     }
 
     #[getter]

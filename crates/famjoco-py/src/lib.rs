@@ -7,6 +7,7 @@
 mod env;
 mod evaluate;
 mod family;
+mod vec_env;
 
 use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -31,6 +32,7 @@ fn _famjoco(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SimulationError", py.get_type::<SimulationError>())?;
     m.add_class::<family::Family>()?;
     m.add_class::<env::Env>()?;
+    m.add_class::<vec_env::VecEnv>()?;
     m.add_function(wrap_pyfunction!(evaluate::evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(mujoco, m)?)?;
     m.add_function(wrap_pyfunction!(family::shipped, m)?)?;

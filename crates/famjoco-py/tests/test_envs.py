@@ -98,3 +98,90 @@ def test_errors_name_what_is_wrong(tmp_path):
         famjoco.FamjocoEnv("pendulum5", render_mode="rgb_array")
     # The environment is still usable after a refused action.
     assert env.step(np.zeros(6, np.float32))[0].shape == (17,)
+
+
+def test_a_vector_environment_steps_members_with_their_own_contexts_as_single_environments_do():
+    # Members of three pendulum points (different torque limits) × 2: each member is
+    # exactly its point's single environment with the member's seed, autoreset next-step.
+    fam = famjoco.family("pendulum")
+    vec = famjoco.make_vec(fam, [0, 17, 100], envs_per_point=2)
+    assert vec.member_points.tolist() == [0, 0, 17, 17, 100, 100]
+    low = vec.action_space.low[:, 0]
+    assert low.tolist() == [famjoco.FamjocoEnv(fam, point=p).action_space.low[0] for p in [0, 0, 17, 17, 100, 100]]
+    assert len(set(low.tolist())) == 3, "the members' control ranges differ"
+    obs, _ = vec.reset(seed=3)
+    rng = np.random.default_rng(0)
+    acts = [rng.uniform(-1, 1, size=(6, 1)).astype(np.float32) for _ in range(230)]
+    stepped = [vec.step(a) for a in acts]
+    ends = [k for k, s in enumerate(stepped) if "episode" in s[4]]
+    assert ends == [199], ends
+    assert stepped[199][3].all() and not stepped[199][2].any(), "the pendulum truncates"
+    assert (stepped[200][1] == 0).all() and not (stepped[200][2] | stepped[200][3]).any(), "next-step autoreset"
+    # Each member is its point's single environment reset with the member's seed,
+    # through the autoreset into its second episode; the members' starts differ.
+    assert len({tuple(o) for o in obs}) == 6
+    for k in range(6):
+        single = famjoco.FamjocoEnv(fam, point=int(vec.member_points[k]))
+        want = [single.reset(seed=int(vec._vec.seeds[k]))[0]]
+        for t, a in enumerate(acts):
+            if t == 200:
+                want.append(single.reset()[0])
+            else:
+                want.append(single.step(a[k])[0])
+        got = [obs[k]] + [s[0][k] for s in stepped]
+        assert np.array_equal(np.asarray(got), np.asarray(want)), k
+    ep = stepped[199][4]["episode"]
+    assert ep["l"].tolist() == [200] * 6 and stepped[199][4]["_episode"].all()
+    assert ep["r"] == pytest.approx([sum(s[1][k] for s in stepped[:200]) for k in range(6)])
+    with pytest.raises(famjoco.PolicyError, match=r"actions of shape \[6, 2\]; this vector environment takes \(6, 1\)"):
+        vec.step(np.zeros((6, 2), np.float32))
+
+
+def test_a_vector_member_is_its_points_environment():
+    # Threads or not, a member steps exactly as a single environment of its point reset
+    # to the same state: compare observations step for step on half_cheetah.
+    for threads in (1, 2):
+        vec = famjoco.make_vec("half_cheetah", [5, 62], envs_per_point=1, threads=threads)
+        a = vec.reset(seed=9)[0]
+        b = famjoco.make_vec("half_cheetah", [5, 62], envs_per_point=1, threads=1).reset(seed=9)[0]
+        assert np.array_equal(a, b)
+        act = np.full((2, 6), 0.3, np.float32)
+        for _ in range(50):
+            oa = vec.step(act)[0]
+        vec1 = famjoco.make_vec("half_cheetah", [5, 62], envs_per_point=1, threads=1)
+        vec1.reset(seed=9)
+        for _ in range(50):
+            ob = vec1.step(act)[0]
+        assert np.array_equal(oa, ob), threads
+        assert not np.array_equal(oa[0], oa[1]), "points 5 and 62 are different MDPs"
+
+
+def test_a_mujoco_engine_error_raises_and_the_interpreter_survives(tmp_path):
+    # The shipped half-cheetah with a MuJoCo stack too small for its contacts: it loads
+    # and resets, then overflows once the feet touch the ground. The CLI ends a job
+    # there (exit 3); here it is an exception and the environment refuses more steps.
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[3]
+    xml = (repo / "models" / "half_cheetah.xml").read_text()
+    (tmp_path / "small_stack.xml").write_text(xml.replace('nstack="6000"', 'nstack="400"'))
+    toml = (repo / "families" / "half_cheetah.toml").read_text().replace('model = "half_cheetah.xml"', 'model = "small_stack.xml"')
+    (tmp_path / "hc.toml").write_text(toml)
+    env = famjoco.FamjocoEnv(family_file=tmp_path / "hc.toml", point="nominal")
+    env.reset(seed=0)
+    with pytest.raises(famjoco.SimulationError, match="MuJoCo engine error: Stack overflow"):
+        for _ in range(100):
+            env.step(np.ones(6, np.float32))
+    with pytest.raises(famjoco.SimulationError, match="unusable after a MuJoCo engine error .*: make a new one"):
+        env.step(np.ones(6, np.float32))
+    with pytest.raises(famjoco.SimulationError, match="unusable"):
+        env.reset()
+    # The same in a vector environment; a fresh environment of the shipped model runs.
+    vec = famjoco.make_vec(famjoco.family(file=tmp_path / "hc.toml"), ["nominal", "nominal"], threads=2)
+    vec.reset(seed=0)
+    with pytest.raises(famjoco.SimulationError, match="Stack overflow"):
+        for _ in range(100):
+            vec.step(np.ones((2, 6), np.float32))
+    ok = famjoco.FamjocoEnv("half_cheetah", point="nominal")
+    ok.reset(seed=0)
+    assert np.isfinite(ok.step(np.ones(6, np.float32))[0]).all()

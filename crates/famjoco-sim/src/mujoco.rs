@@ -72,6 +72,9 @@ pub enum MjError {
     /// The libmujoco loaded at run time is not the one the bindings were generated for.
     #[error("libmujoco is version {library} but famjoco was built against the headers of version {header}: struct layouts differ between versions; rebuild famjoco against the installed libmujoco-dev")]
     Version { header: u32, library: i32 },
+    /// MuJoCo's engine stopped with an error inside a guarded call.
+    #[error("MuJoCo engine error: {0}")]
+    Engine(String),
     /// A saved simulation state that does not fit this model's data.
     #[error("MuJoCo state snapshot: {0}")]
     Snapshot(String),
@@ -81,11 +84,22 @@ pub enum MjError {
 static LOAD_LOCK: Mutex<()> = Mutex::new(());
 static HANDLERS: Once = Once::new();
 
-extern "C" fn on_error(msg: *const c_char) {
+// The engine-error guard (src/guard.c, compiled by build.rs).
+extern "C" {
+    /// MuJoCo's error handler: jumps back to a running guarded call, else calls
+    /// [`famjoco_error_fatal`].
+    fn famjoco_error_handler(msg: *const c_char);
+    fn famjoco_guarded(m: *const sys::mjModel, d: *mut sys::mjData, what: c_int) -> c_int;
+    fn famjoco_guard_message() -> *const c_char;
+}
+
+/// An engine error outside a guarded call: not recoverable (the engine state is
+/// undefined after it and we cannot unwind through C): report it clearly and exit
+/// instead of hanging on stdin.
+#[no_mangle]
+extern "C" fn famjoco_error_fatal(msg: *const c_char) {
     // SAFETY: MuJoCo passes a NUL-terminated message that lives for this call.
     let text = unsafe { CStr::from_ptr(msg) }.to_string_lossy();
-    // A MuJoCo error is not recoverable (the engine state is undefined after it and we
-    // cannot unwind through C): report it clearly and exit instead of hanging on stdin.
     eprintln!("error: MuJoCo engine error: {text}");
     std::process::exit(3);
 }
@@ -101,7 +115,7 @@ pub fn install_handlers() {
         // SAFETY: the handler pointers are process globals MuJoCo reads on error; we
         // set them once, before any model is loaded, from a single `Once`.
         unsafe {
-            sys::mju_user_error = Some(on_error);
+            sys::mju_user_error = Some(famjoco_error_handler);
             sys::mju_user_warning = Some(on_warning);
         }
     });
@@ -387,6 +401,22 @@ impl Data {
     pub fn step(&mut self) {
         // SAFETY: model and data belong together; &mut self is exclusive.
         unsafe { sys::mj_step(self.model.ptr.as_ptr(), self.ptr.as_ptr()) }
+    }
+
+    /// One physics step (`forward = false`) or `mj_forward` under the engine-error
+    /// guard: an engine error comes back as [`MjError::Engine`] instead of ending the
+    /// process. The data is half-updated after one: do not step it again.
+    pub fn try_physics(&mut self, forward: bool) -> Result<(), MjError> {
+        install_handlers();
+        // SAFETY: model and data belong together; &mut self is exclusive. The guard
+        // longjmps only across MuJoCo's C frames, back into famjoco_guarded.
+        let rc = unsafe { famjoco_guarded(self.model.ptr.as_ptr(), self.ptr.as_ptr(), c_int::from(forward)) };
+        if rc == 0 {
+            return Ok(());
+        }
+        // SAFETY: the guard's thread-local message buffer, NUL-terminated.
+        let msg = unsafe { CStr::from_ptr(famjoco_guard_message()) }.to_string_lossy().into_owned();
+        Err(MjError::Engine(msg))
     }
 
     /// Recompute derived quantities (poses) from qpos/qvel without advancing time.

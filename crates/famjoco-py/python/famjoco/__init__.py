@@ -20,15 +20,18 @@ from ._famjoco import FamilyError, PolicyError, SimulationError
 from . import _famjoco
 from .family import Family, family
 from .envs import FamjocoEnv, evaluate, register_envs
+from .vector import FamjocoVecEnv, make_vec
 
 __all__ = [
     "Family",
     "FamilyError",
     "FamjocoEnv",
+    "FamjocoVecEnv",
     "PolicyError",
     "SimulationError",
     "evaluate",
     "family",
+    "make_vec",
     "mujoco_version",
     "shipped_families",
 ]

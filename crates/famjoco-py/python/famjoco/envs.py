@@ -45,7 +45,8 @@ class FamjocoEnv(gym.Env):
             np.asarray(low, np.float32), np.asarray(high, np.float32), dtype=np.float32
         )
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self._env.obs_dim,), dtype=np.float32)
-        self.spec_max_episode_steps = self._env.episode_steps
+        self._discrete = n is not None
+        self._context = dict(self.point.context)
         self._seeded = False
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -56,15 +57,17 @@ class FamjocoEnv(gym.Env):
         if seed is not None:
             self._seeded = True
         obs = self._env.reset(None if seed is None else int(seed) % 2**64)
-        return obs, {"point": self.point.id, "context": dict(self.point.context)}
+        return obs, {"point": self.point.id, "context": self._context}
 
     def step(self, action):
-        if self._env.discrete is not None:
+        if self._discrete:
             a = np.asarray([action], dtype=np.float32).reshape(-1)
         else:
             a = np.ascontiguousarray(action, dtype=np.float32).reshape(-1)
         obs, reward, terminated, truncated = self._env.step(a)
-        info: dict[str, Any] = {"point": self.point.id, "context": dict(self.point.context)}
+        # The context dict is shared between steps (read it, do not mutate it): copying
+        # it every step would cost more than the step of a small task.
+        info: dict[str, Any] = {"point": self.point.id, "context": self._context}
         if terminated or truncated:
             ep = json.loads(self._env.episode_json())
             info["episode_metrics"] = dict(ep["episode"]["metrics"])

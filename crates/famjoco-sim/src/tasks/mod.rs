@@ -151,6 +151,8 @@ pub struct Env {
     last_warn: [u32; NWARNING],
     /// Warnings over the environment's lifetime (all episodes).
     warnings_total: u64,
+    /// The engine error that made it unusable (guarded calls only).
+    broken: Option<String>,
 }
 
 impl Env {
@@ -212,9 +214,12 @@ impl Env {
             warnings: [0; NWARNING],
             last_warn: [0; NWARNING],
             warnings_total: 0,
+            broken: None,
         };
+        // The first reset under the guard: a model whose engine fails at once (a stack
+        // too small for it, say) is an error here, not the end of the process.
         let mut obs = vec![0.0; env.obs_dim()];
-        env.reset(&mut obs);
+        env.try_reset(&mut obs)?;
         Ok(env)
     }
 
@@ -266,11 +271,55 @@ impl Env {
 
     /// Start a new episode; writes the first observation.
     pub fn reset(&mut self, obs: &mut [f32]) {
+        self.reset_with(obs, |d| {
+            d.forward();
+            Ok(())
+        })
+        .expect("unguarded physics cannot fail");
+    }
+
+    /// [`Env::reset`] and [`Env::step`] under MuJoCo's engine-error guard: an engine
+    /// error is returned (and the environment refuses every later call) instead of
+    /// ending the process — for hosts that must survive it (the Python package).
+    pub fn try_reset(&mut self, obs: &mut [f32]) -> Result<(), TaskError> {
+        self.check_usable()?;
+        let r = self.reset_with(obs, |d| d.try_physics(true));
+        self.poison_on(r)
+    }
+
+    pub fn try_step(&mut self, action: &[f32], obs: &mut [f32]) -> Result<StepOut, TaskError> {
+        self.check_usable()?;
+        let r = self.step_with(action, obs, |d| d.try_physics(false));
+        self.poison_on(r)
+    }
+
+    fn check_usable(&self) -> Result<(), TaskError> {
+        match &self.broken {
+            Some(msg) => Err(TaskError {
+                task: self.kind.name(),
+                msg: format!("this environment is unusable after a MuJoCo engine error ({msg}): make a new one"),
+            }),
+            None => Ok(()),
+        }
+    }
+
+    fn poison_on<T>(&mut self, r: Result<T, crate::mujoco::MjError>) -> Result<T, TaskError> {
+        r.map_err(|e| {
+            self.broken = Some(e.to_string());
+            TaskError { task: self.kind.name(), msg: format!("{e} (the environment is unusable now)") }
+        })
+    }
+
+    fn reset_with(
+        &mut self,
+        obs: &mut [f32],
+        forward: impl FnOnce(&mut Data) -> Result<(), crate::mujoco::MjError>,
+    ) -> Result<(), crate::mujoco::MjError> {
         self.data.reset();
         self.logic.reset(&mut self.data, &mut self.rng);
         // Positions, orientations and contacts of the start state (mj_resetData zeroes
         // them; the first mj_step would compute them only after its first use).
-        self.data.forward();
+        forward(&mut self.data)?;
         self.t = 0;
         self.ret = 0.0;
         self.terms.iter_mut().for_each(|x| *x = 0.0);
@@ -278,12 +327,27 @@ impl Env {
         self.warnings = [0; NWARNING];
         self.last_warn = [0; NWARNING];
         self.logic.observe(&self.data, obs);
+        Ok(())
     }
 
     /// One control step: clip the action into the control range (a discrete choice:
     /// its control value), run `frame_skip` physics steps, score them, and write the
     /// next observation.
     pub fn step(&mut self, action: &[f32], obs: &mut [f32]) -> StepOut {
+        self.step_with(action, obs, |d| {
+            d.step();
+            Ok(())
+        })
+        .expect("unguarded physics cannot fail")
+    }
+
+    #[inline]
+    fn step_with(
+        &mut self,
+        action: &[f32],
+        obs: &mut [f32],
+        mut physics: impl FnMut(&mut Data) -> Result<(), crate::mujoco::MjError>,
+    ) -> Result<StepOut, crate::mujoco::MjError> {
         debug_assert_eq!(action.len(), self.action.len());
         match self.logic.discrete_actions() {
             Some(n) => {
@@ -303,7 +367,7 @@ impl Env {
         self.logic.before_step(&self.data);
         for _ in 0..self.frame_skip {
             self.logic.before_physics(&self.data);
-            self.data.step();
+            physics(&mut self.data)?;
             self.logic.after_physics(&mut self.data);
         }
         self.count_warnings();
@@ -317,7 +381,7 @@ impl Env {
         self.ret += reward;
         self.terminated = terminated;
         self.logic.observe(&self.data, obs);
-        StepOut { reward, terminated, truncated: !terminated && self.t >= self.episode_steps }
+        Ok(StepOut { reward, terminated, truncated: !terminated && self.t >= self.episode_steps })
     }
 
     /// MuJoCo resets its data (and restarts counts) on a bad qacc: count increments.
@@ -633,6 +697,25 @@ mod tests {
             .err()
             .unwrap();
         assert_eq!(err.to_string(), "task `pendulum` cannot run on this model: only the cart-pole tasks have an explicit-Euler integrator");
+    }
+
+    #[test]
+    fn a_guarded_engine_error_is_returned_and_the_environment_refuses_more() {
+        // The half-cheetah with a MuJoCo stack too small for its contacts: it loads and
+        // resets (no contacts), then overflows when the feet touch the ground.
+        let f = Family::shipped("half_cheetah").unwrap();
+        let xml = f.model_xml.replace(r#"nstack="6000""#, r#"nstack="400""#);
+        assert_ne!(xml, f.model_xml);
+        let m = Arc::new(crate::mujoco::load_xml(&xml).unwrap());
+        let mut e = Env::new(TaskKind::HalfCheetah, m, f.frame_skip, f.episode_steps, 0).unwrap();
+        let (mut obs, act) = (vec![0f32; e.obs_dim()], vec![1f32; e.act_dim()]);
+        let err = (0..100).find_map(|_| e.try_step(&act, &mut obs).err()).expect("the stack overflows");
+        assert_eq!(
+            err.to_string(),
+            "task `half_cheetah` cannot run on this model: MuJoCo engine error: Stack overflow (the environment is unusable now)"
+        );
+        let again = e.try_reset(&mut obs).unwrap_err().to_string();
+        assert!(again.contains("unusable after a MuJoCo engine error (MuJoCo engine error: Stack overflow): make a new one"), "{again}");
     }
 
     #[test]
