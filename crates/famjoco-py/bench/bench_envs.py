@@ -51,6 +51,11 @@ def main():
     v_ours = best(lambda: rate(vec, batched, vector=True))
     v_theirs = best(lambda: rate(sync, batched.astype(np.float64), vector=True))
     print(f"vector env of {n}: famjoco {v_ours:,.0f} steps/s ({vec._vec.threads} threads), SyncVectorEnv {v_theirs:,.0f}: {v_ours / v_theirs:.2f}x (target >= 3x)")
+    wide = rng.uniform(-1, 1, size=(STEPS // 32, 32, 6)).astype(np.float32)
+    many = famjoco.make_vec("half_cheetah", [5, 17, 29, 41, 62, 77, 89, 101], envs_per_point=4)
+    one = famjoco.make_vec("half_cheetah", [5, 17, 29, 41, 62, 77, 89, 101], envs_per_point=4, threads=1)
+    b_many, b_one = best(lambda: rate(many, wide, vector=True)), best(lambda: rate(one, wide, vector=True))
+    print(f"vector env of 32: {many._vec.threads} threads {b_many:,.0f} steps/s, 1 thread {b_one:,.0f}: {b_many / b_one:.2f}x")
 
     a = np.zeros(6, np.float32)
     rust = best(lambda: STEPS / ours._env.time_rust_steps(a, STEPS))

@@ -90,9 +90,13 @@ impl VecEnv {
         if self.threads <= 1 {
             return rows.into_iter().try_for_each(|r| r.step(ad, od));
         }
+        // The calling thread steps the first share itself: one thread fewer to start.
+        let mut rows = rows.into_iter();
+        let first = rows.next().expect("at least one member");
         std::thread::scope(|s| {
-            let handles: Vec<_> = rows.into_iter().map(|r| s.spawn(move || r.step(ad, od))).collect();
-            handles.into_iter().try_for_each(|h| h.join().unwrap_or_else(|_| Err("a member's thread panicked".into())))
+            let handles: Vec<_> = rows.map(|r| s.spawn(move || r.step(ad, od))).collect();
+            let mine = first.step(ad, od);
+            handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err("a member's thread panicked".into()))).fold(mine, Result::and)
         })
     }
 }
@@ -101,7 +105,8 @@ impl VecEnv {
 impl VecEnv {
     /// `points` (ids or special names) of `family`, `per_point` environments each, in
     /// that order; member k is seeded from `seed` and k. `threads`: 0 picks one per
-    /// core for the MuJoCo-heavy tasks (half_cheetah, swimmer), 1 otherwise.
+    /// core for 16 or more members of a MuJoCo-heavy task (half_cheetah, swimmer), 1
+    /// otherwise.
     #[new]
     #[pyo3(signature = (family, points, per_point=1, seed=0, threads=0))]
     fn new(family: &Family, points: Vec<String>, per_point: usize, seed: u64, threads: usize) -> PyResult<VecEnv> {
@@ -119,16 +124,14 @@ impl VecEnv {
                 members.push(Member { env, point: id, ended: false, seed: s });
             }
         }
+        // Threads start anew every step (scoped): measured here, a start costs about as
+        // much as stepping 2-3 half-cheetahs, so they pay from about 16 members of a
+        // MuJoCo-heavy task (32 half-cheetahs: 34 000 member-steps/s on 2 threads
+        // against 22 500 on one; 8: 19 600 against 17 500; 2: 12 700 against 23 800).
         let heavy = matches!(family.f.task, famjoco_family::TaskKind::HalfCheetah | famjoco_family::TaskKind::Swimmer);
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        let threads = if threads > 0 {
-            threads
-        } else if heavy {
-            cores
-        } else {
-            1
-        }
-        .min(members.len());
+        let auto = if heavy && members.len() >= 16 { cores } else { 1 };
+        let threads = if threads > 0 { threads } else { auto }.min(members.len());
         let (n, od) = (members.len(), members[0].env.obs_dim());
         Ok(VecEnv { members, threads, obs: vec![0.0; n * od], rew: vec![0.0; n], term: vec![false; n], trunc: vec![false; n] })
     }
