@@ -22,12 +22,17 @@ pub struct Env {
 
 /// An action of `env`'s space, checked: its length, and every value finite.
 pub(crate) fn check_action(env: &TaskEnv, action: &[f32]) -> PyResult<()> {
-    if action.len() != env.act_dim() {
-        let want = match env.action_space() {
-            ActionSpace::Discrete { n } => format!("one index in 0..{n}"),
-            ActionSpace::Continuous { dim } => format!("{dim} values"),
-        };
-        return Err(PolicyError::new_err(format!("an action of {} values; task `{}` takes {want}", action.len(), env.kind().name())));
+    check_action_of(env.kind(), env.action_space(), action)
+}
+
+/// An action of task `kind`'s action space `space`, checked.
+pub(crate) fn check_action_of(kind: famjoco_family::TaskKind, space: ActionSpace, action: &[f32]) -> PyResult<()> {
+    let (dim, want) = match space {
+        ActionSpace::Discrete { n } => (1, format!("one index in 0..{n}")),
+        ActionSpace::Continuous { dim } => (dim, format!("{dim} values")),
+    };
+    if action.len() != dim {
+        return Err(PolicyError::new_err(format!("an action of {} values; task `{}` takes {want}", action.len(), kind.name())));
     }
     if let Some(x) = action.iter().find(|x| !x.is_finite()) {
         return Err(PolicyError::new_err(format!("a non-finite action value ({x})")));

@@ -1,14 +1,19 @@
 //! Several point MDPs (and several environments per point) stepped together in Rust:
 //! the Python class `famjoco.FamjocoVecEnv` is its Gymnasium `VectorEnv` face. Members
 //! may have different contexts; they share the task's observation and action shapes.
-//! Steps run with the GIL released, the members spread over threads.
+//! Steps run with the GIL released; the members are split into shares, one stepped by
+//! the calling thread and the others by worker threads that own theirs for the
+//! vector's life (a thread started per step would cost about as much as 2-3
+//! half-cheetah steps on this machine: measured, 2 members ran at half speed).
 
-use crate::env::check_action;
+use crate::env::check_action_of;
 use crate::family::Family;
 use crate::SimulationError;
-use famjoco_sim::tasks::Env as TaskEnv;
+use famjoco_sim::tasks::{ActionSpace, Env as TaskEnv};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
+use std::sync::mpsc::{channel, Receiver, Sender};
+use std::sync::Arc;
 
 /// One member: its environment, its point, and whether its episode ended at the last
 /// step (Gymnasium's next-step autoreset: the next step resets it instead).
@@ -16,18 +21,6 @@ struct Member {
     env: TaskEnv,
     point: usize,
     ended: bool,
-    /// The seed its generator was last seeded with.
-    seed: u64,
-}
-
-#[pyclass(module = "famjoco._famjoco", unsendable)]
-pub struct VecEnv {
-    members: Vec<Member>,
-    threads: usize,
-    obs: Vec<f32>,
-    rew: Vec<f64>,
-    term: Vec<bool>,
-    trunc: Vec<bool>,
 }
 
 /// Member `k`'s seed from the vector's seed (SplitMix64 of the seed and k).
@@ -53,102 +46,202 @@ fn step_member(m: &mut Member, action: &[f32], obs: &mut [f32], out: (&mut f64, 
     Ok(())
 }
 
-/// One thread's share of a step: consecutive members and their rows of the outputs.
-struct Rows<'a> {
-    members: &'a mut [Member],
-    actions: &'a [f32],
-    obs: &'a mut [f32],
-    rew: &'a mut [f64],
-    term: &'a mut [bool],
-    trunc: &'a mut [bool],
+/// The step outputs of consecutive members.
+#[derive(Clone, Default)]
+struct Outputs {
+    obs: Vec<f32>,
+    rew: Vec<f64>,
+    term: Vec<bool>,
+    trunc: Vec<bool>,
 }
 
-impl Rows<'_> {
-    fn step(self, ad: usize, od: usize) -> Result<(), String> {
+/// Consecutive members, `offset..offset + len` of the vector, and their outputs.
+struct Share {
+    members: Vec<Member>,
+    offset: usize,
+    out: Outputs,
+}
+
+impl Share {
+    fn new(members: Vec<Member>, offset: usize, od: usize) -> Share {
+        let n = members.len();
+        let out = Outputs { obs: vec![0.0; n * od], rew: vec![0.0; n], term: vec![false; n], trunc: vec![false; n] };
+        Share { members, offset, out }
+    }
+
+    fn od(&self) -> usize {
+        self.out.obs.len() / self.members.len()
+    }
+
+    /// Step with the whole vector's `actions` (this share's rows of them).
+    fn step(&mut self, actions: &[f32], ad: usize) -> Result<String, String> {
+        let od = self.od();
+        let o = &mut self.out;
         for (k, m) in self.members.iter_mut().enumerate() {
-            let out = (&mut self.rew[k], &mut self.term[k], &mut self.trunc[k]);
-            step_member(m, &self.actions[k * ad..(k + 1) * ad], &mut self.obs[k * od..(k + 1) * od], out)
+            let row = &actions[(self.offset + k) * ad..(self.offset + k + 1) * ad];
+            step_member(m, row, &mut o.obs[k * od..(k + 1) * od], (&mut o.rew[k], &mut o.term[k], &mut o.trunc[k]))
                 .map_err(|e| format!("point {}: {e}", m.point))?;
         }
-        Ok(())
+        Ok(String::new())
     }
+
+    /// Reset every member, re-seeding member k with `member_seed(seed, k)` when given.
+    fn reset(&mut self, seed: Option<u64>) -> Result<String, String> {
+        let od = self.od();
+        for (k, m) in self.members.iter_mut().enumerate() {
+            if let Some(s) = seed {
+                m.env = m.env.fork(member_seed(s, self.offset + k)).map_err(|e| e.to_string())?;
+            }
+            m.env.try_reset(&mut self.out.obs[k * od..(k + 1) * od]).map_err(|e| e.to_string())?;
+            m.ended = false;
+        }
+        Ok(String::new())
+    }
+
+    fn episode(&self, k: usize) -> Result<String, String> {
+        Ok(serde_json::json!({ "episode": self.members[k].env.episode() }).to_string())
+    }
+
+    fn run(&mut self, cmd: Cmd) -> Result<String, String> {
+        match cmd {
+            Cmd::Step(a, ad) => self.step(&a, ad),
+            Cmd::Reset(seed) => self.reset(seed),
+            Cmd::Episode(k) => self.episode(k),
+        }
+    }
+}
+
+/// What the vector asks of a share.
+enum Cmd {
+    Step(Arc<Vec<f32>>, usize),
+    Reset(Option<u64>),
+    Episode(usize),
+}
+
+/// A thread owning one share for the vector's life; it ends when the vector is dropped
+/// (its command channel closes).
+struct Worker {
+    tx: Sender<Cmd>,
+    rx: Receiver<(Result<String, String>, Outputs)>,
+    offset: usize,
+    len: usize,
+}
+
+impl Worker {
+    fn start(mut share: Share) -> Worker {
+        let (tx, cmds) = channel::<Cmd>();
+        let (done, rx) = channel();
+        let (offset, len) = (share.offset, share.members.len());
+        std::thread::spawn(move || {
+            while let Ok(cmd) = cmds.recv() {
+                let r = share.run(cmd);
+                if done.send((r, share.out.clone())).is_err() {
+                    break;
+                }
+            }
+        });
+        Worker { tx, rx, offset, len }
+    }
+}
+
+#[pyclass(module = "famjoco._famjoco", unsendable)]
+pub struct VecEnv {
+    local: Share,
+    workers: Vec<Worker>,
+    points: Vec<usize>,
+    seeds: Vec<u64>,
+    bounds: (Vec<Vec<f64>>, Vec<Vec<f64>>),
+    task: (famjoco_family::TaskKind, ActionSpace),
+    dims: (usize, usize),
+    all: Outputs,
 }
 
 impl VecEnv {
-    /// Step every member with its row of `actions` (checked beforehand), on
-    /// `self.threads` threads; the first member's engine error, if any.
-    fn step_all(&mut self, actions: &[f32], ad: usize) -> Result<(), String> {
-        let od = self.obs.len() / self.members.len();
-        let chunk = self.members.len().div_ceil(self.threads.max(1));
-        let mut rows = Vec::new();
-        let mut outs = self.rew.chunks_mut(chunk).zip(self.term.chunks_mut(chunk)).zip(self.trunc.chunks_mut(chunk));
-        for ((members, actions), obs) in self.members.chunks_mut(chunk).zip(actions.chunks(chunk * ad)).zip(self.obs.chunks_mut(chunk * od))
-        {
-            let ((rew, term), trunc) = outs.next().expect("as many output chunks as member chunks");
-            rows.push(Rows { members, actions, obs, rew, term, trunc });
+    /// `cmd` on every share (the calling thread runs its own while the workers run
+    /// theirs), the outputs gathered; the first error, if any.
+    fn on_all(&mut self, cmd: impl Fn() -> Cmd) -> Result<(), String> {
+        for w in &self.workers {
+            w.tx.send(cmd()).map_err(|_| "a worker thread of this vector environment has stopped".to_string())?;
         }
-        if self.threads <= 1 {
-            return rows.into_iter().try_for_each(|r| r.step(ad, od));
+        let mut first = self.local.run(cmd()).map(|_| ());
+        let od = self.dims.0;
+        let mut place = |offset: usize, o: &Outputs| {
+            let n = o.rew.len();
+            self.all.obs[offset * od..(offset + n) * od].copy_from_slice(&o.obs);
+            self.all.rew[offset..offset + n].copy_from_slice(&o.rew);
+            self.all.term[offset..offset + n].copy_from_slice(&o.term);
+            self.all.trunc[offset..offset + n].copy_from_slice(&o.trunc);
+        };
+        place(0, &self.local.out);
+        for w in &self.workers {
+            let (r, o) = w.rx.recv().map_err(|_| "a worker thread of this vector environment has stopped".to_string())?;
+            place(w.offset, &o);
+            first = first.and(r.map(|_| ()));
         }
-        // The calling thread steps the first share itself: one thread fewer to start.
-        let mut rows = rows.into_iter();
-        let first = rows.next().expect("at least one member");
-        std::thread::scope(|s| {
-            let handles: Vec<_> = rows.map(|r| s.spawn(move || r.step(ad, od))).collect();
-            let mine = first.step(ad, od);
-            handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err("a member's thread panicked".into()))).fold(mine, Result::and)
-        })
+        first
     }
+}
+
+/// The members of `points` × `per_point`, member k seeded with `member_seed(seed, k)`.
+fn make_members(family: &Family, points: &[String], per_point: usize, seed: u64) -> PyResult<Vec<Member>> {
+    let mut members = Vec::with_capacity(points.len() * per_point);
+    for p in points {
+        let (id, pm) = family.compile(p)?;
+        for _ in 0..per_point {
+            let env = pm.env(&family.f, member_seed(seed, members.len())).map_err(|e| SimulationError::new_err(e.to_string()))?;
+            members.push(Member { env, point: id, ended: false });
+        }
+    }
+    Ok(members)
 }
 
 #[pymethods]
 impl VecEnv {
     /// `points` (ids or special names) of `family`, `per_point` environments each, in
-    /// that order; member k is seeded from `seed` and k. `threads`: 0 picks one per
-    /// core for 16 or more members of a MuJoCo-heavy task (half_cheetah, swimmer), 1
-    /// otherwise.
+    /// that order; member k is seeded from `seed` and k. `threads`: 0 is one per core
+    /// for the MuJoCo-heavy tasks (half_cheetah, swimmer) and one for the light ones,
+    /// whose steps (1-2 µs) are shorter than handing work to a thread (measured on 2
+    /// cores: 4 half-cheetahs 1.61× faster on 2 threads, 16: 1.86×; 8 pendulums 0.43×,
+    /// 32: 0.98×); at most one per member.
     #[new]
     #[pyo3(signature = (family, points, per_point=1, seed=0, threads=0))]
     fn new(family: &Family, points: Vec<String>, per_point: usize, seed: u64, threads: usize) -> PyResult<VecEnv> {
         if points.is_empty() || per_point == 0 {
-            return Err(pyo3::exceptions::PyValueError::new_err(
-                "a vector environment needs at least one point and one environment per point",
-            ));
+            let msg = "a vector environment needs at least one point and one environment per point";
+            return Err(pyo3::exceptions::PyValueError::new_err(msg));
         }
-        let mut members = Vec::with_capacity(points.len() * per_point);
-        for p in &points {
-            let (id, pm) = family.compile(p)?;
-            for _ in 0..per_point {
-                let s = member_seed(seed, members.len());
-                let env = pm.env(&family.f, s).map_err(|e| SimulationError::new_err(e.to_string()))?;
-                members.push(Member { env, point: id, ended: false, seed: s });
-            }
-        }
-        // Threads start anew every step (scoped): measured here, a start costs about as
-        // much as stepping 2-3 half-cheetahs, so they pay from about 16 members of a
-        // MuJoCo-heavy task (32 half-cheetahs: 34 000 member-steps/s on 2 threads
-        // against 22 500 on one; 8: 19 600 against 17 500; 2: 12 700 against 23 800).
+        let mut members = make_members(family, &points, per_point, seed)?;
+        let n = members.len();
         let heavy = matches!(family.f.task, famjoco_family::TaskKind::HalfCheetah | famjoco_family::TaskKind::Swimmer);
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        let auto = if heavy && members.len() >= 16 { cores } else { 1 };
-        let threads = if threads > 0 { threads } else { auto }.min(members.len());
-        let (n, od) = (members.len(), members[0].env.obs_dim());
-        Ok(VecEnv { members, threads, obs: vec![0.0; n * od], rew: vec![0.0; n], term: vec![false; n], trunc: vec![false; n] })
+        let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+        let auto = if heavy { cores } else { 1 };
+        let threads = if threads > 0 { threads } else { auto }.min(n);
+        let first = &members[0].env;
+        let (od, ad, task) = (first.obs_dim(), first.act_dim(), (first.kind(), first.action_space()));
+        let points = members.iter().map(|m| m.point).collect();
+        let seeds = (0..n).map(|k| member_seed(seed, k)).collect();
+        let bounds = members.iter().map(|m| (m.env.action_bounds().0.to_vec(), m.env.action_bounds().1.to_vec())).unzip();
+        // Shares of consecutive members, as even as they go; the first stays here.
+        let size = n.div_ceil(threads);
+        let mut shares = Vec::new();
+        while !members.is_empty() {
+            let rest = members.split_off(size.min(members.len()));
+            shares.push(Share::new(std::mem::replace(&mut members, rest), shares.len() * size, od));
+        }
+        let local = shares.remove(0);
+        let workers = shares.into_iter().map(Worker::start).collect();
+        let all = Outputs { obs: vec![0.0; n * od], rew: vec![0.0; n], term: vec![false; n], trunc: vec![false; n] };
+        Ok(VecEnv { local, workers, points, seeds, bounds, task, dims: (od, ad), all })
     }
 
     /// Reset every member (re-seeding them from `seed` when given); the observations.
     #[pyo3(signature = (seed=None))]
     fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let od = self.obs.len() / self.members.len();
-        for (k, m) in self.members.iter_mut().enumerate() {
-            if let Some(s) = seed {
-                m.seed = member_seed(s, k);
-                m.env = m.env.fork(m.seed).map_err(|e| SimulationError::new_err(e.to_string()))?;
-            }
-            m.env.try_reset(&mut self.obs[k * od..(k + 1) * od]).map_err(|e| SimulationError::new_err(e.to_string()))?;
-            m.ended = false;
+        py.allow_threads(|| self.on_all(|| Cmd::Reset(seed))).map_err(SimulationError::new_err)?;
+        if let Some(s) = seed {
+            self.seeds = (0..self.points.len()).map(|k| member_seed(s, k)).collect();
         }
-        PyArray1::from_slice(py, &self.obs).reshape([self.members.len(), od])
+        PyArray1::from_slice(py, &self.all.obs).reshape([self.points.len(), self.dims.0])
     }
 
     /// One step of every member: (observations, rewards, terminated, truncated). A
@@ -160,64 +253,71 @@ impl VecEnv {
         py: Python<'py>,
         actions: PyReadonlyArray2<'py, f32>,
     ) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<bool>>)> {
-        let (n, ad) = (self.members.len(), self.members[0].env.act_dim());
-        let a = actions.as_slice()?;
+        let (n, (od, ad)) = (self.points.len(), self.dims);
         if actions.shape() != [n, ad] {
-            return Err(crate::PolicyError::new_err(format!(
-                "actions of shape {:?}; this vector environment takes ({n}, {ad})",
-                actions.shape()
-            )));
+            let msg = format!("actions of shape {:?}; this vector environment takes ({n}, {ad})", actions.shape());
+            return Err(crate::PolicyError::new_err(msg));
         }
-        for (k, m) in self.members.iter().enumerate() {
-            check_action(&m.env, &a[k * ad..(k + 1) * ad])
+        let a = Arc::new(actions.as_slice()?.to_vec());
+        for k in 0..n {
+            check_action_of(self.task.0, self.task.1, &a[k * ad..(k + 1) * ad])
                 .map_err(|e| crate::PolicyError::new_err(format!("member {k}: {}", e.value(py))))?;
         }
-        let a = a.to_vec();
-        py.allow_threads(|| self.step_all(&a, ad)).map_err(SimulationError::new_err)?;
-        let od = self.obs.len() / n;
+        py.allow_threads(|| self.on_all(|| Cmd::Step(a.clone(), ad))).map_err(SimulationError::new_err)?;
         Ok((
-            PyArray1::from_slice(py, &self.obs).reshape([n, od])?,
-            PyArray1::from_slice(py, &self.rew),
-            PyArray1::from_slice(py, &self.term),
-            PyArray1::from_slice(py, &self.trunc),
+            PyArray1::from_slice(py, &self.all.obs).reshape([n, od])?,
+            PyArray1::from_slice(py, &self.all.rew),
+            PyArray1::from_slice(py, &self.all.term),
+            PyArray1::from_slice(py, &self.all.trunc),
         ))
     }
 
     /// Member `k`'s episode so far (or just ended), as `Env.episode_json` gives it.
     fn episode_json(&self, k: usize) -> PyResult<String> {
-        let m = self.members.get(k).ok_or_else(|| pyo3::exceptions::PyIndexError::new_err(format!("no member {k}")))?;
-        Ok(serde_json::json!({ "episode": m.env.episode() }).to_string())
+        if k >= self.points.len() {
+            return Err(pyo3::exceptions::PyIndexError::new_err(format!("no member {k}")));
+        }
+        let r = match self.workers.iter().find(|w| (w.offset..w.offset + w.len).contains(&k)) {
+            None => self.local.episode(k),
+            Some(w) => {
+                let stopped = || SimulationError::new_err("a worker thread of this vector environment has stopped");
+                w.tx.send(Cmd::Episode(k - w.offset)).map_err(|_| stopped())?;
+                w.rx.recv().map_err(|_| stopped())?.0
+            }
+        };
+        r.map_err(SimulationError::new_err)
     }
 
     /// Each member's point id.
     #[getter]
     fn points(&self) -> Vec<usize> {
-        self.members.iter().map(|m| m.point).collect()
+        self.points.clone()
     }
     /// Each member's control range: (low rows, high rows).
     #[getter]
     fn action_bounds(&self) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
-        self.members.iter().map(|m| (m.env.action_bounds().0.to_vec(), m.env.action_bounds().1.to_vec())).unzip()
+        self.bounds.clone()
     }
     /// Each member's seed: a single environment of its point reset with it
     /// (`FamjocoEnv.reset(seed=…)`) runs the member's episodes.
     #[getter]
     fn seeds(&self) -> Vec<u64> {
-        self.members.iter().map(|m| m.seed).collect()
+        self.seeds.clone()
     }
+    /// The threads stepping the members (the calling one and the workers).
     #[getter]
     fn threads(&self) -> usize {
-        self.threads
+        1 + self.workers.len()
     }
     #[getter]
     fn obs_dim(&self) -> usize {
-        self.members[0].env.obs_dim()
+        self.dims.0
     }
     #[getter]
     fn discrete(&self) -> Option<usize> {
-        match self.members[0].env.action_space() {
-            famjoco_sim::tasks::ActionSpace::Discrete { n } => Some(n),
-            famjoco_sim::tasks::ActionSpace::Continuous { .. } => None,
+        match self.task.1 {
+            ActionSpace::Discrete { n } => Some(n),
+            ActionSpace::Continuous { .. } => None,
         }
     }
 }
