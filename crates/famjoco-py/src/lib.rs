@@ -1,12 +1,14 @@
 //! `famjoco._famjoco`, the extension module under the Python package `famjoco`: the
-//! families ([`family`]), one point MDP's environment ([`env`]) and the CLI's
-//! evaluation protocol ([`evaluate`]). The Python side (`python/famjoco/`) wraps them as
+//! families ([`family`]), one point MDP's environment ([`env`]) and many
+//! ([`vec_env`]), the CLI's evaluation protocol ([`evaluate`]), selection and
+//! aggregation ([`scores`]). The Python side (`python/famjoco/`) wraps them as
 //! Gymnasium environments and plain Python objects; structured values cross as JSON
 //! (the same serialization the CLI prints with `--json`), arrays as NumPy `float32`.
 
 mod env;
 mod evaluate;
 mod family;
+mod scores;
 mod vec_env;
 
 use pyo3::create_exception;
@@ -34,6 +36,8 @@ fn _famjoco(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<env::Env>()?;
     m.add_class::<vec_env::VecEnv>()?;
     m.add_function(wrap_pyfunction!(evaluate::evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(scores::select, m)?)?;
+    m.add_function(wrap_pyfunction!(scores::aggregate, m)?)?;
     m.add_function(wrap_pyfunction!(mujoco, m)?)?;
     m.add_function(wrap_pyfunction!(family::shipped, m)?)?;
     Ok(())

@@ -21,6 +21,7 @@ from . import _famjoco
 from .family import Family, family
 from .envs import FamjocoEnv, evaluate, register_envs
 from .vector import FamjocoVecEnv, make_vec
+from .scores import Selection, aggregate, select
 
 __all__ = [
     "Family",
@@ -28,11 +29,14 @@ __all__ = [
     "FamjocoEnv",
     "FamjocoVecEnv",
     "PolicyError",
+    "Selection",
     "SimulationError",
+    "aggregate",
     "evaluate",
     "family",
     "make_vec",
     "mujoco_version",
+    "select",
     "shipped_families",
 ]
 

@@ -1,0 +1,78 @@
+//! Selection and aggregation from Python, as `famjoco select` and `famjoco aggregate`
+//! compute them (the same crate, the same seeds): a selection file's text, and the
+//! headline (overall performance with its interval, per-point means, failure mass,
+//! ranks) of a table of raw scores.
+
+use crate::family::Family;
+use crate::FamilyError;
+use famjoco_aggregate::select::{select as choose, SelMethod, SelectionFile};
+use famjoco_aggregate::{report, ScoreTable};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+/// `famjoco select FAMILY --budget B --method M --seed S --seeds-per-point N
+/// --restarts R`: the selection file's text (and any warning `famjoco select` prints).
+#[pyfunction]
+#[pyo3(signature = (family, budget, method="m3", seed=0, seeds_per_point=1, restarts=10))]
+pub fn select(
+    family: &Family,
+    budget: usize,
+    method: &str,
+    seed: u64,
+    seeds_per_point: usize,
+    restarts: usize,
+) -> PyResult<(String, Option<String>)> {
+    let f = &family.f;
+    let m = SelMethod::from_name(method)
+        .ok_or_else(|| PyValueError::new_err(format!("unknown selection method `{method}` (m1, m2, m3, m2u)")))?;
+    let k = budget / seeds_per_point.max(1);
+    if k == 0 || restarts == 0 {
+        return Err(PyValueError::new_err(format!(
+            "budget {budget} with {seeds_per_point} seeds per point leaves no point to train (K = 0)"
+        )));
+    }
+    let p: Vec<f64> = f.points.iter().map(|x| x.importance).collect();
+    let warning = (m == SelMethod::M3).then(|| famjoco_aggregate::select::m3_dimension_warning(f, k)).flatten();
+    let chosen = choose(m, f, &p, k, seed, restarts);
+    Ok((SelectionFile::new(f, m, budget, seeds_per_point, seed, &chosen).to_text(), warning))
+}
+
+/// The headline of raw scores `(method, [seed][point])` in the caller's method order
+/// (the bootstrap's seed follows it, as a table's row order does; NaN: not run), over the
+/// whole family or a selection file's points and weights: what `famjoco aggregate
+/// … --format json` prints for the same table.
+#[pyfunction]
+#[pyo3(signature = (family, scores, selection=None, reps=2000, level=0.95, seed=0))]
+pub fn aggregate(
+    family: &Family,
+    scores: Vec<(String, Vec<Vec<f64>>)>,
+    selection: Option<std::path::PathBuf>,
+    reps: usize,
+    level: f64,
+    seed: u64,
+) -> PyResult<String> {
+    let f = &family.f;
+    let mut t = ScoreTable::new((**f).clone(), "Python scores");
+    for (m, rows) in &scores {
+        for (s, row) in rows.iter().enumerate() {
+            if row.len() != f.points.len() {
+                return Err(PyValueError::new_err(format!(
+                    "scores[{m:?}][{s}] has {} points; family `{}` has {}",
+                    row.len(),
+                    f.name,
+                    f.points.len()
+                )));
+            }
+            for (i, v) in row.iter().enumerate().filter(|(_, v)| !v.is_nan()) {
+                t.push_raw(m, i, *v);
+            }
+        }
+    }
+    let mut estimate = "full family".to_string();
+    if let Some(path) = &selection {
+        let sel = SelectionFile::load(path, f).map_err(|e| FamilyError::new_err(e.to_string()))?;
+        estimate = t.use_selection(&sel, path);
+    }
+    let h = report::headline(&t, &estimate, reps, level, seed).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    serde_json::to_string(&h).map_err(|e| PyValueError::new_err(e.to_string()))
+}
