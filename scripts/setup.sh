@@ -31,11 +31,13 @@ if ! "$VENV/bin/python" -c "import torch" >/dev/null 2>&1; then
   echo "setup: installing PyPI torch==2.13.0 into $VENV (libtorch for tch; large download)"
   "$VENV/bin/pip" install -q --disable-pip-version-check "torch==2.13.0"
 fi
-# The Python package's build and test tools (famjoco's own package is built from
-# crates/famjoco-py by `famjoco_python_package`, after the Rust build).
-if ! "$VENV/bin/python" -c "import maturin, gymnasium, pytest" >/dev/null 2>&1 || [ ! -x "$VENV/bin/maturin" ]; then
-  echo "setup: installing maturin, gymnasium and pytest into $VENV"
-  "$VENV/bin/pip" install -q --disable-pip-version-check "maturin==1.15.0" "gymnasium==1.3.0" "pytest==9.2.0"
+# The Python package's build and test tools (the package itself is built from
+# crates/famjoco-py by `famjoco_python_package`, after the Rust build), and
+# Stable-Baselines3, which trains on famjoco's environments in the package's tests
+# and examples (and is the benchmarks' reference).
+if ! "$VENV/bin/python" -c "import maturin, gymnasium, pytest, stable_baselines3" >/dev/null 2>&1 || [ ! -x "$VENV/bin/maturin" ]; then
+  echo "setup: installing maturin, gymnasium, pytest and stable-baselines3 into $VENV"
+  "$VENV/bin/pip" install -q --disable-pip-version-check "maturin==1.15.0" "gymnasium==1.3.0" "pytest==9.2.0" "stable-baselines3==2.7.1"
 fi
 export FAMJOCO_PYTHON="$VENV/bin/python"
 # tch's build finds libtorch through the active Python's torch package

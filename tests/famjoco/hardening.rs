@@ -792,6 +792,8 @@ fn an_engine_error_in_a_job_process_ends_it_with_the_message_and_status_3() {
     let fam = edited(d.path(), "half_cheetah", &[(r#"model = "half_cheetah.xml""#, r#"model = "small_stack.xml""#)]);
     famjoco()
         .args(["rollout", "--family-file", &fam, "--point", "nominal", "--policy", "random", "--episodes", "1"])
+        // MuJoCo writes every engine error to MUJOCO_LOG.TXT in the working directory.
+        .current_dir(d.path())
         .assert()
         .code(3)
         .stderr(predicate::str::contains("error: MuJoCo engine error: Stack overflow"));

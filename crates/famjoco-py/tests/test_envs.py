@@ -156,13 +156,15 @@ def test_a_vector_member_is_its_points_environment():
         assert not np.array_equal(oa[0], oa[1]), "points 5 and 62 are different MDPs"
 
 
-def test_a_mujoco_engine_error_raises_and_the_interpreter_survives(tmp_path):
+def test_a_mujoco_engine_error_raises_and_the_interpreter_survives(tmp_path, monkeypatch):
     # The shipped half-cheetah with a MuJoCo stack too small for its contacts: it loads
     # and resets, then overflows once the feet touch the ground. The CLI ends a job
     # there (exit 3); here it is an exception and the environment refuses more steps.
     from pathlib import Path
 
     repo = Path(__file__).resolve().parents[3]
+    # MuJoCo writes every engine error to MUJOCO_LOG.TXT in the working directory.
+    monkeypatch.chdir(tmp_path)
     xml = (repo / "models" / "half_cheetah.xml").read_text()
     (tmp_path / "small_stack.xml").write_text(xml.replace('nstack="6000"', 'nstack="400"'))
     toml = (repo / "families" / "half_cheetah.toml").read_text().replace('model = "half_cheetah.xml"', 'model = "small_stack.xml"')

@@ -702,7 +702,8 @@ mod tests {
     #[test]
     fn a_guarded_engine_error_is_returned_and_the_environment_refuses_more() {
         // The half-cheetah with a MuJoCo stack too small for its contacts: it loads and
-        // resets (no contacts), then overflows when the feet touch the ground.
+        // resets (no contacts), then overflows when the feet touch the ground. (MuJoCo
+        // logs the error to MUJOCO_LOG.TXT in the crate's directory: .gitignore'd.)
         let f = Family::shipped("half_cheetah").unwrap();
         let xml = f.model_xml.replace(r#"nstack="6000""#, r#"nstack="400""#);
         assert_ne!(xml, f.model_xml);
