@@ -35,9 +35,12 @@ fi
 # crates/famjoco-py by `famjoco_python_package`, after the Rust build), and
 # Stable-Baselines3, which trains on famjoco's environments in the package's tests
 # and examples (and is the benchmarks' reference).
-if ! "$VENV/bin/python" -c "import maturin, gymnasium, pytest, stable_baselines3" >/dev/null 2>&1 || [ ! -x "$VENV/bin/maturin" ]; then
-  echo "setup: installing maturin, gymnasium, pytest and stable-baselines3 into $VENV"
-  "$VENV/bin/pip" install -q --disable-pip-version-check "maturin==1.15.0" "gymnasium==1.3.0" "pytest==9.2.0" "stable-baselines3==2.7.1"
+# (auditwheel and patchelf vendor libmujoco into the portable wheel; Gymnasium 1.2.3,
+# the newest Stable-Baselines3 2.7.1 accepts: it requires gymnasium < 1.3.)
+if ! "$VENV/bin/python" -c "import maturin, gymnasium, pytest, stable_baselines3" >/dev/null 2>&1 || [ ! -x "$VENV/bin/maturin" ] || [ ! -x "$VENV/bin/patchelf" ] || [ ! -x "$VENV/bin/auditwheel" ]; then
+  echo "setup: installing maturin, patchelf, auditwheel, gymnasium, pytest and stable-baselines3 into $VENV"
+  "$VENV/bin/pip" install -q --disable-pip-version-check "maturin==1.15.0" "patchelf==0.17.2.4" "auditwheel==6.8.2" "gymnasium==1.2.3" \
+    "pytest==9.2.0" "stable-baselines3==2.7.1"
 fi
 export FAMJOCO_PYTHON="$VENV/bin/python"
 # tch's build finds libtorch through the active Python's torch package
@@ -55,4 +58,12 @@ export PYO3_PYTHON="$VENV/bin/python"
 # install it into the venv, editable: `import famjoco` in .venv/bin/python.
 famjoco_python_package() {
   (cd "$ROOT" && "$VENV/bin/maturin" develop --release --quiet -m crates/famjoco-py/Cargo.toml)
+}
+# The portable wheel in directory $1: maturin builds it without its own auditwheel step
+# (which patches a hard link of cargo's artifact in place, so the next build, with
+# nothing to relink, finds a library renamed to the vendored one and fails), then
+# PyPA's auditwheel vendors Debian's libmujoco 2.2.2 and its libraries into the copy.
+famjoco_wheel() {
+  (cd "$ROOT" && "$VENV/bin/maturin" build --release --strip --quiet --auditwheel skip -m crates/famjoco-py/Cargo.toml -o "$1/raw" >/dev/null &&
+    "$VENV/bin/auditwheel" repair --plat manylinux_2_34_x86_64 -w "$1/dist" "$1"/raw/famjoco-*.whl >/dev/null 2>&1)
 }

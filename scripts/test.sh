@@ -59,6 +59,19 @@ cargo test --workspace --release --no-fail-fast "$@" 2>&1 | tee "$log" || status
 step "python tests"
 # The package's tests (pytest) compare with the CLI built above.
 FAMJOCO_BIN="$CARGO_TARGET_DIR/release/famjoco" "$VENV/bin/python" -m pytest -q -p no:cacheprovider crates/famjoco-py/tests 2>&1 | tee -a "$log" || status=$?
+step "python wheel in a clean venv"
+# The manylinux wheel `maturin build` makes (auditwheel repair: Debian's libmujoco
+# 2.2.2 and its libraries vendored, so it runs on any glibc >= 2.34 Linux) installs into
+# a new venv (its dependencies from the package index) and passes the package's tests
+# there, imported from the wheel, not the source tree (Stable-Baselines3's test skips:
+# not a dependency; one test checks that the wheel's own MuJoCo is the one loaded).
+wheel_dir="$(mktemp -d)"
+{ famjoco_wheel "$wheel_dir" &&
+  python3 -m venv "$wheel_dir/venv" &&
+  "$wheel_dir/venv/bin/pip" install -q --disable-pip-version-check "$wheel_dir"/dist/famjoco-*.whl "pytest==9.2.0" &&
+  (cd "$wheel_dir" && FAMJOCO_BIN="$CARGO_TARGET_DIR/release/famjoco" "$wheel_dir/venv/bin/python" -m pytest -q -p no:cacheprovider \
+    -c "$ROOT/crates/famjoco-py/pyproject.toml" --rootdir "$ROOT/crates/famjoco-py" "$ROOT/crates/famjoco-py/tests"); } 2>&1 | tee -a "$log" || status=$?
+rm -rf "$wheel_dir"
 # cargo's `test result: ok. N passed; M failed; …` lines and pytest's `N passed, M failed … in Ts`.
 awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
      /^[0-9]+ (passed|failed).* in [0-9.]+s/ { for (i = 1; i < NF; i++) { w = $(i+1); gsub(/,/, "", w); if (w == "passed") p += $i; if (w == "failed") f += $i } }

@@ -187,3 +187,17 @@ def test_a_mujoco_engine_error_raises_and_the_interpreter_survives(tmp_path, mon
     ok = famjoco.FamjocoEnv("half_cheetah", point="nominal")
     ok.reset(seed=0)
     assert np.isfinite(ok.step(np.ones(6, np.float32))[0]).all()
+
+
+def test_a_wheel_runs_its_own_mujoco():
+    # Installed from the manylinux wheel, the package loads the libmujoco 2.2.2 that
+    # auditwheel vendored into famjoco.libs, not the system's.
+    from pathlib import Path
+
+    libs = Path(famjoco.__file__).resolve().parent.parent / "famjoco.libs"
+    if not libs.is_dir():
+        pytest.skip("an editable install (the source tree): MuJoCo is the system's")
+    famjoco.FamjocoEnv("pendulum5").reset(seed=0)
+    loaded = [l.split()[-1] for l in Path("/proc/self/maps").read_text().splitlines() if "libmujoco" in l]
+    assert loaded and all(p.startswith(str(libs)) for p in loaded), loaded
+    assert famjoco.mujoco_version()[0] == "2.2.2"

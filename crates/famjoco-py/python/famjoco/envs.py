@@ -57,7 +57,7 @@ class FamjocoEnv(gym.Env):
         if seed is not None:
             self._seeded = True
         obs = self._env.reset(None if seed is None else int(seed) % 2**64)
-        return obs, {"point": self.point.id, "context": self._context}
+        return obs, {"point": self.point.id, "context": dict(self._context)}
 
     def step(self, action):
         if self._discrete:
@@ -65,9 +65,9 @@ class FamjocoEnv(gym.Env):
         else:
             a = np.ascontiguousarray(action, dtype=np.float32).reshape(-1)
         obs, reward, terminated, truncated = self._env.step(a)
-        # The context dict is shared between steps (read it, do not mutate it): copying
-        # it every step would cost more than the step of a small task.
-        info: dict[str, Any] = {"point": self.point.id, "context": self._context}
+        # A new context dict every call: Gymnasium (1.4's checker) requires infos that
+        # share no object between calls, since users keep them.
+        info: dict[str, Any] = {"point": self.point.id, "context": dict(self._context)}
         if terminated or truncated:
             ep = json.loads(self._env.episode_json())
             info["episode_metrics"] = dict(ep["episode"]["metrics"])
