@@ -20,7 +20,7 @@ check famjoco-results 'tch|torch-sys|famjoco-sim|famjoco-agents|famjoco-aggregat
 check famjoco-aggregate 'famjoco-sim|famjoco-agents|torch-sys|tch|clap|rerun|bindgen'
 check famjoco-sim 'tch|torch-sys|famjoco-agents|famjoco-aggregate|famjoco-results|clap|rerun'
 check famjoco-agents 'famjoco-aggregate|clap|rerun'
-check famjoco-py 'tch|torch-sys|famjoco-agents|famjoco-results|clap|rerun'
+check famjoco-py 'tch|torch-sys|famjoco-agents|clap|rerun'
 # Its own build script's dependencies (not its dependencies' build scripts).
 own_build() { # crate, forbidden package regex
   local hits

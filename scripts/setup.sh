@@ -34,13 +34,14 @@ fi
 # The Python package's build and test tools (the package itself is built from
 # crates/famjoco-py by `famjoco_python_package`, after the Rust build), and
 # Stable-Baselines3, which trains on famjoco's environments in the package's tests
-# and examples (and is the benchmarks' reference).
+# and examples (and is the benchmarks' reference); imageio, which Gymnasium's own
+# MuJoCo environments import (the `famjoco mjcf` → `xml_file` example and benchmark).
 # (auditwheel and patchelf vendor libmujoco into the portable wheel; Gymnasium 1.2.3,
 # the newest Stable-Baselines3 2.7.1 accepts: it requires gymnasium < 1.3.)
-if ! "$VENV/bin/python" -c "import maturin, gymnasium, pytest, stable_baselines3" >/dev/null 2>&1 || [ ! -x "$VENV/bin/maturin" ] || [ ! -x "$VENV/bin/patchelf" ] || [ ! -x "$VENV/bin/auditwheel" ]; then
+if ! "$VENV/bin/python" -c "import maturin, gymnasium, pytest, stable_baselines3, imageio" >/dev/null 2>&1 || [ ! -x "$VENV/bin/maturin" ] || [ ! -x "$VENV/bin/patchelf" ] || [ ! -x "$VENV/bin/auditwheel" ]; then
   echo "setup: installing maturin, patchelf, auditwheel, gymnasium, pytest and stable-baselines3 into $VENV"
   "$VENV/bin/pip" install -q --disable-pip-version-check "maturin==1.15.0" "patchelf==0.17.2.4" "auditwheel==6.8.2" "gymnasium==1.2.3" \
-    "pytest==9.2.0" "stable-baselines3==2.7.1"
+    "pytest==9.2.0" "stable-baselines3==2.7.1" "imageio==2.38.2"
 fi
 export FAMJOCO_PYTHON="$VENV/bin/python"
 # tch's build finds libtorch through the active Python's torch package

@@ -1,7 +1,6 @@
 """famjoco's environments from Python against Gymnasium's own MuJoCo environments, in
 one run (ratios against baselines measured here, not against remembered numbers).
 
-    .venv/bin/pip install imageio        # Gymnasium's MuJoCo environments import it
     .venv/bin/python crates/famjoco-py/bench/bench_envs.py [STEPS]
 
 1. one famjoco half_cheetah environment against Gymnasium's HalfCheetah-v5 (PyPI
