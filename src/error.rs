@@ -80,6 +80,18 @@ impl From<RecordError> for Error {
     }
 }
 
+/// The report directory's errors, as the CLI reports the same failures elsewhere.
+impl From<crate::aggregate::report_dir::ReportError> for Error {
+    fn from(e: crate::aggregate::report_dir::ReportError) -> Error {
+        use crate::aggregate::report_dir::ReportError as R;
+        match e {
+            R::Table(t) => Error::Table(t),
+            R::Chart(c) => Error::Chart(c),
+            R::Io { file, source } => Error::Io { path: file, source },
+        }
+    }
+}
+
 impl Error {
     pub fn io(path: &Path, source: std::io::Error) -> Error {
         Error::Io { path: path.display().to_string(), source }

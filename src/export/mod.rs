@@ -1,9 +1,7 @@
 //! What the command line prints and writes, one module per format: [`text`] (tables
-//! for the terminal), [`markdown`], [`csv`], [`json`], and [`report`] (the report
-//! directory: Markdown, charts, CSV, JSON).
+//! for the terminal), [`csv`], [`json`]; the report directory and its Markdown are the
+//! aggregation crate's (`famjoco_aggregate::report_dir`), shared with the Python package.
 
 pub mod csv;
 pub mod json;
-pub mod markdown;
-pub mod report;
 pub mod text;

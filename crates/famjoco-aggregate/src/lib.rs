@@ -17,6 +17,7 @@ pub mod contribution;
 pub mod nightly;
 pub mod profile;
 pub mod report;
+pub mod report_dir;
 pub mod select;
 pub mod sensitivity;
 pub mod stats;

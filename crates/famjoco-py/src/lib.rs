@@ -38,6 +38,7 @@ fn _famjoco(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(evaluate::evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(scores::select, m)?)?;
     m.add_function(wrap_pyfunction!(scores::aggregate, m)?)?;
+    m.add_function(wrap_pyfunction!(scores::write_report, m)?)?;
     m.add_function(wrap_pyfunction!(mujoco, m)?)?;
     m.add_function(wrap_pyfunction!(family::shipped, m)?)?;
     Ok(())

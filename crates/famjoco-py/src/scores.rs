@@ -1,10 +1,12 @@
-//! Selection and aggregation from Python, as `famjoco select` and `famjoco aggregate`
-//! compute them (the same crate, the same seeds): a selection file's text, and the
-//! headline (overall performance with its interval, per-point means, failure mass,
-//! ranks) of a table of raw scores.
+//! Selection, aggregation and the report from Python, as `famjoco select`, `famjoco
+//! aggregate` and `famjoco report` compute them (the same crate, the same seeds): a
+//! selection file's text, the headline (overall performance with its interval,
+//! per-point means, failure mass, ranks) of a table of raw scores, and the report
+//! directory.
 
 use crate::family::Family;
 use crate::FamilyError;
+use famjoco_aggregate::report_dir::{self, ReportSpec};
 use famjoco_aggregate::select::{select as choose, SelMethod, SelectionFile};
 use famjoco_aggregate::{report, ScoreTable};
 use pyo3::exceptions::PyValueError;
@@ -37,23 +39,14 @@ pub fn select(
     Ok((SelectionFile::new(f, m, budget, seeds_per_point, seed, &chosen).to_text(), warning))
 }
 
-/// The headline of raw scores `(method, [seed][point])` in the caller's method order
-/// (the bootstrap's seed follows it, as a table's row order does; NaN: not run), over the
-/// whole family or a selection file's points and weights: what `famjoco aggregate
-/// … --format json` prints for the same table.
-#[pyfunction]
-#[pyo3(signature = (family, scores, selection=None, reps=2000, level=0.95, seed=0))]
-pub fn aggregate(
-    family: &Family,
-    scores: Vec<(String, Vec<Vec<f64>>)>,
-    selection: Option<std::path::PathBuf>,
-    reps: usize,
-    level: f64,
-    seed: u64,
-) -> PyResult<String> {
+/// The score table of raw scores `(method, [seed][point])` in the caller's method order
+/// (the bootstrap's seed follows it, as a table's row order does; NaN: not run), over
+/// the whole family or a selection file's points and weights; and the estimate's
+/// description.
+fn table(family: &Family, scores: &[(String, Vec<Vec<f64>>)], selection: Option<&std::path::Path>) -> PyResult<(ScoreTable, String)> {
     let f = &family.f;
     let mut t = ScoreTable::new((**f).clone(), "Python scores");
-    for (m, rows) in &scores {
+    for (m, rows) in scores {
         for (s, row) in rows.iter().enumerate() {
             if row.len() != f.points.len() {
                 return Err(PyValueError::new_err(format!(
@@ -69,10 +62,53 @@ pub fn aggregate(
         }
     }
     let mut estimate = "full family".to_string();
-    if let Some(path) = &selection {
+    if let Some(path) = selection {
         let sel = SelectionFile::load(path, f).map_err(|e| FamilyError::new_err(e.to_string()))?;
         estimate = t.use_selection(&sel, path);
     }
+    Ok((t, estimate))
+}
+
+/// What `famjoco aggregate … --format json` prints for the same table: the headline.
+#[pyfunction]
+#[pyo3(signature = (family, scores, selection=None, reps=2000, level=0.95, seed=0))]
+pub fn aggregate(
+    family: &Family,
+    scores: Vec<(String, Vec<Vec<f64>>)>,
+    selection: Option<std::path::PathBuf>,
+    reps: usize,
+    level: f64,
+    seed: u64,
+) -> PyResult<String> {
+    let (t, estimate) = table(family, &scores, selection.as_deref())?;
     let h = report::headline(&t, &estimate, reps, level, seed).map_err(|e| PyValueError::new_err(e.to_string()))?;
     serde_json::to_string(&h).map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
+/// The report directory `famjoco report` writes for the same table (`report.md`, the
+/// charts, the headline, contributions, and the sensitivity table over the whole family
+/// — not over a selection, which has no ground truth). Returns `report.md`'s path.
+#[pyfunction]
+#[pyo3(signature = (family, scores, out, selection=None, reps=2000, sensitivity_reps=50, seed=0))]
+pub fn write_report(
+    family: &Family,
+    scores: Vec<(String, Vec<Vec<f64>>)>,
+    out: std::path::PathBuf,
+    selection: Option<std::path::PathBuf>,
+    reps: usize,
+    sensitivity_reps: usize,
+    seed: u64,
+) -> PyResult<std::path::PathBuf> {
+    let (t, estimate) = table(family, &scores, selection.as_deref())?;
+    let spec = ReportSpec {
+        estimate: &estimate,
+        reps,
+        sensitivity_reps: selection.is_none().then_some(sensitivity_reps),
+        seed,
+        provenance: Vec::new(),
+    };
+    report_dir::write(&out, &t, &spec).map_err(|e| match e.is_usage() {
+        true => PyValueError::new_err(e.to_string()),
+        false => pyo3::exceptions::PyOSError::new_err(e.to_string()),
+    })
 }

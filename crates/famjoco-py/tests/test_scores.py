@@ -54,3 +54,20 @@ def test_aggregate_refuses_a_table_of_the_wrong_shape_and_an_incomplete_family()
         famjoco.aggregate({"a": np.zeros((2, 4))}, "pendulum5")
     with pytest.raises(ValueError, match="method `a` has no score for 1 of 5 points \\(ids 3\\)"):
         famjoco.aggregate({"a": np.zeros((2, 4))}, "pendulum5", points=[0, 1, 2, 4])
+
+
+def test_report_writes_the_clis_report_directory(cli, tmp_path):
+    fam = famjoco.family("pendulum5")
+    rng = np.random.default_rng(3)
+    scores = {m: rng.uniform(20, 200, size=(2, len(fam))) for m in ("ppo", "mine")}
+    rows = ["point,method,seed,score"] + [f"{i},{m},{s},{float(a[s, i])!r}" for m, a in scores.items() for s in range(2) for i in range(len(fam))]
+    csv = tmp_path / "scores.csv"
+    csv.write_text("\n".join(rows) + "\n")
+    cli("report", str(csv), "--family", "pendulum5", "--out", str(tmp_path / "cli"), "--reps", "200", "--sensitivity-reps", "5")
+    md = famjoco.report(scores, "pendulum5", tmp_path / "py", reps=200, sensitivity_reps=5)
+    assert md == str(tmp_path / "py" / "report.md")
+    want = sorted(p.name for p in (tmp_path / "cli").iterdir())
+    assert sorted(p.name for p in (tmp_path / "py").iterdir()) == want
+    assert {"report.md", "headline.json", "contributions.csv", "sensitivity.csv", "profile.svg"} <= set(want)
+    for name in want:
+        assert (tmp_path / "py" / name).read_bytes() == (tmp_path / "cli" / name).read_bytes(), name

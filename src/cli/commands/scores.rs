@@ -4,10 +4,10 @@
 use super::{file_list, Out};
 use crate::aggregate::profile::dominance_pairs;
 use crate::aggregate::select::{select as choose, SelectionFile};
-use crate::aggregate::{charts, profile as profiles, report as headline, sensitivity as sens};
+use crate::aggregate::{charts, profile as profiles, report as headline, report_dir, sensitivity as sens};
 use crate::cli::args::TableArgs;
 use crate::cli::{Format, SelectCmd, SensitivityCmd};
-use crate::export::{self, json, text};
+use crate::export::{json, text};
 use crate::Error;
 use std::io::Write;
 use std::path::Path;
@@ -61,8 +61,8 @@ pub fn sensitivity(out: &mut Out, s: &SensitivityCmd) -> Result<(), Error> {
     let t = &l.table;
     let (rows, n_scored) = sens::of_table(t, s.budgets.clone(), s.reps, s.restarts, s.table.seed)?;
     match s.format {
-        Format::Md => write!(out, "{}", export::markdown::sensitivity(&rows, &t.importance))?,
-        Format::Csv => write!(out, "{}", export::csv::sensitivity(&rows))?,
+        Format::Md => write!(out, "{}", report_dir::markdown::sensitivity(&rows, &t.importance))?,
+        Format::Csv => write!(out, "{}", report_dir::csv::sensitivity(&rows))?,
         Format::Json => json::write(out, &rows)?,
     }
     if let Some(stem) = &s.chart {
@@ -106,14 +106,14 @@ pub fn report(out: &mut Out, table: &TableArgs, dir: &Path, reps: usize, sensiti
     let l = table.load()?;
     // Sensitivity needs full-family scores; a selection has no ground truth.
     let groups = warn_mixed("report", table)?;
-    let spec = export::report::ReportSpec {
+    let spec = report_dir::ReportSpec {
         estimate: &l.estimate,
         reps,
         sensitivity_reps: table.selection.is_none().then_some(sensitivity_reps),
         seed: table.seed,
         provenance: groups,
     };
-    let md = export::report::write(dir, &l.table, &spec)?;
+    let md = report_dir::write(dir, &l.table, &spec)?;
     writeln!(out, "report written to {}", md.display())?;
     Ok(())
 }

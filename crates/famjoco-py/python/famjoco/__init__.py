@@ -21,7 +21,7 @@ from . import _famjoco
 from .family import Family, family
 from .envs import FamjocoEnv, evaluate, register_envs
 from .vector import FamjocoVecEnv, make_vec
-from .scores import Selection, aggregate, select
+from .scores import Selection, aggregate, report, select
 
 __all__ = [
     "Family",
@@ -36,6 +36,7 @@ __all__ = [
     "family",
     "make_vec",
     "mujoco_version",
+    "report",
     "select",
     "shipped_families",
 ]

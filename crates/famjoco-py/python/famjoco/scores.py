@@ -79,9 +79,36 @@ def aggregate(
     (a ``famjoco select`` file) the estimate uses its points and weights. Methods keep
     the mapping's order, as a table's rows do (each method's bootstrap seed follows it).
     """
+    fam, full = _table(scores, family, points)
+    out = _famjoco.aggregate(fam._rust, full, None if selection is None else os.fspath(selection), reps, level, seed)
+    return json.loads(out)
+
+
+def report(
+    scores: Mapping[str, Any],
+    family: str | Family,
+    out: str | os.PathLike[str],
+    points: Sequence[int] | None = None,
+    selection: str | os.PathLike[str] | None = None,
+    reps: int = 2000,
+    sensitivity_reps: int = 50,
+    seed: int = 0,
+) -> str:
+    """Write the report directory ``famjoco report`` writes for the same scores (as
+    :func:`aggregate` takes them): ``report.md``, the profile, histogram and sensitivity
+    charts (SVG and PNG), the headline as JSON and CSV, each point's contribution.
+    Returns the path of ``report.md``."""
+    fam, full = _table(scores, family, points)
+    sel = None if selection is None else os.fspath(selection)
+    return os.fspath(_famjoco.write_report(fam._rust, full, os.fspath(out), sel, reps, sensitivity_reps, seed))
+
+
+def _table(scores: Mapping[str, Any], family: str | Family, points: Sequence[int] | None):
+    """The family, and the scores widened to all its points (NaN where not run), in the
+    mapping's method order."""
     fam = family if isinstance(family, Family) else Family(family)
     n = len(fam.points)
-    full: dict[str, list[list[float]]] = {}
+    full: list[tuple[str, list[list[float]]]] = []
     for m, a in scores.items():
         a = np.atleast_2d(np.asarray(a, dtype=np.float64))
         cols = list(range(n)) if points is None else [int(p) for p in points]
@@ -89,6 +116,5 @@ def aggregate(
             raise ValueError(f"scores[{m!r}] has {a.shape[1]} columns; {len(cols)} points were named")
         wide = np.full((a.shape[0], n), np.nan)
         wide[:, cols] = a
-        full[m] = wide.tolist()
-    out = _famjoco.aggregate(fam._rust, list(full.items()), None if selection is None else os.fspath(selection), reps, level, seed)
-    return json.loads(out)
+        full.append((m, wide.tolist()))
+    return fam, full

@@ -1,8 +1,8 @@
 //! Markdown exports: the sensitivity table and the report's text.
 
-use crate::aggregate::report::{self, Headline};
-use crate::aggregate::sensitivity::{SensRow, Weighting};
-use crate::aggregate::ScoreTable;
+use crate::report::{self, Headline};
+use crate::sensitivity::{SensRow, Weighting};
+use crate::ScoreTable;
 
 /// methodology §3: M2's ratio estimator is biased when p is not uniform; say so where it is.
 fn m2_note(p: &[f64]) -> String {
@@ -75,7 +75,7 @@ pub fn report(t: &ScoreTable, h: &Headline, sens: Option<&[SensRow]>, sens_reps:
 
 /// Where a report's scores were measured: one row per provenance group, and the
 /// warning when there is more than one.
-pub fn provenance(groups: &[crate::results::provenance::Group]) -> String {
+pub fn provenance(groups: &[famjoco_results::provenance::Group]) -> String {
     if groups.is_empty() {
         return String::new();
     }
@@ -84,7 +84,7 @@ pub fn provenance(groups: &[crate::results::provenance::Group]) -> String {
     for g in groups {
         md += &format!("| {} | {} | {} |\n", g.records, g.key, g.machines.iter().cloned().collect::<Vec<_>>().join("; "));
     }
-    if let Some(w) = crate::results::provenance::mixed_warning(groups) {
+    if let Some(w) = famjoco_results::provenance::mixed_warning(groups) {
         md += &format!("\n**Warning:** {}\n", w.replace("\n  ", " — "));
     }
     md
