@@ -58,6 +58,9 @@ export PYO3_PYTHON="$VENV/bin/python"
 # Build famjoco's Python package (crates/famjoco-py, a PyO3 extension: no libtorch) and
 # install it into the venv, editable: `import famjoco` in .venv/bin/python.
 famjoco_python_package() {
+  # An extension left by an earlier build under another name (the per-version
+  # `.cpython-311-….so` before the wheel was abi3) would be imported first.
+  rm -f "$ROOT"/crates/famjoco-py/python/famjoco/_famjoco.*.so
   (cd "$ROOT" && "$VENV/bin/maturin" develop --release --quiet -m crates/famjoco-py/Cargo.toml)
 }
 # The portable wheel in directory $1: maturin builds it without its own auditwheel step

@@ -66,11 +66,26 @@ step "python wheel in a clean venv"
 # there, imported from the wheel, not the source tree (Stable-Baselines3's test skips:
 # not a dependency; one test checks that the wheel's own MuJoCo is the one loaded).
 wheel_dir="$(mktemp -d)"
-{ famjoco_wheel "$wheel_dir" &&
-  python3 -m venv "$wheel_dir/venv" &&
-  "$wheel_dir/venv/bin/pip" install -q --disable-pip-version-check "$wheel_dir"/dist/famjoco-*.whl "pytest==9.2.0" &&
-  (cd "$wheel_dir" && FAMJOCO_BIN="$CARGO_TARGET_DIR/release/famjoco" "$wheel_dir/venv/bin/python" -m pytest -q -p no:cacheprovider \
-    -c "$ROOT/crates/famjoco-py/pyproject.toml" --rootdir "$ROOT/crates/famjoco-py" "$ROOT/crates/famjoco-py/tests"); } 2>&1 | tee -a "$log" || status=$?
+# wheel_tests PYTHON NAME: a new venv of PYTHON with the wheel, the package's tests run there.
+wheel_tests() {
+  "$1" -m venv "$wheel_dir/$2" &&
+    "$wheel_dir/$2/bin/pip" install -q --disable-pip-version-check "$wheel_dir"/dist/famjoco-*.whl "pytest==9.2.0" &&
+    (mkdir -p "$wheel_dir/run-$2" && cd "$wheel_dir/run-$2" && FAMJOCO_BIN="$CARGO_TARGET_DIR/release/famjoco" "$wheel_dir/$2/bin/python" -m pytest -q -p no:cacheprovider \
+      -c "$ROOT/crates/famjoco-py/pyproject.toml" --rootdir "$ROOT/crates/famjoco-py" "$ROOT/crates/famjoco-py/tests")
+}
+# The wheel is abi3 (CPython >= 3.10): also tested under the oldest it supports and the
+# newest CPython, where the machine has them (pyenv's interpreters; Debian has 3.11 only).
+other_pythons=()
+for v in 3.10 "$(ls "${PYENV_ROOT:-$HOME/.pyenv}/versions" 2>/dev/null | grep -E '^3\.1[2-9]\.[0-9]+$' | sort -V | tail -1)"; do
+  exe="$(ls -d "${PYENV_ROOT:-$HOME/.pyenv}"/versions/$v*/bin/python 2>/dev/null | sort -V | tail -1)"
+  [[ -n $v && -x $exe ]] && other_pythons+=("$exe")
+done
+{ famjoco_wheel "$wheel_dir" && wheel_tests python3 venv; } 2>&1 | tee -a "$log" || status=$?
+for exe in "${other_pythons[@]}"; do
+  step "python wheel in a clean venv of $("$exe" -V)"
+  wheel_tests "$exe" "venv-$(basename "$(dirname "$(dirname "$exe")")")" 2>&1 | tee -a "$log" || status=$?
+done
+[[ ${#other_pythons[@]} == 0 ]] && echo "python wheel: no other CPython (3.10, 3.12+) on this machine: tested under $(python3 -V) only" >&2
 rm -rf "$wheel_dir"
 # cargo's `test result: ok. N passed; M failed; …` lines and pytest's `N passed, M failed … in Ts`.
 awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }

@@ -18,6 +18,10 @@ use std::collections::BTreeMap;
 /// Panel width and height in view units (the x feature spans the width).
 const W: f32 = 1.6;
 const H: f32 = 1.0;
+/// Every panel shows the same scene rectangle: the axes (y up, so negative), their tick
+/// labels and titles with a margin.
+const SCENE_X: [f64; 2] = [-0.45, W as f64 + 0.2];
+const SCENE_Y: [f64; 2] = [-(H as f64) - 0.45, 0.3];
 
 /// How good normalized score `s` is on the family's scale, 0 (worst) … 1 (best): the
 /// score itself when higher is better, 1 − s when lower is, so the bright end of the
@@ -43,10 +47,25 @@ pub fn score_color(s: f64) -> rr::Color {
     rr::Color::from_rgb(c(0), c(1), c(2))
 }
 
-/// Where points go in panels: by the third feature's value when it takes at most four
+/// The feature that splits the shown points into panels: of the features not on the
+/// axes, the one taking the most values among them (the first of ties); none when no
+/// other feature varies (twelve cart-pole points of two pole masses split by the
+/// constant pole length overlaid pairs of dots at every position).
+fn panel_feature(family: &Family, x: usize, y: usize, shown: &[usize]) -> Option<usize> {
+    let distinct = |i: usize| {
+        let mut v: Vec<f64> = shown.iter().map(|&id| family.points[id].context[i]).collect();
+        v.sort_by(f64::total_cmp);
+        v.dedup();
+        v.len()
+    };
+    let (z, n) = (0..family.features.len()).filter(|&i| i != x && i != y).map(|i| (i, distinct(i))).rev().max_by_key(|&(_, n)| n)?;
+    (n > 1).then_some(z)
+}
+
+/// Where points go in panels: by feature `z`'s value when it takes at most four
 /// values, else by its tertile. Returns each panel's title and its points' ids.
-fn panels(family: &Family, x: usize, y: usize, ids: &[usize]) -> Vec<(String, Vec<usize>)> {
-    let Some(z) = (0..family.features.len()).find(|&i| i != x && i != y) else {
+fn panels(family: &Family, z: Option<usize>, ids: &[usize]) -> Vec<(String, Vec<usize>)> {
+    let Some(z) = z else {
         return vec![(String::new(), ids.to_vec())];
     };
     let f = &family.features[z];
@@ -148,7 +167,6 @@ fn ticks(lo: f64, hi: f64) -> Vec<f64> {
 /// `family/` and return the layout showing it: rows of panels, one row per method.
 pub fn log(rec: &rr::RecordingStream, family: &Family, methods: &BTreeMap<String, Vec<(usize, f64)>>, x: usize, y: usize) -> Node {
     let (fx, fy) = (&family.features[x], &family.features[y]);
-    let all: Vec<usize> = family.points.iter().map(|p| p.id).collect();
     let range = |i: usize| {
         let v = family.points.iter().map(|p| p.context[i]);
         let (lo, hi) = v.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), c| (a.min(c), b.max(c)));
@@ -169,10 +187,11 @@ pub fn log(rec: &rr::RecordingStream, family: &Family, methods: &BTreeMap<String
     // As many columns as the shown points fill (a run over three points of one panel
     // gets one column, not the whole family's four).
     let shown: Vec<usize> = methods.values().flatten().map(|p| p.0).collect();
-    let columns = panels(family, x, y, &shown).len().min(panels(family, x, y, &all).len()) as u32;
+    let z = panel_feature(family, x, y, &shown);
+    let columns = panels(family, z, &shown).len() as u32;
     for (method, scores) in methods {
         let ids: Vec<usize> = scores.iter().map(|s| s.0).collect();
-        for (k, (title, members)) in panels(family, x, y, &ids).into_iter().enumerate() {
+        for (k, (title, members)) in panels(family, z, &ids).into_iter().enumerate() {
             let base = format!("family/{method}/panel{k}");
             let (mut pos, mut col, mut lab) = (Vec::new(), Vec::new(), Vec::new());
             for &(id, s) in scores.iter().filter(|s| members.contains(&s.0)) {
@@ -191,7 +210,7 @@ pub fn log(rec: &rr::RecordingStream, family: &Family, methods: &BTreeMap<String
             );
             log_axes(rec, &base, &ax, &ay);
             let name = if title.is_empty() { method.clone() } else { format!("{method} — {title}") };
-            views.push(space2d(&name, &format!("/{base}")).node());
+            views.push(space2d(&name, &format!("/{base}")).bounds(SCENE_X, SCENE_Y).node());
         }
     }
     log_colour_bar(rec, "family/legend", higher);
@@ -335,6 +354,31 @@ mod tests {
         assert!((a.at(1.0) - 0.5).abs() < 1e-6);
         let a = Axis { name: "l", unit: "m", lo: 0.5, hi: 5.0, log: true };
         assert_eq!(a.ticks().into_iter().map(short).collect::<Vec<_>>(), ["0.5", "1", "2", "5"]);
+    }
+
+    #[test]
+    fn panels_split_by_the_feature_that_varies_among_the_shown_points() {
+        // Cart-pole points 0–11 on force_magnifier × gravity: the pole length is the
+        // same for all of them, the pole mass is not (points 9–11 are heavier).
+        let f = Family::load(Some("cartpole"), None).unwrap();
+        let at = |name: &str| f.features.iter().position(|g| g.name == name).unwrap();
+        let (x, y) = (at("force_magnifier"), at("gravity"));
+        let ids: Vec<usize> = (0..12).collect();
+        let z = panel_feature(&f, x, y, &ids);
+        assert_eq!(z, Some(at("pole_mass")));
+        let p = panels(&f, z, &ids);
+        assert_eq!(p.iter().map(|(_, m)| m.len()).collect::<Vec<_>>(), [9, 3]);
+        assert_eq!(p[0].0, "pole_mass = 0.01 kg");
+        // Within each panel no two points share a position.
+        for (_, members) in &p {
+            let mut at_xy: Vec<(u64, u64)> =
+                members.iter().map(|&i| (f.points[i].context[x].to_bits(), f.points[i].context[y].to_bits())).collect();
+            at_xy.sort();
+            at_xy.dedup();
+            assert_eq!(at_xy.len(), members.len());
+        }
+        assert_eq!(panel_feature(&f, x, y, &[0, 1]), None, "nothing else varies between points 0 and 1");
+        assert_eq!(panels(&f, None, &[0, 1]), vec![(String::new(), vec![0, 1])]);
     }
 
     #[test]

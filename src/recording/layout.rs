@@ -116,6 +116,17 @@ pub fn space2d(name: &str, origin: &str) -> View {
     View::new("2D", name, origin)
 }
 
+impl View {
+    /// A 2-D view's visible scene rectangle, x in [x0, x1] and y in [y0, y1] (without
+    /// it rerun fits each view to its own content: panels of one grid on one scene
+    /// came out at different scales, their corner points on the edge).
+    pub fn bounds(self, x: [f64; 2], y: [f64; 2]) -> View {
+        use rr::external::re_sdk_types::datatypes::{Range1D, Range2D};
+        let range = Range2D { x_range: Range1D(x), y_range: Range1D(y) };
+        self.property("VisualBounds2D", &bp::VisualBounds2D::new(range))
+    }
+}
+
 pub fn text(name: &str, origin: &str) -> View {
     View::new("TextDocument", name, origin)
 }

@@ -13,7 +13,8 @@
 //! - `world/geoms/<id>_<name>`: every geom of the compiled model with its type and
 //!   size (static), and its world pose from `mjData` at every evaluation frame.
 //!
-//! A family view holds, per method (and per value or tertile of a third feature),
+//! A family view holds, per method (and per value or tertile of the other feature that
+//! varies most among the shown points),
 //! `family/<method>/panel<k>`: one 2-D point per point MDP at two chosen features, with
 //! axes, coloured by its normalized score on one absolute scale with a colour bar.
 //!

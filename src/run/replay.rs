@@ -73,33 +73,8 @@ pub fn replay(results: &Path, point: &str, method: &str, seed: u64, episodes: Op
     Ok(Replayed { key, returns: eps.iter().map(|e| e.ret).collect(), score: ev.score, recorded_score: r.score })
 }
 
-/// Job `key`'s record and saved policy, checked: the record is the job's (by the one
-/// reader), and the policy file is the one the job saved (its digest is in the record).
+/// Job `key`'s record and saved policy, checked (see [`read::job_policy`]).
 fn load_job(l: &Layout, key: &str) -> Result<(JobRecord, Policy), Error> {
-    let Some(r) = read::read(l, key)? else {
-        return Err(Error::Usage(format!(
-            "{}: no such job in {} (was it run? `famjoco run` writes one record per finished job)",
-            l.record(key).display(),
-            l.root().display()
-        )));
-    };
-    let policy_path = l.job_policy(key);
-    if r.policy.is_none() || !policy_path.exists() {
-        return Err(Error::Usage(format!(
-            "job {key} has no saved model ({} is missing; the job's status is `{}`)",
-            policy_path.display(),
-            r.status
-        )));
-    }
-    if let Some(want) = &r.policy_digest {
-        let got = crate::results::record::file_digest(&policy_path).map_err(|e| Error::io(&policy_path, e))?;
-        if &got != want {
-            return Err(Error::Usage(format!(
-                "{}: is not the policy job {key} saved (digest {got}, the record says {want}): was it copied from another job? restore it, or retrain the job",
-                policy_path.display()
-            )));
-        }
-    }
-    let policy = Policy::load(&policy_path)?;
-    Ok((r, policy))
+    let (r, path) = read::job_policy(l, key)?;
+    Ok((r, Policy::load(&path).map_err(AgentError::from)?))
 }

@@ -408,6 +408,9 @@ fn replay_and_family_view_record_without_retraining() {
     let rrd = Rrd::read(&view);
     assert!(rrd.entities().contains("family/ppo/panel0/points"), "{:?}", rrd.entities());
     assert!(rrd.views().contains("ppo"), "one panel per method: {:?}", rrd.views());
+    // Each panel shows the same fixed scene rectangle (rerun fitted each to its own
+    // points: panels of one grid at different scales, corner points on the edge).
+    assert_eq!(rrd.1.iter().filter(|c| c.entity_path().to_string().ends_with("/VisualBounds2D")).count(), 1);
     // Static data only: no time panel (it would say the recording has no timeline).
     assert_eq!(rrd.time_panel(), (None, Some(1)));
     // The replay opens on its own layout: the episode in 3D, tracked.

@@ -15,8 +15,8 @@ pub enum AgentError {
     /// NaN or inf in a loss, a network output or the environment.
     #[error("{0}")]
     Diverged(String),
-    #[error("saved policy {file}: {msg}")]
-    Policy { file: String, msg: String },
+    #[error(transparent)]
+    Policy(#[from] famjoco_sim::policy::PolicyError),
     /// A method that cannot act in the task's action space (SAC/TD3 on discrete
     /// actions, DQN on continuous ones).
     #[error("method `{method}` needs {needs} actions; task `{task}` has {has} (use {instead})")]

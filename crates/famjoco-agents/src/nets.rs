@@ -7,32 +7,14 @@ use rand::Rng;
 use tch::nn::{self, Init, Module};
 use tch::{Device, Kind, Tensor};
 
-/// Hidden-layer activation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Act {
-    Relu,
-    Tanh,
-}
+/// Hidden-layer activation (the host policy's own enum, so its file codes are one).
+pub use famjoco_sim::policy::Act;
 
-impl Act {
-    pub fn apply(self, x: &Tensor) -> Tensor {
-        match self {
-            Act::Relu => x.relu(),
-            Act::Tanh => x.tanh(),
-        }
-    }
-    pub fn code(self) -> i64 {
-        match self {
-            Act::Relu => 0,
-            Act::Tanh => 1,
-        }
-    }
-    pub fn from_code(c: i64) -> Option<Act> {
-        match c {
-            0 => Some(Act::Relu),
-            1 => Some(Act::Tanh),
-            _ => None,
-        }
+/// `act` applied to a tensor.
+fn activate(act: Act, x: &Tensor) -> Tensor {
+    match act {
+        Act::Relu => x.relu(),
+        Act::Tanh => x.tanh(),
     }
 }
 
@@ -122,13 +104,13 @@ impl Mlp {
         let n = self.layers.len();
         let mut h = self.layers[0].forward(x);
         for (i, l) in self.layers.iter().enumerate().skip(1) {
-            h = l.forward(&self.act.apply(&h));
+            h = l.forward(&activate(self.act, &h));
             if i + 1 == n && self.act_last {
-                h = self.act.apply(&h);
+                h = activate(self.act, &h);
             }
         }
         if n == 1 && self.act_last {
-            h = self.act.apply(&h);
+            h = activate(self.act, &h);
         }
         h
     }

@@ -57,12 +57,21 @@ def main():
     b_many, b_one = best(lambda: rate(many, wide, vector=True)), best(lambda: rate(one, wide, vector=True))
     print(f"vector env of 32: {many._vec.threads} threads {b_many:,.0f} steps/s, 1 thread {b_one:,.0f}: {b_many / b_one:.2f}x")
 
-    a = np.zeros(6, np.float32)
-    rust = best(lambda: STEPS / ours._env.time_rust_steps(a, STEPS))
-    py_raw = best(lambda: rate_raw(ours, a))
-    overhead = (1 / py_raw - 1 / rust) * 1e6
-    print(f"Python overhead per step: Rust alone {1e6 / rust:.2f} us, through FamjocoEnv.step {1e6 / py_raw:.2f} us: {overhead:.2f} us (target <= 3 us)")
-
+    # The same trajectory both ways (reset with seed 0, zero actions), so the physics
+    # costs the same; pairs alternate and the median difference is reported. On the
+    # half-cheetah a step is ~40 us and one pair's difference mostly the machine's
+    # noise; the pendulum's ~1 us step shows the overhead itself.
+    for name, dim in (("half_cheetah", 6), ("pendulum5", 1)):
+        env = ours if name == "half_cheetah" else famjoco.FamjocoEnv(name, point="nominal")
+        a = np.zeros(dim, np.float32)
+        pairs = []
+        for _ in range(9):
+            env.reset(seed=0)
+            rust = env._env.time_rust_steps(a, STEPS) / STEPS
+            pairs.append((rust, 1 / rate_raw(env, a)))
+        rust, py = (float(np.median([p[i] for p in pairs])) for i in (0, 1))
+        overhead = float(np.median([p[1] - p[0] for p in pairs])) * 1e6
+        print(f"Python overhead per step, {name}: Rust alone {rust * 1e6:.2f} us, through FamjocoEnv.step {py * 1e6:.2f} us: {overhead:.2f} us (median of 9 pairs; target <= 3 us)")
 
 def rate_raw(env, a):
     env.reset(seed=0)

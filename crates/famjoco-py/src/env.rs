@@ -5,6 +5,7 @@
 use crate::family::Family;
 use crate::{PolicyError, SimulationError};
 use famjoco_sim::evaluate::summarize;
+use famjoco_sim::mujoco::{Model, Obj};
 use famjoco_sim::tasks::{ActionSpace, Env as TaskEnv};
 use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
@@ -40,8 +41,37 @@ pub(crate) fn check_action_of(kind: famjoco_family::TaskKind, space: ActionSpace
     Ok(())
 }
 
+/// The physical parameters of a compiled model that a family's features set, read
+/// back from MuJoCo's own model fields (not from the family file), as JSON: gravity,
+/// each body's mass, each geom's friction (sliding, torsional, rolling) and size, each
+/// actuator's gear and control range — by name.
+pub(crate) fn physics_json(m: &Model) -> String {
+    let rows = |obj: Obj, n: usize, v: &[f64], w: usize| -> serde_json::Map<String, serde_json::Value> {
+        (0..n).map(|i| (m.name(obj, i), serde_json::json!(v[w * i..w * (i + 1)]))).collect()
+    };
+    let (nb, ng, nu) = (m.nbody(), m.ngeom(), m.nu());
+    let mass: serde_json::Map<String, serde_json::Value> =
+        (0..nb).map(|b| (m.name(Obj::Body, b), serde_json::json!(m.body_mass()[b]))).collect();
+    let gear: serde_json::Map<String, serde_json::Value> =
+        (0..nu).map(|a| (m.name(Obj::Actuator, a), serde_json::json!(m.actuator_gear()[6 * a]))).collect();
+    serde_json::json!({
+        "gravity": m.gravity(),
+        "body_mass": mass,
+        "geom_friction": rows(Obj::Geom, ng, m.geom_friction(), 3),
+        "geom_size": rows(Obj::Geom, ng, m.geom_size(), 3),
+        "actuator_gear": gear,
+        "actuator_ctrlrange": rows(Obj::Actuator, nu, m.actuator_ctrlrange(), 2),
+    })
+    .to_string()
+}
+
 #[pymethods]
 impl Env {
+    /// The compiled model's physical parameters, as MuJoCo holds them (JSON).
+    fn physics_json(&self) -> String {
+        physics_json(self.env.data().model())
+    }
+
     /// Point `point` of `family`, its generator seeded with `seed`.
     #[new]
     fn new(family: &Family, point: &str, seed: u64) -> PyResult<Env> {

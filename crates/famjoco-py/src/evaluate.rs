@@ -3,6 +3,7 @@
 //! policy by name or any callable `obs -> action`.
 
 use crate::family::Family;
+use crate::policy::SavedPolicy;
 use crate::{PolicyError, SimulationError};
 use famjoco_sim::evaluate::{episode, summarize, Actor, RandomPolicy};
 use famjoco_sim::oracle::Oracle;
@@ -15,6 +16,8 @@ enum Acting<'py> {
     Zero,
     Random(Box<RandomPolicy>),
     Oracle(Box<Oracle>),
+    /// A policy a famjoco job saved, acting in Rust exactly as in the job's evaluation.
+    Saved(famjoco_sim::policy::Policy),
     Callable(Bound<'py, PyAny>),
 }
 
@@ -30,12 +33,14 @@ struct PyActor<'py> {
 fn call_policy(f: &Bound<'_, PyAny>, obs: &[f32], action: &mut [f32]) -> PyResult<()> {
     let py = f.py();
     let out = f.call1((PyArray1::from_slice(py, obs),))?;
-    let values: Vec<f32> = match out.extract::<f64>() {
-        Ok(x) => vec![x as f32],
-        Err(_) => {
-            let arr = py.import("numpy")?.call_method1("asarray", (out, "float32"))?.call_method0("ravel")?;
-            arr.downcast::<PyArray1<f32>>()?.readonly().as_slice()?.to_vec()
-        }
+    // A Python number directly; anything else (arrays, lists, NumPy scalars) through
+    // NumPy: `float()` of a one-element array is deprecated in NumPy ≥ 1.25.
+    let number = out.is_instance_of::<pyo3::types::PyFloat>() || out.is_instance_of::<pyo3::types::PyInt>();
+    let values: Vec<f32> = if number {
+        vec![out.extract::<f64>()? as f32]
+    } else {
+        let arr = py.import("numpy")?.call_method1("asarray", (out, "float32"))?.call_method0("ravel")?;
+        arr.downcast::<PyArray1<f32>>()?.readonly().as_slice()?.to_vec()
     };
     if values.len() != action.len() {
         return Err(PolicyError::new_err(format!("the policy returned {} action values; the task takes {}", values.len(), action.len())));
@@ -59,6 +64,7 @@ impl Actor for PyActor<'_> {
             Acting::Zero => action.iter_mut().for_each(|x| *x = 0.0),
             Acting::Random(r) => r.act(action),
             Acting::Oracle(o) => o.act(obs, action),
+            Acting::Saved(p) => p.act(obs, action),
             Acting::Callable(f) => {
                 if let Err(e) = call_policy(f, obs, action) {
                     self.error = Some(e);
@@ -72,7 +78,8 @@ impl Actor for PyActor<'_> {
 
 /// `episodes` episodes of `policy` on `point` of `family` from environment seed
 /// `seed`: `"zero"`, `"random"` and `"oracle"` are `famjoco rollout`'s policies (the
-/// same streams), anything else is called as `policy(obs) -> action`. Returns the
+/// same streams), a `SavedPolicy` acts as in its job's evaluation, anything else is
+/// called as `policy(obs) -> action`. Returns the
 /// per-episode statistics and their summary (score, metrics, engine resets) as JSON,
 /// as `famjoco rollout --json` prints them.
 #[pyfunction]
@@ -84,6 +91,11 @@ pub fn evaluate(family: &Family, point: &str, policy: Bound<'_, PyAny>, episodes
     let (id, pm) = family.compile(point)?;
     let f = &family.f;
     let mut env = pm.env(f, seed).map_err(|e| SimulationError::new_err(e.to_string()))?;
+    if let Ok(saved) = policy.downcast::<SavedPolicy>() {
+        let p = saved.get().policy.clone();
+        p.fits(env.obs_dim(), env.action_space()).map_err(|e| PolicyError::new_err(format!("{}: {e}", saved.get().path().display())))?;
+        return run(family, id, &mut env, PyActor { acting: Acting::Saved(p), error: None }, "saved", episodes, seed);
+    }
     let (name, acting) = match policy.extract::<String>().ok().as_deref() {
         Some("zero") => ("zero".to_string(), Acting::Zero),
         Some("random") => ("random".to_string(), Acting::Random(Box::new(RandomPolicy::new(&env, seed)))),
@@ -94,10 +106,15 @@ pub fn evaluate(family: &Family, point: &str, policy: Bound<'_, PyAny>, episodes
         Some(other) => return Err(PolicyError::new_err(format!("unknown policy `{other}` (zero, random, oracle, or a callable)"))),
         None => ("callable".to_string(), Acting::Callable(policy)),
     };
-    let mut actor = PyActor { acting, error: None };
+    run(family, id, &mut env, PyActor { acting, error: None }, &name, episodes, seed)
+}
+
+/// The episodes and their summary, as JSON.
+fn run(family: &Family, id: usize, env: &mut Env, mut actor: PyActor<'_>, name: &str, episodes: usize, seed: u64) -> PyResult<String> {
+    let f = &family.f;
     let mut eps = Vec::with_capacity(episodes);
     for _ in 0..episodes {
-        match episode(&mut env, &mut actor) {
+        match episode(env, &mut actor) {
             Some(ep) => eps.push(ep),
             None => return Err(actor.error.take().expect("an actor stops only on an error")),
         }

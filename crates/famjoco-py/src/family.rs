@@ -19,6 +19,11 @@ pub fn shipped() -> Vec<&'static str> {
 }
 
 impl Family {
+    /// A family already loaded and validated (a results directory's recorded one).
+    pub(crate) fn of(f: famjoco_family::Family) -> Family {
+        Family { f: Arc::new(f) }
+    }
+
     /// Point `point` (an id, or `nominal` / `generic` / `simplified` / `random`), its
     /// model compiled and checked against its context as the CLI checks it.
     pub(crate) fn compile(&self, point: &str) -> PyResult<(usize, PointModel)> {

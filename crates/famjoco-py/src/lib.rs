@@ -1,6 +1,7 @@
 //! `famjoco._famjoco`, the extension module under the Python package `famjoco`: the
 //! families ([`family`]), one point MDP's environment ([`env`]) and many
-//! ([`vec_env`]), the CLI's evaluation protocol ([`evaluate`]), selection and
+//! ([`vec_env`]), the CLI's evaluation protocol ([`evaluate`]), a job's saved policy
+//! ([`policy`]), selection and
 //! aggregation ([`scores`]). The Python side (`python/famjoco/`) wraps them as
 //! Gymnasium environments and plain Python objects; structured values cross as JSON
 //! (the same serialization the CLI prints with `--json`), arrays as NumPy `float32`.
@@ -8,6 +9,7 @@
 mod env;
 mod evaluate;
 mod family;
+mod policy;
 mod scores;
 mod vec_env;
 
@@ -35,6 +37,8 @@ fn _famjoco(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<family::Family>()?;
     m.add_class::<env::Env>()?;
     m.add_class::<vec_env::VecEnv>()?;
+    m.add_class::<policy::SavedPolicy>()?;
+    m.add_function(wrap_pyfunction!(policy::job, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate::evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(scores::select, m)?)?;
     m.add_function(wrap_pyfunction!(scores::aggregate, m)?)?;

@@ -13,7 +13,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 /// `famjoco select FAMILY --budget B --method M --seed S --seeds-per-point N
-/// --restarts R`: the selection file's text (and any warning `famjoco select` prints).
+/// --restarts R`: the selection file's text, its points (JSON) and any warning `famjoco select` prints.
 #[pyfunction]
 #[pyo3(signature = (family, budget, method="m3", seed=0, seeds_per_point=1, restarts=10))]
 pub fn select(
@@ -23,7 +23,7 @@ pub fn select(
     seed: u64,
     seeds_per_point: usize,
     restarts: usize,
-) -> PyResult<(String, Option<String>)> {
+) -> PyResult<(String, String, Option<String>)> {
     let f = &family.f;
     let m = SelMethod::from_name(method)
         .ok_or_else(|| PyValueError::new_err(format!("unknown selection method `{method}` (m1, m2, m3, m2u)")))?;
@@ -36,7 +36,9 @@ pub fn select(
     let p: Vec<f64> = f.points.iter().map(|x| x.importance).collect();
     let warning = (m == SelMethod::M3).then(|| famjoco_aggregate::select::m3_dimension_warning(f, k)).flatten();
     let chosen = choose(m, f, &p, k, seed, restarts);
-    Ok((SelectionFile::new(f, m, budget, seeds_per_point, seed, &chosen).to_text(), warning))
+    let file = SelectionFile::new(f, m, budget, seeds_per_point, seed, &chosen);
+    let points = serde_json::to_string(&file.points).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok((file.to_text(), points, warning))
 }
 
 /// The score table of raw scores `(method, [seed][point])` in the caller's method order

@@ -102,11 +102,20 @@ impl Share {
         Ok(serde_json::json!({ "episode": self.members[k].env.episode() }).to_string())
     }
 
+    /// The commands that read a member and change nothing.
+    fn run_ref(&self, cmd: Cmd) -> Result<String, String> {
+        match cmd {
+            Cmd::Episode(k) => self.episode(k),
+            Cmd::Physics(k) => Ok(crate::env::physics_json(self.members[k].env.data().model())),
+            Cmd::Step(..) | Cmd::Reset(_) => unreachable!("a step or reset goes to every share"),
+        }
+    }
+
     fn run(&mut self, cmd: Cmd) -> Result<String, String> {
         match cmd {
             Cmd::Step(a, ad) => self.step(&a, ad),
             Cmd::Reset(seed) => self.reset(seed),
-            Cmd::Episode(k) => self.episode(k),
+            Cmd::Episode(_) | Cmd::Physics(_) => self.run_ref(cmd),
         }
     }
 }
@@ -116,6 +125,7 @@ enum Cmd {
     Step(Arc<Vec<f32>>, usize),
     Reset(Option<u64>),
     Episode(usize),
+    Physics(usize),
 }
 
 /// A thread owning one share for the vector's life; it ends when the vector is dropped
@@ -159,6 +169,22 @@ pub struct VecEnv {
 impl VecEnv {
     /// `cmd` on every share (the calling thread runs its own while the workers run
     /// theirs), the outputs gathered; the first error, if any.
+    /// Ask member `k`'s share (this thread's, or its worker's) for `cmd` of it.
+    fn ask(&self, k: usize, cmd: impl Fn(usize) -> Cmd) -> PyResult<String> {
+        if k >= self.points.len() {
+            return Err(pyo3::exceptions::PyIndexError::new_err(format!("no member {k}")));
+        }
+        let r = match self.workers.iter().find(|w| (w.offset..w.offset + w.len).contains(&k)) {
+            None => self.local.run_ref(cmd(k)),
+            Some(w) => {
+                let stopped = || SimulationError::new_err("a worker thread of this vector environment has stopped");
+                w.tx.send(cmd(k - w.offset)).map_err(|_| stopped())?;
+                w.rx.recv().map_err(|_| stopped())?.0
+            }
+        };
+        r.map_err(SimulationError::new_err)
+    }
+
     fn on_all(&mut self, cmd: impl Fn() -> Cmd) -> Result<(), String> {
         for w in &self.workers {
             w.tx.send(cmd()).map_err(|_| "a worker thread of this vector environment has stopped".to_string())?;
@@ -274,18 +300,13 @@ impl VecEnv {
 
     /// Member `k`'s episode so far (or just ended), as `Env.episode_json` gives it.
     fn episode_json(&self, k: usize) -> PyResult<String> {
-        if k >= self.points.len() {
-            return Err(pyo3::exceptions::PyIndexError::new_err(format!("no member {k}")));
-        }
-        let r = match self.workers.iter().find(|w| (w.offset..w.offset + w.len).contains(&k)) {
-            None => self.local.episode(k),
-            Some(w) => {
-                let stopped = || SimulationError::new_err("a worker thread of this vector environment has stopped");
-                w.tx.send(Cmd::Episode(k - w.offset)).map_err(|_| stopped())?;
-                w.rx.recv().map_err(|_| stopped())?.0
-            }
-        };
-        r.map_err(SimulationError::new_err)
+        self.ask(k, Cmd::Episode)
+    }
+
+    /// Member `k`'s compiled model's physical parameters, as `Env.physics_json` gives
+    /// them: read from the member's own MuJoCo model.
+    fn physics_json(&self, k: usize) -> PyResult<String> {
+        self.ask(k, Cmd::Physics)
     }
 
     /// Each member's point id.

@@ -137,6 +137,32 @@ def test_a_vector_environment_steps_members_with_their_own_contexts_as_single_en
         vec.step(np.zeros((6, 2), np.float32))
 
 
+def test_each_vector_member_carries_its_points_gravity_mass_and_friction_in_mujoco():
+    # Read back from each member's own compiled MuJoCo model (not from the family file):
+    # three half_cheetah points that differ in all three features, two members each,
+    # spread over two threads.
+    fam = famjoco.family("half_cheetah")
+    chosen, seen = [], set()
+    for p in fam.points:
+        c = p.context
+        if all(c[f] not in {fam.points[q].context[f] for q in chosen} for f in ("gravity", "torso_mass", "friction")):
+            chosen.append(p.id)
+        if len(chosen) == 3:
+            break
+    vec = famjoco.make_vec(fam, chosen, envs_per_point=2, threads=2)
+    for k in range(6):
+        point = fam.points[int(vec.member_points[k])]
+        got = vec.physics(k)
+        assert got["gravity"] == [0.0, 0.0, point.context["gravity"]], (k, got["gravity"])
+        assert got["body_mass"]["torso"] == pytest.approx(point.context["torso_mass"], rel=1e-12)
+        assert {g: f[0] for g, f in got["geom_friction"].items()} == dict.fromkeys(got["geom_friction"], point.context["friction"])
+        assert got == famjoco.FamjocoEnv(fam, point=point.id).physics(), "the member's model is its point's"
+        seen.add((got["gravity"][2], got["body_mass"]["torso"], got["geom_friction"]["floor"][0]))
+    assert len(seen) == 3, seen
+    with pytest.raises(IndexError, match="no member 6"):
+        vec.physics(6)
+
+
 def test_a_vector_member_is_its_points_environment():
     # Threads or not, a member steps exactly as a single environment of its point reset
     # to the same state: compare observations step for step on half_cheetah.

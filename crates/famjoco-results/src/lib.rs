@@ -63,6 +63,12 @@ pub enum ResultsError {
     /// A spec file that does not parse (damaged from outside: specs are written atomically).
     #[error("{path}: {msg}")]
     Spec { path: String, msg: String },
+    #[error("{path}: no such job in {dir} (was it run? `famjoco run` writes one record per finished job)")]
+    NoJob { path: String, dir: String },
+    #[error("job {key} has no saved model ({path} is missing; the job's status is `{status}`)")]
+    NoModel { key: String, path: String, status: String },
+    #[error("{path}: is not the policy job {key} saved (digest {got}, the record says {want}): was it copied from another job? restore it, or retrain the job")]
+    ForeignPolicy { path: String, key: String, got: String, want: String },
 }
 
 impl ResultsError {

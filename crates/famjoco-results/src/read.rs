@@ -21,7 +21,7 @@ use crate::layout::{parse_key, Layout};
 use crate::record::JobRecord;
 use crate::spec::JobSpec;
 use crate::ResultsError;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// A record file that cannot be used (see the module's policy).
 #[derive(Debug, thiserror::Error)]
@@ -155,4 +155,26 @@ pub fn spec(path: &Path) -> Result<Option<JobSpec>, ResultsError> {
     let spec: JobSpec = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
     spec.settings.check().map_err(bad)?;
     Ok(Some(spec))
+}
+
+/// Job `key`'s record and the path of its saved policy, checked: the record is the
+/// job's (by the one reader), and the policy file is the one the job saved (its digest
+/// is in the record). What `famjoco replay` and the Python package load.
+pub fn job_policy(layout: &Layout, key: &str) -> Result<(JobRecord, PathBuf), ResultsError> {
+    let Some(r) = read(layout, key)? else {
+        let (path, dir) = (layout.record(key).display().to_string(), layout.root().display().to_string());
+        return Err(ResultsError::NoJob { path, dir });
+    };
+    let policy = layout.job_policy(key);
+    if r.policy.is_none() || !policy.exists() {
+        return Err(ResultsError::NoModel { key: key.into(), path: policy.display().to_string(), status: r.status.to_string() });
+    }
+    if let Some(want) = &r.policy_digest {
+        let got = crate::record::file_digest(&policy).map_err(|e| ResultsError::io(&policy, e))?;
+        if &got != want {
+            let (path, want) = (policy.display().to_string(), want.clone());
+            return Err(ResultsError::ForeignPolicy { path, key: key.into(), got, want });
+        }
+    }
+    Ok((r, policy))
 }

@@ -239,6 +239,12 @@ pub struct JobSpec {
     pub numerics: crate::Numerics,
 }
 
+/// The environment seed of a job's final evaluation, from the seed of its streams
+/// ([`JobSpec::stream_seed`]): distinct from every training seed's stream.
+pub fn eval_seed(stream_seed: u64) -> u64 {
+    stream_seed ^ 0x00e7_a100_0000_0000
+}
+
 impl JobSpec {
     /// The job's key (`p0007-sac-s0`).
     pub fn key(&self) -> String {

@@ -4,6 +4,7 @@
 //! - [`point_model`]: one verified compiled model per point MDP.
 //! - [`tasks`]: observation, action, reward and task metrics per task.
 //! - [`evaluate`]: evaluation episodes and scores.
+//! - [`policy`]: a trained policy as a job saves it, acting without libtorch.
 //! - [`oracle`]: model-based controllers that prove each point solvable.
 //! - [`rng`]: the seeded generator whose state checkpoints save.
 
@@ -12,6 +13,7 @@ pub mod evaluate;
 pub mod mujoco;
 pub mod oracle;
 pub mod point_model;
+pub mod policy;
 pub mod rng;
 pub mod tasks;
 pub use famjoco_family::TaskKind;

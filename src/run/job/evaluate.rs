@@ -13,10 +13,7 @@ use crate::tasks::{Env, EpisodeStats, StepOut};
 use crate::Error;
 use std::time::Instant;
 
-/// The evaluation seed is distinct from every training seed's stream.
-pub fn eval_seed(seed: u64) -> u64 {
-    seed ^ 0x00e7_a100_0000_0000
-}
+pub use crate::results::spec::eval_seed;
 
 /// Save the policy (with its digest in the record) and the full network state.
 pub fn save_artifacts(j: &Loaded, t: &Trained, rec: &mut JobRecord) -> Result<(), Error> {
@@ -27,7 +24,7 @@ pub fn save_artifacts(j: &Loaded, t: &Trained, rec: &mut JobRecord) -> Result<()
     rec.steps_per_second = t.env_steps as f64 / rec.train_seconds.max(1e-9);
     let policy_path = j.layout.job_policy(&key);
     let state_path = j.layout.job_state(&key);
-    t.policy.save(&policy_path)?;
+    t.policy.save(&policy_path).map_err(crate::agents::AgentError::from)?;
     crate::atomic::write_with(&state_path, |tmp| {
         tch::Tensor::write_safetensors(&t.state, tmp).map_err(|e| std::io::Error::other(e.to_string()))
     })

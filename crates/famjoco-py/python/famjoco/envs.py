@@ -76,12 +76,20 @@ class FamjocoEnv(gym.Env):
             info["mujoco_warnings"] = dict(ep["episode"]["warnings"])
         return obs, reward, bool(terminated), bool(truncated), info
 
+    def physics(self) -> dict[str, Any]:
+        """The compiled model's physical parameters, read back from MuJoCo's own model
+        (not from the family file): ``gravity`` [x, y, z], ``body_mass`` {body: kg},
+        ``geom_friction`` {geom: [sliding, torsional, rolling]}, ``geom_size`` {geom:
+        [3]}, ``actuator_gear`` {actuator: gear}, ``actuator_ctrlrange`` {actuator:
+        [low, high]} — what shows that the point's context reached the simulator."""
+        return json.loads(self._env.physics_json())
+
     def __repr__(self) -> str:
         return f"FamjocoEnv({self.family.name!r}, point={self.point.id}, context={self.point.context})"
 
 
 def evaluate(
-    policy: Callable[[np.ndarray], Any] | str,
+    policy: Callable[[np.ndarray], Any] | str | _famjoco.SavedPolicy,
     family: str | Family,
     point: int | str = "nominal",
     episodes: int = 10,
@@ -90,7 +98,9 @@ def evaluate(
     """Evaluate ``policy`` on one point with the CLI's protocol (``famjoco rollout``).
 
     ``policy`` is a callable ``obs -> action`` (PyTorch, JAX, NumPy: anything returning
-    numbers) or one of the CLI's fixed policies, ``"zero"``, ``"random"``, ``"oracle"``.
+    numbers), one of the CLI's fixed policies, ``"zero"``, ``"random"``, ``"oracle"``, or
+    a :class:`famjoco.SavedPolicy` (a famjoco job's, acting in Rust as in its job: see
+    :func:`famjoco.evaluate_job`).
     Returns per-episode statistics and their summary: mean return, the family's raw and
     normalized score, the failure flag, metrics, reward terms and MuJoCo's engine resets
     (a score with resets is not valid), with the MuJoCo build that ran.

@@ -27,7 +27,17 @@ class Family:
     """
 
     def __init__(self, name: str | None = None, file: str | os.PathLike[str] | None = None):
-        self._rust = _famjoco.Family(name, None if file is None else os.fspath(file))
+        self._adopt(_famjoco.Family(name, None if file is None else os.fspath(file)))
+
+    @classmethod
+    def _of(cls, rust: Any) -> "Family":
+        """The wrapper of an already loaded ``_famjoco.Family`` (a results directory's)."""
+        fam = cls.__new__(cls)
+        fam._adopt(rust)
+        return fam
+
+    def _adopt(self, rust: Any) -> None:
+        self._rust = rust
         self._data: dict[str, Any] = json.loads(self._rust.json())
         names = [f["name"] for f in self._data["features"]]
         self.points: list[Point] = [

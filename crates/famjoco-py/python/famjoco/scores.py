@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-import tomllib
 import warnings
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
@@ -53,10 +52,10 @@ def select(
 ) -> Selection:
     """Choose points before training, as ``famjoco select`` (m1, m2, m3, m2u)."""
     fam = family if isinstance(family, Family) else Family(family)
-    text, warning = _famjoco.select(fam._rust, budget, method, seed, seeds_per_point, restarts)
+    text, points, warning = _famjoco.select(fam._rust, budget, method, seed, seeds_per_point, restarts)
     if warning:
         warnings.warn(warning, stacklevel=2)
-    sel = Selection(text, tomllib.loads(text)["points"])
+    sel = Selection(text, json.loads(points))
     if out is not None:
         sel.write(out)
     return sel

@@ -74,6 +74,11 @@ class FamjocoVecEnv(gym.vector.VectorEnv):
             infos["_episode"] = term | trunc
         return obs, rew, term, trunc, infos
 
+    def physics(self, k: int) -> dict[str, Any]:
+        """Member ``k``'s compiled model's physical parameters, read from its own MuJoCo
+        model (see :meth:`famjoco.FamjocoEnv.physics`)."""
+        return json.loads(self._vec.physics_json(int(k)))
+
     def __repr__(self) -> str:
         return f"FamjocoVecEnv({self.family.name!r}, points={self.member_points.tolist()}, threads={self._vec.threads})"
 
