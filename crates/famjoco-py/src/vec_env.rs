@@ -167,8 +167,6 @@ pub struct VecEnv {
 }
 
 impl VecEnv {
-    /// `cmd` on every share (the calling thread runs its own while the workers run
-    /// theirs), the outputs gathered; the first error, if any.
     /// Ask member `k`'s share (this thread's, or its worker's) for `cmd` of it.
     fn ask(&self, k: usize, cmd: impl Fn(usize) -> Cmd) -> PyResult<String> {
         if k >= self.points.len() {
@@ -185,6 +183,8 @@ impl VecEnv {
         r.map_err(SimulationError::new_err)
     }
 
+    /// `cmd` on every share (the calling thread runs its own while the workers run
+    /// theirs), the outputs gathered; the first error, if any.
     fn on_all(&mut self, cmd: impl Fn() -> Cmd) -> Result<(), String> {
         for w in &self.workers {
             w.tx.send(cmd()).map_err(|_| "a worker thread of this vector environment has stopped".to_string())?;
