@@ -21,6 +21,7 @@ pub mod calibrate;
 pub mod cli;
 pub mod error;
 pub mod export;
+pub mod external;
 pub mod methods;
 pub mod nightly;
 pub mod numerics;

@@ -1,12 +1,68 @@
 //! The methods a command can name: the built-in algorithms of the registry
-//! (`famjoco_agents::ALGORITHMS`), in its order. Every list of methods the command line
-//! prints — its help, errors, `famjoco show` — comes from here.
+//! (`famjoco_agents::ALGORITHMS`), in its order, and a run's external methods from its
+//! methods file ([`Methods`]). Every list of methods the command line prints — its
+//! help, errors, `famjoco show` — comes from here.
 
 use crate::agents::{registry, AgentError, ALGORITHMS};
+use crate::results::external::ExternalMethod;
 use crate::results::Method;
 use crate::Error;
+use std::collections::BTreeMap;
+use std::path::Path;
 
-/// The method `name` names (case and surrounding spaces ignored), if it is registered.
+/// The methods one run can name: every built-in, and the external methods of its
+/// methods file (`--method-file`), which cannot shadow a built-in.
+#[derive(Debug, Clone, Default)]
+pub struct Methods {
+    external: BTreeMap<Method, ExternalMethod>,
+    file: Option<String>,
+}
+
+impl Methods {
+    /// The built-ins, and the external methods `file` declares.
+    pub fn load(file: Option<&Path>) -> Result<Methods, Error> {
+        match file {
+            None => Ok(Methods::default()),
+            Some(p) => Ok(Methods { external: crate::external::methods_file::read(p)?, file: Some(p.display().to_string()) }),
+        }
+    }
+
+    /// The method `name` names (case and surrounding spaces ignored).
+    pub fn resolve(&self, name: &str) -> Result<Method, Error> {
+        let n = name.trim().to_ascii_lowercase();
+        if let Some((m, _)) = self.external.get_key_value(n.as_str()) {
+            return Ok(m.clone());
+        }
+        resolve(name).map_err(|e| match (e, &self.file) {
+            (Error::Agent(AgentError::UnknownMethod { name, .. }), Some(_)) => {
+                Error::Agent(AgentError::UnknownMethod { name, known: self.known() })
+            }
+            (e, _) => e,
+        })
+    }
+
+    pub fn resolve_all(&self, names: &[String]) -> Result<Vec<Method>, Error> {
+        names.iter().map(|n| self.resolve(n)).collect()
+    }
+
+    /// The declaration of `m` when it is an external method.
+    pub fn external(&self, m: &Method) -> Option<&ExternalMethod> {
+        self.external.get(m)
+    }
+
+    /// Every name: the built-ins, then the methods file's (`…, ars, mysac (from FILE)`).
+    pub fn known(&self) -> String {
+        let mut k = known();
+        if let Some(f) = &self.file {
+            let ext: Vec<&str> = self.external.keys().map(|m| m.as_str()).collect();
+            k.push_str(&format!(", {} (from {f})", ext.join(", ")));
+        }
+        k
+    }
+}
+
+/// The built-in method `name` names (case and surrounding spaces ignored), if it is
+/// registered.
 pub fn resolve(name: &str) -> Result<Method, Error> {
     let n = name.trim().to_ascii_lowercase();
     registry::entry(&n)?;

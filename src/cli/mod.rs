@@ -315,6 +315,10 @@ pub struct RunCmd {
     preset: String,
     #[arg(long, value_name = "FILE", help = hyper_help())]
     hyper: Option<PathBuf>,
+    /// A methods file declaring external methods (a training command per [name] table;
+    /// docs/src/external.md), named in --methods beside the built-ins.
+    #[arg(long, value_name = "FILE")]
+    method_file: Option<PathBuf>,
     /// Override one hyper-parameter: METHOD.KEY=VALUE (TOML value), repeatable.
     #[arg(long = "set", value_name = "METHOD.KEY=VALUE")]
     sets: Vec<Override>,

@@ -103,6 +103,8 @@ impl std::fmt::Display for Override {
 pub struct RunArgs {
     pub family: Family,
     pub methods: Vec<Method>,
+    /// The methods it can name: the built-ins, and a methods file's external ones.
+    pub registry: crate::methods::Methods,
     pub points: Points,
     pub seeds: u64,
     pub steps: u64,
@@ -131,6 +133,7 @@ impl RunArgs {
         RunArgs {
             family,
             methods: vec![Method::new(DEFAULT_METHOD).expect("a method name")],
+            registry: crate::methods::Methods::default(),
             points: Points::All,
             seeds: 1,
             steps: DEFAULT_STEPS,

@@ -4,7 +4,6 @@
 
 use super::args::{PointRef, Points, RunArgs};
 use super::hyper;
-use crate::agents::Hyper;
 use crate::aggregate::select::SelectionFile;
 use crate::family::{Family, TaskKind};
 use crate::point_model::{compile_base, compile_point};
@@ -37,8 +36,6 @@ pub struct Plan {
     pub points: Vec<usize>,
     pub methods: Vec<Method>,
     pub seeds: u64,
-    /// Each method's hyper-parameters, typed and checked.
-    pub hyper: BTreeMap<Method, Hyper>,
     pub settings: BTreeMap<Method, Settings>,
     pub device: Device,
     pub threads: usize,
@@ -67,15 +64,15 @@ impl Plan {
             return Err(Error::Usage(format!("--methods: name at least one of {}", crate::methods::known())));
         }
         crate::agents::device::tch(a.device)?;
-        let hyper = hyper::resolve(&methods, (&a.preset, f.task), a.hyper_file.as_deref(), &a.overrides)?;
+        let hyper = hyper::resolve(&methods, &a.registry, (&a.preset, f.task), a.hyper_file.as_deref(), &a.overrides)?;
         let (points, selection) = resolve_points(f, &a.points)?;
-        check_points(f, &points, &methods)?;
+        check_points(f, &points, &methods, &a.registry)?;
         check_counts(a, points.len() as u64 * methods.len() as u64)?;
         let settings = hyper
-            .iter()
-            .map(|(m, h)| {
-                let s = Settings { steps: a.steps, eval_episodes: a.eval_episodes, hyper: h.to_json(), seed_scheme: a.seed_scheme };
-                (m.clone(), s)
+            .into_iter()
+            .map(|(m, hyper)| {
+                let external = a.registry.external(&m).cloned();
+                (m, Settings { steps: a.steps, eval_episodes: a.eval_episodes, hyper, seed_scheme: a.seed_scheme, external })
             })
             .collect();
         Ok(Plan {
@@ -83,7 +80,6 @@ impl Plan {
             points,
             methods,
             seeds: a.seeds,
-            hyper,
             settings,
             device: a.device,
             threads: a.threads,
@@ -131,14 +127,17 @@ impl Plan {
 
 /// Compile and verify every point (a context MuJoCo rejects stops the run here), and
 /// check each method against the task's action space (the same on every point).
-fn check_points(f: &Family, points: &[usize], methods: &[Method]) -> Result<(), Error> {
+fn check_points(f: &Family, points: &[usize], methods: &[Method], registry: &crate::methods::Methods) -> Result<(), Error> {
     let base = compile_base(f)?;
     for (k, &p) in points.iter().enumerate() {
         let pm = compile_point(f, &base, &f.points[p])?;
         if k == 0 {
             let space = pm.env(f, 0)?.action_space();
             for m in methods {
-                crate::agents::check_action_space(m.as_str(), f.task, space)?;
+                match registry.external(m) {
+                    Some(e) => crate::external::check_action_space(m, e, f.task, space)?,
+                    None => crate::agents::check_action_space(m.as_str(), f.task, space)?,
+                }
             }
         }
     }

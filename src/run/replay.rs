@@ -75,6 +75,15 @@ pub fn replay(results: &Path, point: &str, method: &str, seed: u64, episodes: Op
 
 /// Job `key`'s record and saved policy, checked (see [`read::job_policy`]).
 fn load_job(l: &Layout, key: &str) -> Result<(JobRecord, Policy), Error> {
+    if let Ok(Some(r)) = read::read(l, key) {
+        if let Some(ext) = &r.settings.external {
+            return Err(Error::Usage(format!(
+                "{key} is an external method's job (its {} policy is not one famjoco saved): its evaluation's last episode is in {}",
+                ext.policy.name(),
+                l.relative(&l.job_recording(key))
+            )));
+        }
+    }
     let (r, path) = read::job_policy(l, key)?;
     Ok((r, Policy::load(&path).map_err(AgentError::from)?))
 }

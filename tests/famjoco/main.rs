@@ -9,6 +9,7 @@ mod checkpoint;
 mod cli;
 mod docs;
 mod every_point;
+mod external;
 mod hardening;
 mod learning;
 mod nightly;

@@ -320,3 +320,39 @@ fn a_cancelled_task_saves_a_checkpoint_stays_stopped_and_a_resubmission_resumes_
     assert_eq!(result_of(&a[0].1), result_of(&b[0].1));
     assert_eq!(b[0].1["resumed_at"].as_array().map(|v| v.len()), Some(1), "{}", b[0].1);
 }
+
+#[test]
+fn an_external_method_runs_as_an_array_with_the_records_of_a_local_run() {
+    if !cluster("slurm external method") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (local, remote) = (dir.path().join("local"), dir.path().join("slurm"));
+    let methods = fixture("external/methods.toml").display().to_string();
+    let cartpole = fixture("cartpole_classic.toml").display().to_string();
+    let args = ["run", "--family-file", &cartpole, "--methods", "heuristic,dqn", "--method-file", &methods, "--steps", "500"];
+    let rest = ["--set", "dqn.learning_starts=100", "--eval-episodes", "2", "--rerun", "off", "--out"];
+    famjoco().args(args).args(rest).arg(&local).assert().success();
+    famjoco()
+        .args(args)
+        .args(["--executor", "slurm", "--slurm-time", "00:10:00"])
+        .args(rest)
+        .arg(&remote)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("2 job(s) queued on Slurm (2 submitted now"));
+    famjoco()
+        .args(["status", remote.to_str().unwrap(), "--wait", "--poll", "1"])
+        .timeout(std::time::Duration::from_secs(300))
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("2 jobs: 2 done"));
+    let (a, b) = (records(&local), records(&remote));
+    assert_eq!(a.iter().map(|r| r.0.as_str()).collect::<Vec<_>>(), ["p0000-dqn-s0.json", "p0000-heuristic-s0.json"]);
+    for ((ka, ra), (_, rb)) in a.iter().zip(&b) {
+        for field in ["eval_returns", "score", "status", "policy_digest"] {
+            assert_eq!(ra[field], rb[field], "{ka}: {field}");
+        }
+    }
+    assert_eq!(b[1].1["command"]["exit_status"], 0);
+}

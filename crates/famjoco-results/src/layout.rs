@@ -6,7 +6,8 @@
 //! - `records/p0007-sac-s0.json`: one record per finished job, written atomically by
 //!   the job as its last act (a record exists exactly when the job finished);
 //! - `jobs/p0007-sac-s0/`: the job's spec, saved policy, full network state, recording,
-//!   log, its lock while it runs and its checkpoint while it is unfinished;
+//!   log, its lock while it runs and its checkpoint while it is unfinished (an external
+//!   method's job: its command's spec, output directory and logs instead of the state);
 //! - `selection.toml` when the run used `--selection`;
 //! - `run.rrd`, the run's recording; `slurm/`, the arrays a Slurm run submitted;
 //! - `.lock` (held by a live run) and `.jobs.lock` (held shared by every live job).
@@ -123,6 +124,32 @@ impl Layout {
     }
     pub fn job_log(&self, key: &str) -> PathBuf {
         self.job_dir(key).join("job.log")
+    }
+    /// An external method's job: the spec its command reads (`command-spec.json`), the
+    /// point's compiled and verified model it names (`point.xml`), the directory the
+    /// command writes into (`out/`, its policy and its own checkpoints), its stdout and
+    /// stderr logs, and the history of its calls kept between them.
+    pub fn job_command_spec(&self, key: &str) -> PathBuf {
+        self.job_dir(key).join("command-spec.json")
+    }
+    pub fn job_point_model(&self, key: &str) -> PathBuf {
+        self.job_dir(key).join("point.xml")
+    }
+    pub fn job_command_out(&self, key: &str) -> PathBuf {
+        self.job_dir(key).join("out")
+    }
+    pub fn job_command_stdout(&self, key: &str) -> PathBuf {
+        self.job_dir(key).join("command.stdout.log")
+    }
+    pub fn job_command_stderr(&self, key: &str) -> PathBuf {
+        self.job_dir(key).join("command.stderr.log")
+    }
+    pub fn job_command_history(&self, key: &str) -> PathBuf {
+        self.job_dir(key).join("command-history.json")
+    }
+    /// The TorchScript policy an external command leaves.
+    pub fn job_torchscript_policy(&self, key: &str) -> PathBuf {
+        self.job_command_out(key).join("policy.pt")
     }
     /// `path` relative to the root (as records store artifacts).
     pub fn relative(&self, path: &Path) -> String {

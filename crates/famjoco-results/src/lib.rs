@@ -9,6 +9,7 @@
 //! this crate alone. Every writer here writes atomically (`famjoco-atomic`).
 
 pub mod dir;
+pub mod external;
 pub mod layout;
 pub mod limits;
 pub mod lock;

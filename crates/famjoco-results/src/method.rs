@@ -45,6 +45,13 @@ impl From<Method> for String {
     }
 }
 
+// Ordered and hashed as its string: maps keyed by method are looked up by name.
+impl std::borrow::Borrow<str> for Method {
+    fn borrow(&self) -> &str {
+        &self.0
+    }
+}
+
 impl fmt::Display for Method {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(&self.0)

@@ -112,6 +112,9 @@ pub struct JobRecord {
     pub famjoco_version: String,
     /// Unix time the job finished.
     pub finished_at: u64,
+    /// An external method's training command: how it was called and how it ended.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub command: Option<crate::external::CommandRun>,
     /// Where and with what the job ran (records written before famjoco kept it have none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub provenance: Option<crate::Provenance>,
@@ -159,6 +162,7 @@ impl JobRecord {
             famjoco_version: env!("CARGO_PKG_VERSION").into(),
             finished_at: 0,
             provenance: None,
+            command: None,
         }
     }
 

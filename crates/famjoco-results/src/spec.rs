@@ -19,6 +19,9 @@ pub struct Settings {
     /// records read back and resume).
     #[serde(default, skip_serializing_if = "SeedScheme::is_shared")]
     pub seed_scheme: SeedScheme,
+    /// An external method's declaration (absent: a built-in method).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub external: Option<crate::external::ExternalMethod>,
 }
 
 impl Settings {
@@ -299,7 +302,7 @@ mod tests {
             }
         }
         // Shared is the default and is left out of saved settings (older records resume).
-        let s = Settings { steps: 1, eval_episodes: 1, hyper: serde_json::json!({}), seed_scheme: SeedScheme::default() };
+        let s = Settings { steps: 1, eval_episodes: 1, hyper: serde_json::json!({}), seed_scheme: SeedScheme::default(), external: None };
         assert!(serde_json::to_value(&s).unwrap().get("seed_scheme").is_none());
         let back: Settings = serde_json::from_str(r#"{"steps":1,"eval_episodes":1,"hyper":{},"seed_scheme":"per-point"}"#).unwrap();
         assert_eq!(back.seed_scheme, SeedScheme::PerPoint);

@@ -11,8 +11,10 @@ use std::path::{Path, PathBuf};
 pub fn run(out: &mut Out, r: RunCmd) -> Result<(), Error> {
     let family = r.family.load()?;
     let out_dir = r.out.unwrap_or_else(|| PathBuf::from("results").join(&family.name));
+    let registry = crate::methods::Methods::load(r.method_file.as_deref())?;
     let args = crate::run::RunArgs {
-        methods: crate::methods::resolve_all(&r.methods)?,
+        methods: registry.resolve_all(&r.methods)?,
+        registry,
         points: match r.selection {
             Some(p) => crate::run::Points::Selection(p),
             None => r.points,

@@ -43,7 +43,16 @@ pub fn evaluate(j: &Loaded, t: &Trained, recording: &mut Recording, rec: &mut Jo
     let steps = j.spec.settings.steps;
     let eps = evaluate_recorded(&mut eval_env, j.spec.settings.eval_episodes, &t.policy, recording, &j.model.model, steps);
     rec.eval_seconds = t1.elapsed().as_secs_f64();
-    let ev = summarize(&j.family, &eps);
+    score_into(j, &eps, recording, rec);
+    Ok(())
+}
+
+/// The evaluation's episodes into the record: returns, metrics, the score (or, for an
+/// engine reset or a non-finite score, the status that has none), and the recording's
+/// outcome.
+pub fn score_into(j: &Loaded, eps: &[EpisodeStats], recording: &mut Recording, rec: &mut JobRecord) {
+    let steps = j.spec.settings.steps;
+    let ev = summarize(&j.family, eps);
     rec.warnings_eval = ev.warnings;
     rec.eval_returns = eps.iter().map(|e| e.ret).collect();
     rec.metrics = ev.metrics.iter().cloned().collect();
@@ -60,7 +69,7 @@ pub fn evaluate(j: &Loaded, t: &Trained, recording: &mut Recording, rec: &mut Jo
         ev.score_raw,
         ev.mean_return
     ));
-    let resets = crate::evaluate::engine_resets(&eps);
+    let resets = crate::evaluate::engine_resets(eps);
     if resets > 0 {
         rec.status = JobStatus::Unstable;
         rec.reason = Some(format!(
@@ -75,7 +84,6 @@ pub fn evaluate(j: &Loaded, t: &Trained, recording: &mut Recording, rec: &mut Jo
         rec.status = JobStatus::Diverged;
         rec.reason = Some(format!("the evaluation gave score {} and return {}", ev.score_raw, ev.mean_return));
     }
-    Ok(())
 }
 
 /// Run `k` deterministic evaluation episodes; the last one is recorded frame by frame
@@ -92,6 +100,50 @@ pub fn evaluate_recorded(
     let mut eps = run_episodes(env, k.saturating_sub(1), |o, a| policy.act(o, a));
     eps.push(record_episode(env, rec, model, Some(trained), |o, a| policy.act(o, a)));
     eps
+}
+
+/// [`evaluate_recorded`] with any [`Actor`] (it hears of every episode's start: a
+/// policy process keeping state across steps).
+pub fn evaluate_recorded_actor(
+    env: &mut Env,
+    k: usize,
+    actor: &mut dyn Actor,
+    rec: &mut Recording,
+    model: &crate::mujoco::Model,
+    trained: u64,
+) -> Vec<EpisodeStats> {
+    let mut eps: Vec<EpisodeStats> = (1..k).map(|_| episode(env, actor).expect("an evaluation actor never stops early")).collect();
+    rec.model(model);
+    let mut recorded = RecordedActor { inner: actor, rec, trained: Some(trained), t: 0 };
+    eps.push(episode(env, &mut recorded).expect("a recorded episode never stops early"));
+    eps
+}
+
+/// Another actor, every frame recorded.
+struct RecordedActor<'a> {
+    inner: &'a mut dyn Actor,
+    rec: &'a Recording,
+    trained: Option<u64>,
+    t: u64,
+}
+
+impl Actor for RecordedActor<'_> {
+    fn start(&mut self, env: &Env) {
+        self.inner.start(env);
+        self.rec.frame(0, env.data());
+        if let Some(t) = self.trained {
+            self.rec.pose("env_step", t, env.data());
+        }
+    }
+    fn act(&mut self, obs: &[f32], action: &mut [f32]) -> bool {
+        self.inner.act(obs, action)
+    }
+    fn stepped(&mut self, env: &Env, obs: &[f32], out: &StepOut) {
+        self.inner.stepped(env, obs, out);
+        self.t += 1;
+        self.rec.frame(self.t, env.data());
+        self.rec.scalar("eval_frame", self.t, "eval/reward", out.reward);
+    }
 }
 
 /// An episode's actor that records every frame.

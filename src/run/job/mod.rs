@@ -12,7 +12,7 @@ mod evaluate;
 mod observer;
 mod supervise;
 
-pub use evaluate::{eval_seed, evaluate_recorded, record_episode};
+pub use evaluate::{eval_seed, evaluate_recorded, evaluate_recorded_actor, record_episode, score_into};
 
 use super::protocol::{under_a_run, Line};
 use crate::agents::{AgentError, Hyper, TrainSpec};
@@ -31,7 +31,8 @@ use std::time::Instant;
 /// The job's spec, and what it names: the family, the point and its compiled model.
 pub struct Loaded {
     pub spec: JobSpec,
-    pub hyper: Hyper,
+    /// A built-in method's hyper-parameters (none for an external method).
+    pub hyper: Option<Hyper>,
     pub family: Family,
     pub point: Point,
     pub model: PointModel,
@@ -40,7 +41,10 @@ pub struct Loaded {
 
 fn load(spec_path: &Path) -> Result<Loaded, Error> {
     let spec = crate::results::read::spec(spec_path)?.ok_or_else(|| Error::Usage(format!("{}: no such job spec", spec_path.display())))?;
-    let hyper = Hyper::from_json(spec.method.as_str(), &spec.settings.hyper, &spec_path.display().to_string())?;
+    let hyper = match spec.settings.external {
+        Some(_) => None,
+        None => Some(Hyper::from_json(spec.method.as_str(), &spec.settings.hyper, &spec_path.display().to_string())?),
+    };
     let family = Family::from_file(&spec.family_file)?;
     let point = family
         .points
@@ -68,12 +72,17 @@ pub fn run_job(spec_path: &Path) -> Result<(), Error> {
     // Before anything is written: a second process of a live job is refused, and records
     // nothing (the job is not failed; its first process goes on).
     let _job_lock = hold_job_lock(&j.layout, &j.spec.key())?;
+    let train = |j: &Loaded| match (&j.hyper, &j.spec.settings.external) {
+        (Some(h), _) => train_and_record(j, h, stop),
+        (None, Some(ext)) => crate::external::job::run(j, ext),
+        (None, None) => unreachable!("a job is a built-in's or an external method's"),
+    };
     if under_a_run() {
-        return train_and_record(&j, stop);
+        return train(&j);
     }
     // Started by a batch system: no run reads this process's exit status, so a failure
     // is recorded here, as a local run records it for its workers.
-    let result = train_and_record(&j, stop);
+    let result = train(&j);
     // A job stopped at a checkpoint is unfinished, not failed.
     if let Some(e) = result.as_ref().err().filter(|e| !matches!(e, Error::Checkpointed { .. })) {
         let mut r = JobRecord::failed(&j.family, &j.spec, format!("{e}"));
@@ -84,7 +93,7 @@ pub fn run_job(spec_path: &Path) -> Result<(), Error> {
 }
 
 /// Train (resuming from the job's checkpoint), save, evaluate, and write the record.
-fn train_and_record(j: &Loaded, stop: Arc<AtomicBool>) -> Result<(), Error> {
+fn train_and_record(j: &Loaded, hyper: &Hyper, stop: Arc<AtomicBool>) -> Result<(), Error> {
     let _jobs_lock = hold_jobs_lock(&j.layout)?;
     let spec = &j.spec;
     tch::set_num_threads(spec.threads as i32);
@@ -121,7 +130,7 @@ fn train_and_record(j: &Loaded, stop: Arc<AtomicBool>) -> Result<(), Error> {
         Line::Progress(start).send_stdout();
     }
     let train_spec = TrainSpec { steps: spec.settings.steps, seed: spec.stream_seed(), device };
-    let trained = j.hyper.train(&mut env, train_spec, resume, &mut observer);
+    let trained = hyper.train(&mut env, train_spec, resume, &mut observer);
     let JobObserver { ckpt, curve, .. } = observer;
     if let Err(AgentError::Checkpointed { step }) = trained {
         recording.abandon();

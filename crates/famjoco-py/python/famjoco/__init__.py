@@ -20,7 +20,7 @@ from __future__ import annotations
 from ._famjoco import FamilyError, PolicyError, SavedPolicy, SimulationError
 from . import _famjoco
 from .family import Family, family
-from .envs import FamjocoEnv, evaluate, register_envs
+from .envs import FamjocoEnv, evaluate, make_from_spec, register_envs
 from .vector import FamjocoVecEnv, make_vec
 from .scores import Selection, aggregate, report, select
 from .jobs import Job, evaluate_job, load_job
@@ -40,6 +40,7 @@ __all__ = [
     "evaluate_job",
     "family",
     "load_job",
+    "make_from_spec",
     "make_vec",
     "mujoco_version",
     "report",

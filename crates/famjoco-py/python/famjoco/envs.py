@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import gymnasium as gym
 import numpy as np
 
 from . import _famjoco
 from .family import Family
+
+#: The version of the external-method job spec this package reads.
+SPEC_VERSION = 1
 
 
 class FamjocoEnv(gym.Env):
@@ -86,6 +89,31 @@ class FamjocoEnv(gym.Env):
 
     def __repr__(self) -> str:
         return f"FamjocoEnv({self.family.name!r}, point={self.point.id}, context={self.point.context})"
+
+
+def make_from_spec(spec: str | os.PathLike[str] | Mapping[str, Any]) -> FamjocoEnv:
+    """The environment of an external method's job (``famjoco run --method-file``):
+    ``spec`` is the job spec famjoco gave the command (its path, ``{spec}`` or
+    ``$FAMJOCO_SPEC``, or the parsed JSON). The point's model is compiled from the
+    results directory's copy of the family and checked against the model famjoco
+    verified for the job (``spec["mjcf"]``), so training and famjoco's evaluation see
+    the same MDP. Seed resets from ``spec["stream_seed"]`` to follow the job's seed.
+    """
+    if not isinstance(spec, Mapping):
+        with open(spec, encoding="utf-8") as f:
+            spec = json.load(f)
+    version = spec.get("famjoco_spec")
+    if version != SPEC_VERSION:
+        raise ValueError(f"job spec version {version!r}: this famjoco package reads version {SPEC_VERSION}")
+    env = FamjocoEnv(point=int(spec["point"]), family_file=spec["family_file"])
+    with open(spec["mjcf"], encoding="utf-8") as f:
+        verified = f.read()
+    if env.family.mjcf(int(spec["point"])) != verified:
+        raise ValueError(
+            f"{spec['mjcf']}: the job's verified model differs from the one this famjoco package compiles for point "
+            f"{spec['point']} (famjoco {spec.get('famjoco_version')} wrote the spec): use the package of the same version"
+        )
+    return env
 
 
 def evaluate(
