@@ -50,6 +50,20 @@ impl Methods {
         self.external.get(m)
     }
 
+    /// The declarations of the external methods among `methods`, one JSON line each
+    /// (empty when there are none): what a nightly suite's settings hash adds.
+    pub fn describe_external(&self, methods: &[Method]) -> String {
+        let mut s = String::new();
+        for m in methods {
+            if let Some(e) = self.external(m) {
+                let mut e = e.clone();
+                e.source.clear(); // where the file is does not change the jobs
+                s.push_str(&format!("\nexternal {m} {}", serde_json::to_string(&e).expect("declarations serialize")));
+            }
+        }
+        s
+    }
+
     /// Every name: the built-ins, then the methods file's (`…, ars, mysac (from FILE)`).
     pub fn known(&self) -> String {
         let mut k = known();

@@ -61,6 +61,9 @@ struct EntryFile {
     /// A `famjoco select` file, relative to the suite.
     selection: PathBuf,
     methods: Vec<String>,
+    /// A methods file declaring external methods (`famjoco run --method-file`),
+    /// relative to the suite.
+    method_file: Option<PathBuf>,
     seeds: u64,
     steps: u64,
     eval_episodes: usize,
@@ -80,6 +83,8 @@ pub struct Entry {
     pub family: Family,
     pub selection: PathBuf,
     pub methods: Vec<Method>,
+    /// The methods it can name: the built-ins and its methods file's.
+    pub registry: crate::methods::Methods,
     pub seeds: u64,
     pub steps: u64,
     pub eval_episodes: usize,
@@ -121,13 +126,7 @@ pub fn load_suite(path: &Path) -> Result<Suite, Error> {
             (Some(_), Some(_)) | (None, None) => return Err(at("give one of `family` (a shipped name) or `family_file`".into())),
             (name, file) => Family::load(name.as_deref(), file.as_deref()).map_err(|x| at(x.to_string()))?,
         };
-        let mut methods: Vec<Method> = Vec::new();
-        for m in &e.methods {
-            methods.push(crate::methods::resolve(m).map_err(|x| at(x.to_string()))?);
-        }
-        if methods.is_empty() {
-            return Err(at("`methods` is empty".into()));
-        }
+        let (methods, registry) = entry_methods(&e, dir).map_err(at)?;
         let selection = dir.join(&e.selection);
         SelectionFile::load(&selection, &family).map_err(|x| at(x.to_string()))?;
         if e.seeds < 1 || e.steps < 1 || e.eval_episodes < 1 {
@@ -154,8 +153,9 @@ pub fn load_suite(path: &Path) -> Result<Suite, Error> {
                 e.steps,
                 e.eval_episodes,
                 e.set,
-                // Only a named preset enters the hash: earlier suites keep theirs.
-                e.preset.as_deref().map(|p| format!("\npreset {p}")).unwrap_or_default()
+                // Only a named preset or a methods file enters the hash: earlier
+                // suites keep theirs.
+                e.preset.as_deref().map(|p| format!("\npreset {p}")).unwrap_or_default() + &registry.describe_external(&methods)
             )
             .as_bytes(),
         );
@@ -164,6 +164,7 @@ pub fn load_suite(path: &Path) -> Result<Suite, Error> {
             family,
             selection,
             methods,
+            registry,
             seeds: e.seeds,
             steps: e.steps,
             eval_episodes: e.eval_episodes,
@@ -181,10 +182,22 @@ pub fn load_suite(path: &Path) -> Result<Suite, Error> {
     Ok(Suite { name: s.name, description: s.description, entries })
 }
 
+/// An entry's methods, resolved against the built-ins and its methods file.
+fn entry_methods(e: &EntryFile, dir: &Path) -> Result<(Vec<Method>, crate::methods::Methods), String> {
+    let file = e.method_file.as_ref().map(|p| dir.join(p));
+    let registry = crate::methods::Methods::load(file.as_deref()).map_err(|x| x.to_string())?;
+    let methods = registry.resolve_all(&e.methods).map_err(|x| x.to_string())?;
+    if methods.is_empty() {
+        return Err("`methods` is empty".into());
+    }
+    Ok((methods, registry))
+}
+
 impl Entry {
     fn run_args(&self, out: &Path, rerun: Mode, numerics: crate::results::Numerics) -> RunArgs {
         RunArgs {
             methods: self.methods.clone(),
+            registry: self.registry.clone(),
             points: Points::Selection(self.selection.clone()),
             seeds: self.seeds,
             steps: self.steps,

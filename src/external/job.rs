@@ -65,6 +65,10 @@ pub fn run(j: &Loaded, ext: &ExternalMethod) -> Result<(), Error> {
     let t0 = Instant::now();
     let mut recording = Recording::open(j.spec.rerun, &j.layout.job_recording(&key), &format!("{} {key}", j.family.name))?;
     recording.context(&j.family, &j.point, Some(j.spec.method.as_str()), Some(j.spec.seed));
+    recording.no_updates_note(&format!(
+        "An external method: its training is its command's. Its losses and statistics are wherever it logged them: `{}` and `{}`.",
+        run.stdout, run.stderr
+    ));
     recording.job_layout(j.spec.settings.steps, false);
     for &(step, ret) in &history.curve {
         recording.scalar("env_step", step, "train/episode_return", ret);
@@ -91,16 +95,7 @@ pub fn run(j: &Loaded, ext: &ExternalMethod) -> Result<(), Error> {
 
 /// The placeholders' values (absolute paths: the command runs in its own directory).
 fn fill(j: &Loaded) -> Fill {
-    let key = j.spec.key();
-    let abs = |p: std::path::PathBuf| std::path::absolute(&p).unwrap_or(p);
-    Fill {
-        spec: abs(j.layout.job_command_spec(&key)),
-        out: abs(j.layout.job_command_out(&key)),
-        job: abs(j.layout.job_dir(&key)),
-        seed: j.spec.seed,
-        steps: j.spec.settings.steps,
-        point: j.spec.point,
-    }
+    Fill::of(&j.layout, &j.spec.key(), j.spec.seed, j.spec.settings.steps, j.spec.point)
 }
 
 /// The job's directory made ready: the point's verified model written, and the
@@ -219,24 +214,8 @@ fn evaluate(j: &Loaded, ext: &ExternalMethod, fill: &Fill, recording: &mut Recor
     let key = j.spec.key();
     let t1 = Instant::now();
     let mut env = j.model.env(&j.family, eval_seed(j.spec.stream_seed()))?;
-    let (policy_path, actor) = match ext.policy {
-        PolicyForm::Torchscript => {
-            let p = j.layout.job_torchscript_policy(&key);
-            if !p.is_file() {
-                let why = format!("the command exited 0 but left no policy: {} does not exist", j.layout.relative(&p));
-                (rec.status, rec.reason) = (JobStatus::Failed, Some(why));
-                return Ok(());
-            }
-            (p.clone(), ExternalActor::torchscript(&p, &env))
-        }
-        PolicyForm::Command => {
-            let argv: Vec<String> = ext.policy_command.iter().map(|a| fill.apply(a)).collect();
-            let log = j.layout.job_command_stderr(&key);
-            (fill.out.clone(), ExternalActor::command(&argv, ext, &spawn::env_vars(fill), &env, &log))
-        }
-    };
-    let mut actor = match actor {
-        Ok(a) => a,
+    let (policy_path, mut actor) = match open_policy(&j.layout, &key, ext, fill, &env) {
+        Ok(pa) => pa,
         Err(why) => {
             (rec.status, rec.reason) = (JobStatus::Failed, Some(why));
             return Ok(());
@@ -254,4 +233,30 @@ fn evaluate(j: &Loaded, ext: &ExternalMethod, fill: &Fill, recording: &mut Recor
         None => score_into(j, &eps, recording, rec),
     }
     Ok(())
+}
+
+/// What job `key`'s command left, ready to act in `env`: its path (the TorchScript file,
+/// or the output directory a policy command reads) and the actor; or why not.
+pub fn open_policy(
+    layout: &crate::results::Layout,
+    key: &str,
+    ext: &ExternalMethod,
+    fill: &Fill,
+    env: &crate::tasks::Env,
+) -> Result<(std::path::PathBuf, ExternalActor), String> {
+    match ext.policy {
+        PolicyForm::Torchscript => {
+            let p = layout.job_torchscript_policy(key);
+            if !p.is_file() {
+                return Err(format!("the command exited 0 but left no policy: {} does not exist", layout.relative(&p)));
+            }
+            let actor = ExternalActor::torchscript(&p, env)?;
+            Ok((p, actor))
+        }
+        PolicyForm::Command => {
+            let argv: Vec<String> = ext.policy_command.iter().map(|a| fill.apply(a)).collect();
+            let actor = ExternalActor::command(&argv, ext, &spawn::env_vars(fill), env, &layout.job_command_stderr(key))?;
+            Ok((fill.out.clone(), actor))
+        }
+    }
 }

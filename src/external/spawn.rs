@@ -53,6 +53,19 @@ pub struct Fill {
 }
 
 impl Fill {
+    /// Job `key`'s values (absolute paths: the command runs in its own directory).
+    pub fn of(layout: &crate::results::Layout, key: &str, seed: u64, steps: u64, point: usize) -> Fill {
+        let abs = |p: PathBuf| std::path::absolute(&p).unwrap_or(p);
+        Fill {
+            spec: abs(layout.job_command_spec(key)),
+            out: abs(layout.job_command_out(key)),
+            job: abs(layout.job_dir(key)),
+            seed,
+            steps,
+            point,
+        }
+    }
+
     pub fn apply(&self, arg: &str) -> String {
         arg.replace("{spec}", &self.spec.display().to_string())
             .replace("{out}", &self.out.display().to_string())

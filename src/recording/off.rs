@@ -30,6 +30,7 @@ impl Recording {
     }
     pub fn context(&self, _family: &Family, _point: &Point, _method: Option<&str>, _seed: Option<u64>) {}
     pub fn outcome(&self, _markdown: &str) {}
+    pub fn no_updates_note(&mut self, _note: &str) {}
     pub fn job_layout(&self, _steps: u64, _done: bool) {}
     pub fn episode_layout(&self) {}
     pub fn scalar(&self, _timeline: &'static str, _t: u64, _key: &str, _v: f64) {}

@@ -24,6 +24,9 @@ pub struct Recording {
     extent: f32,
     /// Samples not yet sent (see [`Pending`]).
     pending: Mutex<Pending>,
+    /// What the job view's "updates" panel says when the job logged no losses or
+    /// statistics (an external method's are in its command's logs).
+    no_updates: Option<String>,
     /// Send pending samples at least this often (a live viewer); `None` sends them once,
     /// when the recording finishes (a file).
     live: Option<Duration>,
@@ -74,7 +77,8 @@ fn floor_tile(hx: f32, hy: f32, color: rr::Color) -> rr::LineStrips3D {
 
 impl Recording {
     fn with(rec: Option<rr::RecordingStream>, files: Option<(PathBuf, PathBuf)>, live: Option<Duration>) -> Recording {
-        Recording { rec, files, geoms: Vec::new(), planes: Vec::new(), followed: 0, extent: 1.0, pending: Mutex::default(), live }
+        let pending = Mutex::default();
+        Recording { rec, files, geoms: Vec::new(), planes: Vec::new(), followed: 0, extent: 1.0, pending, no_updates: None, live }
     }
 
     pub fn disabled() -> Recording {
@@ -221,6 +225,11 @@ impl Recording {
     /// camera following the body, its reward per frame, the context. The training
     /// plots span [0, 1.03 · steps] so the final marker is not cut at the edge. A
     /// file gets its layout once, at the end (`done`); a live viewer at the start too.
+    /// Say `note` (markdown) in the job view's "updates" panel instead of "no update".
+    pub fn no_updates_note(&mut self, note: &str) {
+        self.no_updates = Some(note.to_string());
+    }
+
     pub fn job_layout(&self, steps: u64, done: bool) {
         use super::layout::{grid_of, horizontal, series_upto, tabs, text, vertical};
         let Some(rec) = &self.rec else { return };
@@ -245,7 +254,9 @@ impl Recording {
             .contents(["/train/episode_return", "/eval/return"])
             .node()];
         if losses.is_empty() && stats.is_empty() {
-            let note = "No losses or statistics: the algorithm made no update in this job (off-policy methods start after `learning_starts` env-steps).";
+            let note = self.no_updates.as_deref().unwrap_or(
+                "No losses or statistics: the algorithm made no update in this job (off-policy methods start after `learning_starts` env-steps).",
+            );
             let _ = rec.log_static("info/updates", &rr::TextDocument::from_markdown(note));
             curves.push(text("updates", "/info/updates").node());
         }

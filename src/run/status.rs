@@ -103,8 +103,8 @@ pub fn print(out: &mut impl Write, st: &Status) -> std::io::Result<()> {
     let keys: Vec<String> = st.specs.iter().map(|s| s.key()).collect();
     let running = keys.iter().filter(|k| !st.has_record(k) && (st.live.contains(*k) || slurm_running(k))).count();
     let pending = st.queued.keys().filter(|k| !st.has_record(k) && !st.live.contains(*k) && !slurm_running(k)).count();
-    let checkpointed = keys.iter().filter(|k| st.idle(k) && st.layout.job_checkpoint(k).is_file()).count();
-    let not_started = keys.iter().filter(|k| st.idle(k) && !st.layout.job_checkpoint(k).is_file()).count();
+    let checkpointed = keys.iter().filter(|k| st.idle(k) && st.layout.job_resumable(k)).count();
+    let not_started = keys.iter().filter(|k| st.idle(k) && !st.layout.job_resumable(k)).count();
     let damaged = if st.damaged.is_empty() {
         String::new()
     } else {

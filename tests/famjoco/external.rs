@@ -84,9 +84,15 @@ fn a_policy_command_in_another_language_acts_through_the_line_protocol() {
     assert_eq!(r["eval_returns"], serde_json::json!([500.0, 500.0, 500.0, 500.0]), "{r}");
     assert_eq!(r["command"]["policy_form"], "command");
     assert_eq!(r["policy"], "jobs/p0000-heuristic-s0/out");
+    // Replayed from what the command left, the evaluation is the record's.
+    let rrd = dir.path().join("replay.rrd");
+    let said = stdout(&["replay", out.to_str().unwrap(), "--point", "0", "--method", "heuristic", "--out", rrd.to_str().unwrap()]);
+    assert!(said.starts_with("p0000-heuristic-s0: returns [500.0, 500.0, 500.0, 500.0], score 1.0000"), "{said}");
+    // A policy changed since the evaluation is refused.
+    std::fs::write(out.join("jobs/p0000-heuristic-s0/out/gain"), "0.9\n").unwrap();
     fails_with(
-        &["replay", out.to_str().unwrap(), "--point", "0", "--method", "heuristic", "--out", dir.path().join("x.rrd").to_str().unwrap()],
-        "p0000-heuristic-s0 is an external method's job (its command policy is not one famjoco saved): its evaluation's last episode is in jobs/p0000-heuristic-s0/recording.rrd",
+        &["replay", out.to_str().unwrap(), "--point", "0", "--method", "heuristic", "--out", rrd.to_str().unwrap()],
+        "not the policy job p0000-heuristic-s0 was evaluated with",
     );
     // A discrete method on a continuous task is refused at planning, naming the file.
     fails_with(
@@ -142,6 +148,15 @@ fn every_way_an_external_method_fails_gives_a_failed_record_with_its_reason_and_
         assert_eq!((r["status"].as_str(), r["reason"].as_str()), (Some("failed"), Some(reason.as_str())), "{m}");
         assert!(r["score"].is_null() && r["mean_return"].is_null(), "{m}: a failed job has no score");
     }
+    // --retry-failed calls a failed command afresh: call 1 again, not a resume.
+    let mut b = run_args(&out, "exits-3", "failing.toml", "200");
+    b[3] = "0".into();
+    famjoco().args(&b).arg("--retry-failed").assert().code(1);
+    let r = record(&out, "p0000-exits-3-s0");
+    assert_eq!((r["command"]["calls"].as_u64(), r["status"].as_str()), (Some(1), Some("failed")));
+    let spec: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("jobs/p0000-exits-3-s0/command-spec.json")).unwrap()).unwrap();
+    assert_eq!((spec["call"].as_u64(), spec["resume"].as_bool()), (Some(1), Some(false)));
 }
 
 #[test]
@@ -202,6 +217,11 @@ fn a_checkpointing_command_stopped_with_sigterm_resumes_to_the_uninterrupted_rec
     assert!(err.contains("checkpointed"), "{err}");
     assert!(!out.join("records/p0003-tiny-rs-s0.json").exists());
     assert!(out.join("jobs/p0003-tiny-rs-s0/out/checkpoint.json").exists(), "the command saved its checkpoint");
+    famjoco()
+        .args(["status", out.to_str().unwrap()])
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("1 jobs: 0 done, 0 failed or unstable, 0 running, 0 pending on Slurm, 1 checkpointed"));
     famjoco().args(&b).env("PATH", path_with_venv()).assert().success();
     let got = record(&out, "p0003-tiny-rs-s0");
     assert_eq!(got["command"]["calls"], 2, "called again after its checkpoint");

@@ -239,3 +239,32 @@ fn night_names_and_labels_are_not_paths() {
     }
     assert!(!h.exists() && !dir.path().join("x").exists(), "nothing written");
 }
+
+/// A suite entry may name a methods file: its external methods are trended like the
+/// built-ins (here the Perl-policy heuristic of `tests/fixtures/external/`).
+#[test]
+fn a_suite_entry_trends_an_external_method_from_its_methods_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = suite(dir.path(), "");
+    let methods = fixture("external/methods.toml").display().to_string();
+    let text = std::fs::read_to_string(&s)
+        .unwrap()
+        .replace("methods = [\"ppo\"]", &format!("methods = [\"heuristic\", \"ppo\"]\nmethod_file = {methods:?}"));
+    std::fs::write(&s, text).unwrap();
+    let h = dir.path().join("hist");
+    famjoco()
+        .args(["nightly", s.to_str().unwrap(), "--history", h.to_str().unwrap(), "--night", "2026-12-01"])
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("cp heuristic: ").and(predicate::str::contains("cp ppo: ")));
+    let recs = history(&h);
+    assert_eq!(recs[0]["methods"]["heuristic"]["jobs"], 2, "{:#?}", recs[0]);
+    // An unknown name lists the file's methods; a missing file is named.
+    let bad = std::fs::read_to_string(&s).unwrap().replace("[\"heuristic\",", "[\"heuristik\",");
+    std::fs::write(&s, bad).unwrap();
+    famjoco().args(["nightly", s.to_str().unwrap(), "--history", h.to_str().unwrap(), "--check"]).assert().code(2).stderr(
+        predicate::str::contains(format!(
+            "entry `cp`: unknown method `heuristik` (known: sac, td3, ppo, trpo, dqn, ars, heuristic, tiny-rs (from {methods}))"
+        )),
+    );
+}

@@ -46,3 +46,9 @@ def test_a_spec_of_another_version_or_model_is_refused(spec_path, tmp_path):
     other.write_text(pathlib.Path(spec["mjcf"]).read_text().replace("<mujoco", "<mujoco ", 1))
     with pytest.raises(ValueError, match=r"the job's verified model differs from the one this famjoco package compiles"):
         famjoco.make_from_spec({**spec, "mjcf": str(other)})
+
+
+def test_an_external_jobs_policy_is_not_loaded_as_famjocos_own(spec_path):
+    results = spec_path.parents[2]
+    with pytest.raises(famjoco.PolicyError, match=r"job p0000-heuristic-s0 is an external method's \(its policy is a command"):
+        famjoco.load_job(results, point=0, method="heuristic")

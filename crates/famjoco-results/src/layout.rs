@@ -147,6 +147,11 @@ impl Layout {
     pub fn job_command_history(&self, key: &str) -> PathBuf {
         self.job_dir(key).join("command-history.json")
     }
+    /// Whether an unfinished job has something to resume from: its checkpoint, or (an
+    /// external method's) the history of its command's calls.
+    pub fn job_resumable(&self, key: &str) -> bool {
+        self.job_checkpoint(key).is_file() || self.job_command_history(key).is_file()
+    }
     /// The TorchScript policy an external command leaves.
     pub fn job_torchscript_policy(&self, key: &str) -> PathBuf {
         self.job_command_out(key).join("policy.pt")

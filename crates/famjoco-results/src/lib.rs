@@ -70,6 +70,9 @@ pub enum ResultsError {
     NoModel { key: String, path: String, status: String },
     #[error("{path}: is not the policy job {key} saved (digest {got}, the record says {want}): was it copied from another job? restore it, or retrain the job")]
     ForeignPolicy { path: String, key: String, got: String, want: String },
+    /// An external method's job: what its command left is not a policy famjoco saved.
+    #[error("job {key} is an external method's (its policy is a {form} its command left, not one famjoco saved): `famjoco replay` evaluates it again")]
+    ExternalPolicy { key: String, form: &'static str },
 }
 
 impl ResultsError {

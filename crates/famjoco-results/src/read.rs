@@ -165,6 +165,9 @@ pub fn job_policy(layout: &Layout, key: &str) -> Result<(JobRecord, PathBuf), Re
         let (path, dir) = (layout.record(key).display().to_string(), layout.root().display().to_string());
         return Err(ResultsError::NoJob { path, dir });
     };
+    if let Some(ext) = &r.settings.external {
+        return Err(ResultsError::ExternalPolicy { key: key.into(), form: ext.policy.name() });
+    }
     let policy = layout.job_policy(key);
     if r.policy.is_none() || !policy.exists() {
         return Err(ResultsError::NoModel { key: key.into(), path: policy.display().to_string(), status: r.status.to_string() });
