@@ -50,6 +50,8 @@ pub struct CommandSpec {
     pub call: u32,
     pub resume: bool,
     pub checkpoint_signal: bool,
+    /// How to build the point's environment from Python (the `famjoco` package).
+    pub python_env: String,
 }
 
 /// The point's action space.
@@ -113,6 +115,10 @@ impl CommandSpec {
             call,
             resume: call > 1,
             checkpoint_signal: ext.checkpoint_signal,
+            python_env: format!(
+                "import famjoco; env = famjoco.make_from_spec({:?})",
+                absolute(&j.layout.job_command_spec(&key)).display().to_string()
+            ),
         }
     }
 }

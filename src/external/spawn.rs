@@ -229,6 +229,10 @@ pub fn call(c: &Call<'_>, forward: &Forward, mut report: impl FnMut(Report)) -> 
     use std::os::unix::process::ExitStatusExt;
     let ending = match (status.code(), status.signal()) {
         _ if timed_out => Ending::TimedOut(timeout.map_or(0, |t| t.as_secs())),
+        // A command that checkpoints on a signal exits 75 when it stopped early: 0 is a
+        // training that finished as the stop came. Without that contract famjoco cannot
+        // tell a graceful 0 from a finished one, so the job stays unfinished.
+        (Some(0), _) if stopped && c.method.checkpoint_signal => Ending::Exited(0),
         (code, _) if stopped => Ending::Stopped { exit: code },
         // setpriv's own failure to run the program: 126 (not executable) or 127 (not found).
         (Some(126 | 127), _) if setpriv_complaint(c.stderr_log).is_some() => {

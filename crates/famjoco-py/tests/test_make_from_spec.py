@@ -36,6 +36,10 @@ def test_the_spec_builds_the_jobs_point_mdp(spec_path):
     a, _ = env.reset(seed=spec["stream_seed"])
     b, _ = again.reset(seed=spec["stream_seed"])
     np.testing.assert_array_equal(a, b)
+    # The spec's own line builds it too.
+    scope = {}
+    exec(spec["python_env"], scope)
+    assert scope["env"].point.id == 0
 
 
 def test_a_spec_of_another_version_or_model_is_refused(spec_path, tmp_path):
