@@ -61,7 +61,7 @@ pub fn run(j: &Loaded, ext: &ExternalMethod) -> Result<(), Error> {
     rec.provenance = Some(crate::numerics::provenance(Some(j.spec.numerics)));
     (rec.train_seconds, rec.train_curve, rec.train_steps) = (history.seconds, history.curve.clone(), j.spec.settings.steps);
     rec.steps_per_second = rec.train_steps as f64 / rec.train_seconds.max(1e-9);
-    rec.resumed_at = resumed_at(&history);
+    rec.resumed_at = history.resumed_at.clone();
     let t0 = Instant::now();
     let mut recording = Recording::open(j.spec.rerun, &j.layout.job_recording(&key), &format!("{} {key}", j.family.name))?;
     recording.context(&j.family, &j.point, Some(j.spec.method.as_str()), Some(j.spec.seed));
@@ -148,6 +148,9 @@ fn train(
     let mut sent = history.progress;
     for _ in 0..MAX_CALLS {
         history.calls += 1;
+        if history.calls > 1 {
+            history.resumed_at.push(history.progress);
+        }
         let spec_path = j.layout.job_command_spec(&key);
         let spec = serde_json::to_vec_pretty(&CommandSpec::new(j, ext, env, history.calls)).expect("spec serializes");
         crate::atomic::write(&spec_path, &spec).map_err(|e| Error::io(&spec_path, e))?;
@@ -178,15 +181,6 @@ fn train(
         eprintln!("famjoco job {key}: the command checkpointed (exit status 75) after call {}: calling it again", history.calls);
     }
     Err(Error::Usage(format!("{}: the command exited 75 (checkpointed) {MAX_CALLS} times in a row without finishing", ext.source)))
-}
-
-/// The env-steps at which calls after the first began (as the command reported them).
-fn resumed_at(h: &CommandHistory) -> Vec<u64> {
-    if h.calls > 1 {
-        vec![h.progress; 1]
-    } else {
-        vec![]
-    }
 }
 
 /// Why a call's ending gives no score, with the log's last lines.

@@ -225,6 +225,9 @@ fn a_checkpointing_command_stopped_with_sigterm_resumes_to_the_uninterrupted_rec
     famjoco().args(&b).env("PATH", path_with_venv()).assert().success();
     let got = record(&out, "p0003-tiny-rs-s0");
     assert_eq!(got["command"]["calls"], 2, "called again after its checkpoint");
+    let at = got["resumed_at"].as_array().unwrap();
+    assert!(at.len() == 1 && (400..2000).contains(&at[0].as_u64().unwrap()), "resumed where it stopped: {at:?}");
+    assert!(want.get("resumed_at").is_none(), "the uninterrupted job never resumed");
     assert!(std::fs::read_to_string(out.join("jobs/p0003-tiny-rs-s0/command.stderr.log")).unwrap().contains("resumed at env-step"));
     for k in ["eval_returns", "score", "score_raw", "train_curve"] {
         assert_eq!(got[k], want[k], "{k}");

@@ -122,6 +122,9 @@ pub struct CommandHistory {
     /// The training episodes it reported: `[env-steps, return]`.
     #[serde(default)]
     pub curve: Vec<(u64, f64)>,
+    /// The env-steps (as reported) at which each call after the first began.
+    #[serde(default)]
+    pub resumed_at: Vec<u64>,
 }
 
 #[cfg(test)]
